@@ -19,6 +19,10 @@ a late joiner gets the map without waiting for the next publication.
 Callbacks run on zenoh's threads. An undecodable payload is dropped and counted in
 :attr:`Subscription.dropped`; an exception raised by the callback is logged and counted in
 :attr:`Subscription.callback_errors` — neither ever stops the process.
+
+Fault injection (tests, ``--fault-*`` node flags): ``Bus(settings, faults=FaultConfig(drop_prob=0.2,
+delay_s=0.05))`` drops and delays the samples of matching subscriptions before they are decoded
+(:mod:`mesa_deploy.bus.faults`); :attr:`Bus.faults` holds the counters.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from typing import Any, Self
 from ..errors import CodecError, MesaError
 from .codec import Codec, get_codec
 from .config import ZenohSettings
+from .faults import FaultConfig, FaultInjector
 from .messages import decode, encode
 from .topics import Topic, get_topic, key_for, topic_table
 
@@ -110,8 +115,11 @@ class Subscription:
 class Bus:
     """One zenoh session plus the topic table. Use as a context manager (or :meth:`open`/:meth:`close`)."""
 
-    def __init__(self, settings: ZenohSettings | None = None) -> None:
+    def __init__(self, settings: ZenohSettings | None = None, faults: FaultConfig | None = None,
+                 fault_scope: str = "") -> None:  # fmt: skip
         self.settings = settings or ZenohSettings()
+        # None unless faults are asked for: the normal path has no extra hop
+        self.faults = FaultInjector(faults, fault_scope) if faults is not None and faults.enabled else None
         self.codec: Codec = get_codec(self.settings.distro)
         self.topics = topic_table(self.codec.distro)
         self._session: Any = None
@@ -131,6 +139,8 @@ class Bus:
         return self
 
     def close(self) -> None:
+        if self.faults is not None:
+            self.faults.close()
         if self._session is not None:
             for sub in self._subscriptions:
                 sub.undeclare()
@@ -185,7 +195,8 @@ class Bus:
                 sub.last_error = f"{type(exc).__name__}: {exc}"
                 log.exception("callback for %s failed", key)
 
-        sub._sub = self.session.declare_subscriber(key, lambda sample: handle(sample.payload.to_bytes()))
+        deliver = handle if self.faults is None else self.faults.wrap(t.name, handle)
+        sub._sub = self.session.declare_subscriber(key, lambda sample: deliver(sample.payload.to_bytes()))
         self._subscriptions.append(sub)
         if t.qos.latched and fetch_latched:
             self.session.get(key, lambda reply: handle(reply.ok.payload.to_bytes()) if reply.ok else None)

@@ -19,7 +19,8 @@ from pathlib import Path
 from ..bus import ZenohSettings
 from ..errors import ConfigError
 from ..physics.scenario import load_sim
-from .stack import StackConfig, StackRun
+from .runtime import add_fault_arguments, fault_argv, fault_config_from_args
+from .stack import PIPELINE, StackConfig, StackRun
 
 RUNS = Path("runs")
 
@@ -64,6 +65,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--max-restarts", type=int, default=3, help="restarts allowed per node")
     p.add_argument("--run-dir", default=None, help="logs and bookkeeping (default runs/stack-<time>)")  # fmt: skip
+    add_fault_arguments(p)  # passed on to every node (docs/reliability.md)
 
 
 def config_from_args(args: argparse.Namespace) -> StackConfig:
@@ -79,12 +81,16 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
     record = None if args.no_record else Path(args.record or RUNS / f"sim-{Path(args.map).stem}-{stamp}.mcap")
     if record is not None:
         record.parent.mkdir(parents=True, exist_ok=True)
+    faults = fault_config_from_args(args)  # ConfigError for a bad probability or delay
+    extra: dict[str, list[str]] = {n: fault_argv(faults) for n in (*PIPELINE, "sim")} if faults else {}
+    if args.humans_see_robot:
+        extra["sim"] = extra.get("sim", []) + ["--humans-see-robot"]
     return StackConfig(
         map=args.map, scenario=scenario, episodes=args.episodes, seed=args.seed,
         mode=("pipelined" if args.pipelined else "lockstep") if args.realtime_factor is None else "realtime", realtime_factor=args.realtime_factor or 1.0,
         gui=args.gui, record=record, checkpoint=args.checkpoint, head=args.head,
         run_dir=Path(args.run_dir or RUNS / f"stack-{stamp}"), zenoh=ZenohSettings(distro=args.distro),
-        max_restarts=args.max_restarts, extra_args={"sim": ["--humans-see-robot"]} if args.humans_see_robot else {},
+        max_restarts=args.max_restarts, extra_args=extra,
     )  # fmt: skip
 
 

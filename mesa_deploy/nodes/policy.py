@@ -5,9 +5,13 @@ derive from one scan) and ``odom`` (newest: the robot's forward speed). Each com
 decision (:mod:`mesa_deploy.nodes.policy_core`) published on ``cmd_vel`` — Twist on Humble,
 TwistStamped (stamped with the scan's time) on Jazzy.
 
-Outside ``--lockstep`` a watchdog publishes a stop every ``--watchdog-period`` seconds while no
-complete input set has arrived for ``input_timeout_s`` (the safety filter's stale-input rule on wall
-time): a robot whose pipeline stalls stops. In lockstep the sim waits for each command instead.
+Outside ``--lockstep`` a watchdog publishes a stop every ``--watchdog-period`` seconds while the
+newest decision is older than ``input_timeout_s − watchdog_period`` (the safety filter's stale-input
+rule on wall time): it checks once per period, so the first stop leaves at most ``input_timeout_s``
+(0.5 s) after the last complete input set, not one period later. A robot whose pipeline stalls (a
+node killed, samples lost) stops within 0.5 s; measured in docs/reliability.md. In lockstep the sim
+waits for each command instead. If this node itself dies, the robot's own ``cmd_vel`` timeout stops
+it (the sim node's ``--cmd-vel-timeout``, as the TurtleBot3 firmware does).
 """
 
 from __future__ import annotations
@@ -108,10 +112,14 @@ def setup(ctx: NodeContext) -> None:
 
     if not a.lockstep:
 
+        # checked once per period: stopping at age > timeout − period puts the first stop at most
+        # `input_timeout` after the last decision (else it could be up to one period later)
+        stale_after_s = max(0.0, a.input_timeout - a.watchdog_period)
+
         def watchdog() -> None:
             while not ctx.stop.wait(a.watchdog_period):
                 with ctx.lock:
-                    if (time.monotonic_ns() - state["last_ns"]) * 1e-9 > a.input_timeout:
+                    if (time.monotonic_ns() - state["last_ns"]) * 1e-9 > stale_after_s:
                         pub.publish(CmdVel(0.0, 0.0, time.time_ns()))
                         state["stops"] += 1
                         ctx.health.warn("inputs stale: stopping")

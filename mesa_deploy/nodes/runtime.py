@@ -15,6 +15,10 @@ thread (or just waits) until stopped. Exit codes: 0 clean stop, 2 user/config er
 exits 1) and the supervisor restarts the node. A node started by the supervisor (environment variable
 ``MESA_DEPLOY_SUPERVISOR_PID``) stops by itself within ``--diag-period`` when that process disappears
 (e.g. killed with SIGKILL), so no node outlives its launcher.
+
+Fault injection (docs/reliability.md): ``--fault-drop P --fault-delay-ms MS --fault-jitter-ms MS
+--fault-seed N --fault-topics 'scan,odom'`` make the node's own subscriptions lossy and late
+(:mod:`mesa_deploy.bus.faults`, seeded per node name); the counters go out with the diagnostics.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from ..bus import Bus, add_zenoh_arguments, settings_from_args
+from ..bus.faults import DEFAULT_FAULT_TOPICS, FaultConfig, parse_topics
 from ..bus.messages import DiagnosticArray, DiagnosticStatus, OccupancyGrid
 from ..errors import MesaError
 
@@ -101,6 +106,8 @@ class NodeContext:
 
     def publish_diagnostics(self, stamp_ns: int | None = None) -> None:
         self.health.values["callback_errors"] = self.callback_errors
+        if self.bus.faults is not None:
+            self.health.values.update(self.bus.faults.counters())
         self._diag.publish(self.health.status(time.time_ns() if stamp_ns is None else stamp_ns))
 
     def wait_for_map(self, timeout_s: float = 30.0) -> OccupancyGrid:
@@ -120,8 +127,39 @@ def base_parser(prog: str, description: str) -> argparse.ArgumentParser:
     p.add_argument("--diag-period", type=float, default=1.0, help="seconds between diagnostics [s]")
     p.add_argument("--lockstep", action="store_true",
                    help="deterministic lockstep with the sim node (no wall-clock watchdogs)")  # fmt: skip
+    add_fault_arguments(p)
     add_zenoh_arguments(p)
     return p
+
+
+def add_fault_arguments(p: argparse.ArgumentParser) -> None:
+    """``--fault-*`` flags (shared with ``mesa-deploy sim``, which passes them on to every node)."""
+    g = p.add_argument_group("fault injection (tests; see docs/reliability.md)")
+    g.add_argument("--fault-drop", type=float, default=0.0, metavar="P",
+                   help="drop each subscribed sample of --fault-topics with probability P")
+    g.add_argument("--fault-delay-ms", type=float, default=0.0, metavar="MS", help="deliver samples MS later [ms]")
+    g.add_argument("--fault-jitter-ms", type=float, default=0.0, metavar="MS",
+                   help="± uniform jitter on the delay (reorders samples) [ms]")
+    g.add_argument("--fault-seed", type=int, default=0, help="seed of the fault streams (mixed with the node name)")
+    g.add_argument("--fault-topics", default=",".join(DEFAULT_FAULT_TOPICS), metavar="LIST",
+                   help="comma-separated topic patterns the faults apply to (default: the periodic streams)")  # fmt: skip
+
+
+def fault_config_from_args(args: argparse.Namespace) -> FaultConfig | None:
+    """The FaultConfig the ``--fault-*`` flags ask for; None when they ask for nothing. Raises ConfigError."""
+    cfg = FaultConfig(drop_prob=args.fault_drop, delay_s=args.fault_delay_ms * 1e-3,
+                      jitter_s=args.fault_jitter_ms * 1e-3, seed=args.fault_seed,
+                      topics=parse_topics(args.fault_topics))  # fmt: skip
+    return cfg if cfg.enabled else None
+
+
+def fault_argv(cfg: FaultConfig | None) -> list[str]:
+    """The node flags for ``cfg`` (inverse of :func:`fault_config_from_args`; [] for None)."""
+    if cfg is None or not cfg.enabled:
+        return []
+    return ["--fault-drop", repr(cfg.drop_prob), "--fault-delay-ms", repr(cfg.delay_s * 1e3),
+            "--fault-jitter-ms", repr(cfg.jitter_s * 1e3), "--fault-seed", str(cfg.seed),
+            "--fault-topics", ",".join(cfg.topics)]  # fmt: skip
 
 
 def run_node(name: str, argv: list[str] | None, add_arguments: Callable[[argparse.ArgumentParser], None],
@@ -132,7 +170,8 @@ def run_node(name: str, argv: list[str] | None, add_arguments: Callable[[argpars
     args = parser.parse_args(argv)
     try:
         settings = settings_from_args(args)
-        with Bus(settings) as bus:
+        faults = fault_config_from_args(args)
+        with Bus(settings, faults=faults, fault_scope=name) as bus:
             ctx = NodeContext(name, args, bus)
             for sig in (signal.SIGINT, signal.SIGTERM):
                 signal.signal(sig, lambda *_: ctx.stop.set())

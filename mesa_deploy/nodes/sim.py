@@ -13,7 +13,12 @@ Modes:
   while sessions were still connecting, a node being restarted) the step's scan and odometry are sent
   again; every node re-sends its answer for a stamp it already handled (:mod:`.sync`).
 * ``realtime``: steps paced at ``control_period / --realtime-factor`` of wall time with the newest
-  command (a factor > 1 is faster than real time); the policy's own watchdog covers stalls.
+  command (a factor > 1 is faster than real time); the policy's own watchdog covers stalls. Like the
+  real robot, the sim stops by itself when ``cmd_vel`` goes quiet: a command is not applied beyond
+  ``--cmd-vel-timeout`` (0.5 s of sim time) after it arrived — the TurtleBot3 OpenCR firmware stops
+  its motors when no ``cmd_vel`` came for 500 ms (``CONTROL_MOTOR_TIMEOUT``, turtlebot3_core). This is
+  what stops the robot when the policy node itself is killed. The episode's end status reports
+  ``cmd_timeout_steps`` and ``cmd_age_max_s`` (the oldest command that still drove the robot, sim s).
 
 Time: ``stamp = time offset + sim time``; each episode starts 1 s after the previous one ended so stamps
 never go back (``--time-offset-ns`` continues after a restart). Episode events are published on
@@ -95,6 +100,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--max-resends", type=int, default=30, help="lockstep: give up a run after this many resends"
     )
+    p.add_argument("--cmd-vel-timeout", type=float, default=0.5,
+                   help="realtime: a cmd_vel older than this stops the robot (as the TB3 firmware) [s sim]; 0 = off")  # fmt: skip
 
 
 class EpisodeStats:
@@ -110,6 +117,8 @@ class EpisodeStats:
         self.time_s = 0.0
         self.outcome = "running"
         self.latency_s: list[float] = []  # lockstep: scan published → its cmd_vel received [s wall]
+        self.cmd_timeout_steps = 0  # realtime: steps run with (0, 0) because cmd_vel was older than the timeout
+        self.cmd_age_max_s = 0.0  # realtime: oldest moving command applied, at the end of its step [s sim]
 
     def add(self, res: StepResult) -> None:
         self.steps += 1
@@ -127,7 +136,8 @@ class EpisodeStats:
         values = (("event", event), ("episode", str(self.index)), ("seed", str(self.seed)), ("outcome", self.outcome),
                   ("time_s", f"{self.time_s:.3f}"), ("collisions", str(len(self.collided_ids))),
                   ("contact_steps", str(self.contact_steps)), ("wall_contact_steps", str(self.wall_contact_steps)),
-                  ("steps", str(self.steps)), ("resends", str(self.resends)))  # fmt: skip
+                  ("steps", str(self.steps)), ("resends", str(self.resends)),
+                  ("cmd_timeout_steps", str(self.cmd_timeout_steps)), ("cmd_age_max_s", f"{self.cmd_age_max_s:.3f}"))  # fmt: skip
         if self.latency_s:
             p50, p99 = np.percentile(np.asarray(self.latency_s) * 1e3, [50, 99])
             values += (("latency_p50_ms", f"{p50:.2f}"), ("latency_p99_ms", f"{p99:.2f}"),
@@ -162,6 +172,11 @@ class CommandLog:
     def latest(self) -> tuple[float, float]:
         with self._cond:
             return self._cmds[-1] if self._cmds else (0.0, 0.0)
+
+    def latest_timed(self) -> tuple[tuple[float, float], float | None]:
+        """The newest command and its arrival time (``time.perf_counter()``; None before any)."""
+        with self._cond:
+            return (self._cmds[-1], self._arrival[-1]) if self._cmds else ((0.0, 0.0), None)
 
     def latencies(self, pub_times: list[float], first: int) -> list[float]:
         """Scan i published → command i received [s], for scans ``first`` .. (answered ones only)."""
@@ -213,6 +228,23 @@ class SimPublisher:
     def resend(self) -> None:
         for name, payload in self.inputs:
             self.publish(name, payload)
+
+
+def robot_command(cmds: CommandLog, timeout_s: float, realtime_factor: float,
+                  stats: EpisodeStats) -> tuple[float, float]:  # fmt: skip
+    """Realtime mode: the newest command, or (0, 0) when it arrived more than ``timeout_s`` of sim
+    time before the end of the step about to run (the robot-side ``cmd_vel`` timeout; counted in
+    ``stats``). ``timeout_s <= 0`` disables the timeout."""
+    cmd, arrived = cmds.latest_timed()
+    if arrived is None:
+        return cmd
+    age_s = (time.perf_counter() - arrived) * realtime_factor  # sim seconds: the step runs at its end time
+    if timeout_s > 0 and age_s > timeout_s:
+        stats.cmd_timeout_steps += int(cmd != (0.0, 0.0))
+        return 0.0, 0.0
+    if cmd != (0.0, 0.0):
+        stats.cmd_age_max_s = max(stats.cmd_age_max_s, age_s)
+    return cmd
 
 
 def _restamp(rec: Any, stamp_ns: int) -> Any:
@@ -276,7 +308,7 @@ def setup(ctx: NodeContext) -> Any:
                     wait = t_wall0 + (stats.steps + 1) * dt / a.realtime_factor - time.monotonic()
                     if wait > 0 and ctx.stop.wait(wait):
                         return
-                    cmd = cmds.latest()
+                    cmd = robot_command(cmds, a.cmd_vel_timeout, a.realtime_factor, stats)
                 res = world.step(cmd)
                 stats.add(res)
                 ctx.health.values.update(episode=e, sim_time_s=round(stats.time_s, 2), resends=total_resends)
