@@ -5,8 +5,10 @@ Checks, in order (the first that fires decides the ``reason``):
 1. ``invalid_command`` — a non-finite command → stop (0, 0).
 2. ``stale_input`` — the policy's newest input is older than ``input_timeout_s`` (or stamped more
    than that in the future: a clock jump) → stop.
-3. ``no_scan`` / ``stale_scan`` — no scan, a scan older than ``scan_timeout_s``, or a rejected scan
-   → stop: without a scan the proximity check cannot be made.
+3. ``no_scan`` / ``stale_scan`` / ``bad_scan`` — no scan, a scan older than ``scan_timeout_s`` (or
+   stamped that much in the future), or a scan :func:`~.scan.classify_beams` rejects (broken header,
+   wrong beam count) → stop: without a usable scan the proximity check cannot be made. Bad beams
+   (NaN, negative, below ``range_min``) in an accepted scan count as "nothing seen" along them.
 4. Clamp ``v`` to [``min_linear_mps``, ``max_linear_mps``] and ``|ω|`` to ``max_angular_radps``
    (``clamped``).
 5. ``obstacle`` — a LiDAR return closer than ``footprint_radius_m + stop_margin_m`` to the robot
@@ -26,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError
-from .scan import ScanData, scan_to_points
+from .scan import ScanData, classify_beams, scan_to_points
 
 
 @dataclass(frozen=True)
@@ -89,7 +91,7 @@ class SafetyFilter:
             last_input_ns: stamp of the newest input the command was computed from [ns].
         Returns:
             (v [m/s], ω [rad/s], reason) — reason ∈ {'ok', 'clamped', 'invalid_command', 'stale_input',
-            'no_scan', 'stale_scan', 'obstacle'}.
+            'no_scan', 'stale_scan', 'bad_scan', 'obstacle'}.
         """
         cfg = self.config
         try:
@@ -105,6 +107,8 @@ class SafetyFilter:
         age_s = (int(now_ns) - int(scan.stamp_ns)) * 1e-9
         if abs(age_s) > cfg.scan_timeout_s:
             return 0.0, 0.0, "stale_scan"
+        if classify_beams(scan)[1].rejected:
+            return 0.0, 0.0, "bad_scan"
         vc = min(max(v, cfg.min_linear_mps), cfg.max_linear_mps)
         wc = min(max(w, -cfg.max_angular_radps), cfg.max_angular_radps)
         reason = "clamped" if (vc != v or wc != w) else "ok"

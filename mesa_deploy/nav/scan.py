@@ -5,9 +5,15 @@ A :class:`ScanData` mirrors ``sensor_msgs/msg/LaserScan``: beam ``i`` points at
 ``ranges[i]`` is the distance [m] along it; ``inf`` (or > ``range_max_m``) means no return.
 
 Guards (never raise on data, only count): NaN, negative, below ``range_min_m`` (REP 117's ``-inf``
-included) → invalid beam;
-``inf`` or above ``range_max_m`` → no return; a scan whose beam count differs from the expected
-count is rejected as a whole (``rejected`` says why).
+included) → invalid beam; ``inf`` or above ``range_max_m`` → no return. Neither kind is used as a
+return anywhere (the proximity stop, detection and the laser model see only valid returns), i.e. a bad
+beam is treated like ROS treats ``inf``/``> range_max``: nothing seen along it. A scan is rejected as
+a whole (``rejected`` says why, nothing of it is used) when its header is not finite (``angle_min``,
+``angle_increment``, ``range_max`` ≤ 0, or ``angle_increment`` = 0 with more than one beam), when its
+beam count differs from ``expected_beams``, or — if ``angle_max_rad`` is known — from the count the
+header implies, ``round((angle_max - angle_min) / angle_increment) + 1`` (sensor_msgs/LaserScan: the
+last beam is at ``angle_max``). :class:`ScanGuard` adds the per-stream rule: a stamp older than the
+last accepted one is dropped, and counts every outcome for the node's diagnostics.
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ class ScanData:
     range_max_m: float
     ranges: np.ndarray
     stamp_ns: int = 0
+    angle_max_rad: float | None = None  # last beam's angle [rad]; None: not known (no beam-count check)
 
     def angles(self) -> np.ndarray:
         """(n,) beam angles [rad] in the sensor frame."""
@@ -73,10 +80,16 @@ def classify_beams(scan: ScanData, expected_beams: int | None = None) -> tuple[n
     if expected_beams is not None and n != expected_beams:
         return np.zeros(n, bool), ScanStats(n_beams=n, rejected=f"beam count {n} != expected {expected_beams}")
     if not (math.isfinite(scan.angle_min_rad) and math.isfinite(scan.angle_increment_rad)
-            and math.isfinite(scan.range_max_m) and scan.range_max_m > 0):
+            and math.isfinite(scan.range_max_m) and scan.range_max_m > 0
+            and not math.isnan(scan.range_min_m) and (n <= 1 or scan.angle_increment_rad != 0.0)):
         return np.zeros(n, bool), ScanStats(
             n_beams=n, rejected=f"bad scan header angle_min={scan.angle_min_rad} "
-            f"angle_increment={scan.angle_increment_rad} range_max={scan.range_max_m}")
+            f"angle_increment={scan.angle_increment_rad} range_min={scan.range_min_m} range_max={scan.range_max_m}")
+    implied = implied_beams(scan)
+    if implied is not None and n != implied:
+        return np.zeros(n, bool), ScanStats(
+            n_beams=n, rejected=f"beam count {n} != {implied} implied by angle_min={scan.angle_min_rad} "
+            f"angle_max={scan.angle_max_rad} angle_increment={scan.angle_increment_rad}")
     nan = np.isnan(r)
     with np.errstate(invalid="ignore"):
         neg = ~nan & (r < 0) & np.isfinite(r)
@@ -86,6 +99,22 @@ def classify_beams(scan: ScanData, expected_beams: int | None = None) -> tuple[n
     stats = ScanStats(n_beams=n, n_valid=int(valid.sum()), n_no_return=int(no_ret.sum()), n_nan=int(nan.sum()),
                       n_negative=int(neg.sum()), n_below_min=int(below.sum()))
     return valid, stats
+
+
+def implied_beams(scan: ScanData) -> int | None:
+    """Beam count the header implies, ``round((angle_max - angle_min) / angle_increment) + 1``.
+
+    None when ``angle_max_rad`` is unknown (no check); -1, which matches no scan, when the header cannot
+    imply a count (non-finite values, zero increment, more than 1e6 beams)."""
+    if scan.angle_max_rad is None:
+        return None
+    amax, amin, inc = float(scan.angle_max_rad), float(scan.angle_min_rad), float(scan.angle_increment_rad)
+    if not (math.isfinite(amax) and math.isfinite(amin) and math.isfinite(inc)) or inc == 0.0:
+        return -1  # never matches: the header is broken
+    k = (amax - amin) / inc
+    if not math.isfinite(k) or abs(k) > 1e6:
+        return -1
+    return int(round(k)) + 1
 
 
 def compose(pose_xy_yaw: np.ndarray, offset_xy_yaw: np.ndarray) -> np.ndarray:
@@ -116,3 +145,48 @@ def scan_to_points(scan: ScanData, pose_xy_yaw: np.ndarray = (0.0, 0.0, 0.0),
     a = sensor[2] + scan.angle_min_rad + scan.angle_increment_rad * idx
     pts = np.stack([sensor[0] + r * np.cos(a), sensor[1] + r * np.sin(a)], axis=1)
     return ScanPoints(points_xy=pts, beam_index=idx, range_m=r, origin_xy=sensor[:2].copy(), stats=stats)
+
+
+class ScanGuard:
+    """Per-stream scan gate for a node: :func:`classify_beams` plus the stamp rule, with counters.
+
+    :meth:`check` returns ``""`` for a scan to use, else the reason it is dropped: ``"rejected"`` (bad
+    header or beam count, see :func:`classify_beams`) or ``"stamp_backwards"`` (older than the last
+    accepted scan; an *equal* stamp passes, because lockstep retries re-send a step and the node's
+    answer cache replays it). :attr:`counts` accumulates ``accepted``, ``rejected``,
+    ``stamp_backwards`` and the beam counters (``beams_nan``, ``beams_negative``, ``beams_below_min``,
+    ``beams_no_return``) for the node's diagnostics; :attr:`last_reason` keeps the last rejection text.
+    """
+
+    COUNTERS = ("accepted", "rejected", "stamp_backwards", "beams_nan", "beams_negative", "beams_below_min",
+                "beams_no_return")  # fmt: skip
+
+    def __init__(self, expected_beams: int | None = None) -> None:
+        self.expected_beams = expected_beams
+        self.last_stamp_ns: int | None = None
+        self.counts: dict[str, int] = dict.fromkeys(self.COUNTERS, 0)
+        self.last_reason = ""
+
+    def reset(self) -> None:
+        """Forget the last stamp (a new episode, or the clock was reset on purpose)."""
+        self.last_stamp_ns = None
+
+    def check(self, scan: ScanData) -> str:
+        stamp = int(scan.stamp_ns)
+        if self.last_stamp_ns is not None and stamp < self.last_stamp_ns:
+            self.counts["stamp_backwards"] += 1
+            self.last_reason = f"scan stamp {stamp} ns is before the last accepted {self.last_stamp_ns} ns"
+            return "stamp_backwards"
+        _, st = classify_beams(scan, self.expected_beams)
+        if st.rejected:
+            self.counts["rejected"] += 1
+            self.last_reason = st.rejected
+            return "rejected"
+        c = self.counts
+        c["accepted"] += 1
+        c["beams_nan"] += st.n_nan
+        c["beams_negative"] += st.n_negative
+        c["beams_below_min"] += st.n_below_min
+        c["beams_no_return"] += st.n_no_return
+        self.last_stamp_ns = stamp
+        return ""

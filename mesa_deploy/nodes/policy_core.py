@@ -69,11 +69,14 @@ def crowd_state(
 
     Args:
         robot_xy_yaw: (3,) robot pose [m, rad]; robot_v_mps: forward speed [m/s] (body frame).
+        Non-finite values are passed through (no warning); :meth:`PolicyCore.decide` refuses them.
         goal_xy: (2,) goal (the sub-goal) [m].
         human_pos / human_vel: (N, 2) [m, m/s]; human_radius: (N,) [m]. N may be 0 (one padded slot).
     """
     x, y, yaw = (float(v) for v in robot_xy_yaw)
     n = len(human_radius)
+    with np.errstate(invalid="ignore", over="ignore"):
+        robot_vel = robot_v_mps * np.array([[np.cos(yaw), np.sin(yaw)]])
     m = max(1, n)
     hp = np.full((1, m, 2), 1e6)
     hv = np.zeros((1, m, 2))
@@ -82,7 +85,7 @@ def crowd_state(
     hp[0, :n], hv[0, :n], hr[0, :n], act[0, :n] = human_pos, human_vel, human_radius, True
     goal = np.asarray(goal_xy, dtype=np.float64).reshape(1, 2)
     return CrowdState(
-        t_s=np.zeros(1), robot_pos=np.array([[x, y]]), robot_vel=robot_v_mps * np.array([[np.cos(yaw), np.sin(yaw)]]),
+        t_s=np.zeros(1), robot_pos=np.array([[x, y]]), robot_vel=robot_vel,
         robot_theta=np.array([yaw]), robot_goal=goal, robot_start=np.array([[x, y]]), human_pos=hp, human_vel=hv,
         human_goal=hp.copy(), human_radius=hr, human_v_pref=np.zeros((1, m)), human_active=act,
         human_group=np.where(act, np.arange(m)[None], -1), human_offset=np.zeros((1, m, 2)),
@@ -99,7 +102,8 @@ class Decision:
     w_raw_radps: float
     v_mps: float
     w_radps: float
-    reason: str  # SafetyFilter reason ('ok', 'clamped', 'obstacle', 'stale_input', ...)
+    reason: str  # SafetyFilter reason ('ok', 'clamped', 'obstacle', 'stale_input', ...) or 'invalid_input'
+    detail: str = ""  # for 'invalid_input': which input was implausible
 
 
 class PolicyCore:
@@ -136,9 +140,43 @@ class PolicyCore:
         return idx, v, dtheta / self.world.dt_s
 
     def decide(self, state: CrowdState, scan: ScanData | None, now_ns: int, input_ns: int) -> Decision:
+        """One command for ``state``; an implausible state (:func:`implausible_input`) is not shown to
+        the policy: the decision is a stop with reason ``invalid_input`` and ``action_index`` -1."""
+        why = implausible_input(state)
+        if why:
+            return Decision(-1, 0.0, 0.0, 0.0, 0.0, "invalid_input", why)
         idx, v, w = self.act(state)
         fv, fw, reason = self.safety.filter(v, w, scan, now_ns, input_ns)
         return Decision(idx, v, w, fv, fw, reason)
+
+
+# Plausibility bounds of the policy's inputs (SB3's VecCheckNan idea, STYLE §9): beyond them a
+# value can only come from a bug or a corrupted message, and the network's features would overflow.
+MAX_ABS_POSITION_M = 1e5  # robot, goal and human positions [m] (the padding slots sit at 1e6 m, inactive)
+MAX_ABS_SPEED_MPS = 100.0  # robot and human speeds [m/s]
+MAX_RADIUS_M = 100.0  # human radius [m]
+
+
+def implausible_input(state: CrowdState) -> str:
+    """``""`` when every value the policy reads is finite and within the bounds above, else what is not."""
+    act = np.asarray(state.human_active, bool)
+    checks = (
+        ("robot position", state.robot_pos, MAX_ABS_POSITION_M),
+        ("robot goal", state.robot_goal, MAX_ABS_POSITION_M),
+        ("robot velocity", state.robot_vel, MAX_ABS_SPEED_MPS),
+        ("robot heading", state.robot_theta, 1e3),
+        ("human position", np.asarray(state.human_pos)[act], MAX_ABS_POSITION_M),
+        ("human velocity", np.asarray(state.human_vel)[act], MAX_ABS_SPEED_MPS),
+        ("human radius", np.asarray(state.human_radius)[act], MAX_RADIUS_M),
+    )
+    for name, values, bound in checks:
+        a = np.asarray(values, dtype=np.float64)
+        with np.errstate(invalid="ignore"):
+            if not (np.isfinite(a).all() and (np.abs(a) <= bound).all()):
+                return f"{name} not finite or beyond ±{bound:g}: {a.ravel()[:6].tolist()}"
+    if (np.asarray(state.human_radius)[act] < 0).any():
+        return "negative human radius"
+    return ""
 
 
 def load_policy_network(checkpoint: str | None) -> tuple[torch.nn.Module, str]:
@@ -166,4 +204,4 @@ def load_policy_network(checkpoint: str | None) -> tuple[torch.nn.Module, str]:
 
 
 __all__ = ["Decision", "JointState", "PolicyCore", "StraightLineValue", "crowd_state", "default_checkpoint",
-           "load_policy_network"]  # fmt: skip
+           "implausible_input", "load_policy_network"]  # fmt: skip
