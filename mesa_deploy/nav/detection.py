@@ -4,13 +4,19 @@ Pipeline (after the ``obstacle_detector`` package's idea of grouping scan points
 own implementation):
 
 1. **Map frame** — scan returns are converted to map-frame points (:func:`~.scan.scan_to_points`)
-   with the localiser's pose; points beyond ``max_range_m`` are dropped.
+   with the localiser's pose; points beyond ``max_range_m`` are dropped. With ``refine_pose`` the
+   pose is first aligned to the map (:mod:`.scan_match`): between filter updates the localiser's
+   pose carries the odometry's yaw drift (degrees), which would turn distant wall points into
+   false detections.
 2. **Static removal** — a point within ``static_tolerance_m`` of an occupied map cell is explained by
    the map (exact Euclidean distance transform of the map, computed once).
 3. **Segmentation** — consecutive remaining points (in beam order) belong to one group while their
    distance is below ``group_distance_m + group_beam_factor · r · angle_increment`` (the spacing of
-   two neighbouring beams at range ``r`` grows linearly with ``r``). On a full 360° scan the last
-   and the first group are joined when close.
+   two neighbouring beams at range ``r`` grows linearly with ``r``) *and* their beams are at most
+   ``max_beam_gap`` apart: a beam in between that hit the map (removed as static), returned nothing
+   or lay beyond ``max_range_m`` saw *through* the gap, so the points on either side belong to
+   different objects (two people walking side by side in front of a wall). On a full 360° scan the
+   last and the first group are joined when close.
 4. **Split** — a group is split at the point ``j`` maximising the *concavity depth*
    ``r_j - max(min r left of j, min r right of j)`` when it exceeds ``split_depth_m``: a convex arc
    (one person) has depth 0 everywhere, two people side by side form a "W" whose middle point lies
@@ -28,7 +34,7 @@ own implementation):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import ndimage
@@ -36,6 +42,7 @@ from scipy import ndimage
 from ..errors import ConfigError
 from .map_file import OccupancyMap
 from .scan import ScanData, scan_to_points
+from .scan_match import DistanceField, ScanMatchConfig, move_points, refine_pose
 
 
 @dataclass(frozen=True)
@@ -51,8 +58,13 @@ class DetectorConfig:
     min_radius_m: float = 0.1  # smallest human radius accepted [m]
     max_radius_m: float = 0.6  # largest human radius accepted [m]
     occupied_threshold: int = 65  # map values ≥ this are obstacles
+    max_beam_gap: int = 1  # consecutive points of a group are at most this many beams apart (0: no limit) [-]
+    refine_pose: bool = True  # align the scan to the map before static removal (needs a map) [-]
+    scan_match: ScanMatchConfig = field(default_factory=ScanMatchConfig)
 
     def __post_init__(self) -> None:
+        if self.max_beam_gap < 0:
+            raise ConfigError(f"DetectorConfig: field 'max_beam_gap' must be ≥ 0, got {self.max_beam_gap}")
         for name in ("max_range_m", "static_tolerance_m", "group_distance_m", "group_beam_factor",
                      "split_depth_m", "min_radius_m", "max_radius_m"):
             v = getattr(self, name)
@@ -74,6 +86,9 @@ class Detections:
         n_points: (D,) points supporting each circle.
         stamp_ns: the scan's stamp.
         n_dynamic_points: points left after static removal (for diagnostics).
+        pose_xy_yaw: (3,) robot pose the points were placed with (after ``refine_pose``); None when
+            not recorded.
+        pose_refined: whether scan matching changed the given pose.
     """
 
     centers_xy: np.ndarray
@@ -81,6 +96,8 @@ class Detections:
     n_points: np.ndarray
     stamp_ns: int
     n_dynamic_points: int = 0
+    pose_xy_yaw: np.ndarray | None = None
+    pose_refined: bool = False
 
 
 def fit_circle(points: np.ndarray, sensor_xy: np.ndarray, min_radius_m: float,
@@ -137,10 +154,12 @@ class HumanDetector:
     def __init__(self, grid: OccupancyMap | None, config: DetectorConfig | None = None) -> None:
         self.config = config or DetectorConfig()
         self.grid = grid
+        self._field: DistanceField | None = None
         if grid is not None:
             occ = grid.data >= self.config.occupied_threshold
             self._dist = (ndimage.distance_transform_edt(~occ) * grid.resolution_m if occ.any()
                           else np.full(grid.shape, np.inf))
+            self._field = DistanceField(grid, self._dist) if occ.any() else None
 
     def static_distance(self, xy: np.ndarray) -> np.ndarray:
         """(M,) distance [m] of map-frame points (M, 2) to the nearest map obstacle (inf off the map)."""
@@ -156,24 +175,40 @@ class HumanDetector:
                sensor_offset: np.ndarray = (0.0, 0.0, 0.0)) -> Detections:
         """Detect humans in ``scan`` taken at ``robot_pose_xy_yaw`` (3,) (map frame)."""
         cfg = self.config
-        pts = scan_to_points(scan, robot_pose_xy_yaw, sensor_offset)
+        pose = np.asarray(robot_pose_xy_yaw, dtype=np.float64).reshape(3)
+        pts = scan_to_points(scan, pose, sensor_offset)
         keep = pts.range_m <= cfg.max_range_m
         xy, rng_m, beam = pts.points_xy[keep], pts.range_m[keep], pts.beam_index[keep]
+        origin = pts.origin_xy
+        refined = False
+        if cfg.refine_pose and self.grid is not None and self._field is not None and len(xy):
+            m = refine_pose(self._field, xy, pose, cfg.scan_match)
+            if m.matched:
+                xy = move_points(xy, pose, m.pose_xy_yaw)
+                origin = move_points(origin[None], pose, m.pose_xy_yaw)[0]
+                pose, refined = m.pose_xy_yaw, True
         dyn = self.static_distance(xy) > cfg.static_tolerance_m
         xy, rng_m, beam = xy[dyn], rng_m[dyn], beam[dyn]
-        empty = Detections(np.zeros((0, 2)), np.zeros(0), np.zeros(0, np.int64), scan.stamp_ns, len(xy))
+        empty = Detections(np.zeros((0, 2)), np.zeros(0), np.zeros(0, np.int64), scan.stamp_ns, len(xy),
+                           pose, refined)
         if len(xy) == 0:
             return empty
         inc = abs(scan.angle_increment_rad)
+        n_beams = len(scan.ranges)
         gap = np.linalg.norm(np.diff(xy, axis=0), axis=1)
         thresh = cfg.group_distance_m + cfg.group_beam_factor * inc * np.maximum(rng_m[:-1], rng_m[1:])
-        breaks = np.flatnonzero(gap > thresh) + 1
+        cut = gap > thresh
+        if cfg.max_beam_gap:
+            cut |= np.diff(beam) > cfg.max_beam_gap
+        breaks = np.flatnonzero(cut) + 1
         bounds = list(zip(np.r_[0, breaks], np.r_[breaks, len(xy)]))
         groups = [np.arange(s, e) for s, e in bounds]
-        full_circle = len(scan.ranges) * inc >= 2 * math.pi - 1.5 * inc
+        full_circle = n_beams * inc >= 2 * math.pi - 1.5 * inc
         if full_circle and len(groups) > 1:
             d = np.linalg.norm(xy[-1] - xy[0])
-            if d <= cfg.group_distance_m + cfg.group_beam_factor * inc * max(rng_m[0], rng_m[-1]):
+            wrap_gap = int(beam[0]) + n_beams - int(beam[-1])
+            if (d <= cfg.group_distance_m + cfg.group_beam_factor * inc * max(rng_m[0], rng_m[-1])
+                    and (not cfg.max_beam_gap or wrap_gap <= cfg.max_beam_gap)):
                 groups[0] = np.r_[groups[-1], groups[0]]
                 groups.pop()
         # split
@@ -186,7 +221,7 @@ class HumanDetector:
         for g in parts:
             if len(g) < cfg.min_points:
                 continue
-            c, r, _ = fit_circle(xy[g], pts.origin_xy, cfg.min_radius_m, cfg.max_radius_m)
+            c, r, _ = fit_circle(xy[g], origin, cfg.min_radius_m, cfg.max_radius_m)
             circles.append([c, r, g])
         # merge overlapping circles
         merged = True
@@ -197,7 +232,7 @@ class HumanDetector:
                     if np.linalg.norm(circles[i][0] - circles[j][0]) < max(circles[i][1], circles[j][1]):
                         g = np.r_[circles[i][2], circles[j][2]]
                         g = g[np.argsort(beam[g], kind="stable")]
-                        c, r, _ = fit_circle(xy[g], pts.origin_xy, cfg.min_radius_m, cfg.max_radius_m)
+                        c, r, _ = fit_circle(xy[g], origin, cfg.min_radius_m, cfg.max_radius_m)
                         circles[i] = [c, r, g]
                         circles.pop(j)
                         merged = True
@@ -214,4 +249,4 @@ class HumanDetector:
             return empty
         return Detections(centers_xy=np.array([o[0] for o in out]), radii_m=np.array([o[1] for o in out]),
                           n_points=np.array([o[2] for o in out], dtype=np.int64), stamp_ns=scan.stamp_ns,
-                          n_dynamic_points=len(xy))
+                          n_dynamic_points=len(xy), pose_xy_yaw=pose, pose_refined=refined)
