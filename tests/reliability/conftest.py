@@ -67,7 +67,7 @@ def realtime_config(tmp: Path, name: str, scenario: Path, seed: int = 5, **kw) -
 class Sample:
     t: float  # receive time (time.monotonic())
     stamp_ns: int  # header stamp (0 for cmd_vel: a Humble Twist has none)
-    v: float = 0.0  # cmd_vel only
+    v: float = 0.0  # cmd_vel: command; odom, ground_truth/pose: forward speed [m/s]
     w: float = 0.0
 
 
@@ -95,6 +95,8 @@ class Listener:
         s = Sample(t, int(getattr(rec, "stamp_ns", 0) or 0))
         if topic == "cmd_vel":
             s.v, s.w = float(rec.v_mps), float(rec.w_radps)  # type: ignore[attr-defined]
+        elif topic in ("odom", "ground_truth/pose"):
+            s.v, s.w = float(rec.linear_mps.x), float(rec.angular_radps.z)  # type: ignore[attr-defined]
         with self._lock:
             self.samples[topic].append(s)
 
@@ -207,3 +209,50 @@ def report():
     yield lines
     for line in lines:
         print(line)
+
+
+def stamp_at(samples: list[Sample], t: float) -> int:
+    """Sim stamp [ns] of the newest of ``samples`` (a stamped stream) received at or before ``t``."""
+    before = [s for s in samples if s.t <= t]
+    return before[-1].stamp_ns if before else samples[0].stamp_ns
+
+
+@dataclass
+class RecorderLoss:
+    topic: str
+    heard: int  # stamps the listener received before the kill
+    lost: list[int]  # of those, the stamps missing from the recovered file
+    tail_only: bool  # every lost stamp is newer than every recovered one (no holes)
+    lost_s: float  # newest heard − newest recovered stamp [s]
+
+
+def recorder_loss(listener: Listener, kill: Kill, recovered: dict[str, set[int]], topic: str) -> RecorderLoss:
+    heard = {s.stamp_ns for s in listener.get(topic) if s.t < kill.t}
+    rec = recovered.get("/" + topic, set())
+    lost = sorted(heard - rec)
+    newest_rec = max(rec) if rec else 0
+    return RecorderLoss(topic, len(heard), lost, all(x > newest_rec for x in lost),
+                        (max(heard) - newest_rec) / 1e9 if heard else 0.0)  # fmt: skip
+
+
+def stamps_by_topic(path: Path) -> dict[str, set[int]]:
+    """Header stamps per topic of an MCAP file (topics whose record has a ``stamp_ns``)."""
+    from mesa_deploy.bus.mcap_tools import iter_valid_records
+    from mesa_deploy.bus.messages import decode
+    from mesa_deploy.bus.topics import topic_table
+
+    table = topic_table()
+    channels: dict[int, str] = {}
+    out: dict[str, set[int]] = defaultdict(set)
+    for rec in iter_valid_records(path):
+        kind = type(rec).__name__
+        if kind == "Channel":
+            channels[rec.id] = rec.topic
+        elif kind == "Message":
+            topic = channels[rec.channel_id]
+            row = table.get(topic.lstrip("/"))
+            if row is not None and topic != "/diagnostics":
+                stamp = getattr(decode(row.record, bytes(rec.data)), "stamp_ns", None)
+                if stamp is not None:
+                    out[topic].add(int(stamp))
+    return out

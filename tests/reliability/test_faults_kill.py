@@ -22,8 +22,22 @@ from mesa_deploy.bus.codec import get_codec
 from mesa_deploy.bus.mcap_tools import inspect, iter_valid_records
 from mesa_deploy.cli import main as cli_main
 from mesa_deploy.nodes.stack import EXIT_OK, StackRun
+from mesa_deploy.physics.robot import DriveConfig
 
-from .conftest import STOP_BOUND_S, STOP_SLACK_S, Killer, Listener, realtime_config, sim_episode_end, stop_gap
+from .conftest import (
+    STOP_BOUND_S,
+    STOP_SLACK_S,
+    V_MAX_MPS,
+    W_MAX_RADPS,
+    Killer,
+    Listener,
+    realtime_config,
+    recorder_loss,
+    sim_episode_end,
+    stamp_at,
+    stamps_by_topic,
+    stop_gap,
+)
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", DeprecationWarning)
@@ -67,3 +81,63 @@ def test_killing_each_pipeline_node_stops_the_robot_and_the_episode_completes(tm
         assert g.gap_s <= STOP_BOUND_S + STOP_SLACK_S, g
         assert g.moving_while_stale == 0, g  # every command while the input was stale was a stop
     report.append(f"episode: {run.results[0].time_s:.1f} s, loc error max {run.results[0].loc_error_max_m:.3f} m")
+
+
+MAX_LOSS_S = 1.0  # the recorder flushes every 0.5 s; a SIGKILL must not cost more than 1 s of data
+LOSS_TOPICS = ("scan", "odom", "amcl_pose", "humans", "subgoal", "ground_truth/pose", "clock")
+
+
+def test_killing_sim_policy_and_recorder_stops_the_robot_loses_under_a_second(tmp_path, fault_scenario, report):
+    run, listener, killer, code = run_with_kills(tmp_path, "spr", ["sim", "policy", "recorder"], 23, fault_scenario)
+    assert_restarted_and_succeeded(run, killer, code)
+    kills = {k.name: k for k in killer.kills}
+
+    # sim: no scans → the policy's watchdog stops the robot; the episode in progress is run again
+    g = stop_gap(listener, kills["sim"])
+    report.append(f"kill sim: last scan → first zero cmd_vel {g.gap_s:.3f} s; moving while stale {g.moving_while_stale}")
+    assert g.gap_s <= STOP_BOUND_S + STOP_SLACK_S and g.moving_while_stale == 0, g
+    starts = [e for e in run.episode_events if e["event"] == "start"]
+    assert len(starts) == 2  # the killed attempt and the rerun (only the rerun is scored)
+
+    # policy: nobody publishes cmd_vel; the robot's own cmd_vel timeout stops it (sim time)
+    end = sim_episode_end(run)
+    assert int(end["cmd_timeout_steps"]) > 0, end  # the timeout did stop a moving command
+    assert float(end["cmd_age_max_s"]) <= STOP_BOUND_S, end  # no command drove the robot for longer
+    k = kills["policy"]
+    cmds = listener.get("cmd_vel")
+    last_cmd_t = max(s.t for s in cmds if s.t < k.t + 0.3)
+    truth = listener.get("ground_truth/pose")
+    t0 = stamp_at(truth, last_cmd_t)
+    stopped = [s.stamp_ns for s in truth if s.t > last_cmd_t and abs(s.v) < 0.01 and abs(s.w) < 0.05]
+    robot_stop_s = (min(stopped) - t0) / 1e9
+    report.append(f"kill policy: last cmd_vel → robot standing (ground truth) {robot_stop_s:.2f} s sim; "
+                  f"timeout steps {end['cmd_timeout_steps']}, oldest command applied {end['cmd_age_max_s']} s")  # fmt: skip
+    # zero command at most 0.5 s after the last one, then braking at the drive's slew limits; + 0.2 s:
+    # the 0.1 s control step and the 0.1 s resolution of mapping a receive time to a sim stamp
+    drive = DriveConfig()
+    braking_s = max(V_MAX_MPS / drive.max_accel_mps2, W_MAX_RADPS / drive.max_alpha_radps2)
+    assert robot_stop_s <= STOP_BOUND_S + braking_s + 0.2, (robot_stop_s, braking_s)
+
+    # recorder: the killed file lacks its footer; recover completes it; ≤ 1 s of what it heard is lost
+    first, second = run.recordings[:2]
+    assert not inspect(first).complete and inspect(second).complete
+    fixed = tmp_path / "recovered.mcap"
+    assert cli_main(["recover", str(first), str(fixed)]) == 0
+    s = inspect(fixed)
+    assert s.complete and s.message_count > 0
+    with AnyReader([fixed], default_typestore=get_codec().typestore) as reader:
+        n_rb = 0
+        for con, _t, raw in reader.messages():
+            reader.deserialize(raw, con.msgtype)
+            n_rb += 1
+    n_mc = sum(1 for m in read_ros2_messages(str(fixed)) if m.ros_msg is not None)
+    assert n_rb == n_mc == s.message_count
+    rec = stamps_by_topic(fixed)
+    part2 = stamps_by_topic(second)
+    for topic in LOSS_TOPICS:
+        loss = recorder_loss(listener, kills["recorder"], rec, topic)
+        gap = (min(part2["/" + topic]) - max(rec["/" + topic])) / 1e9
+        report.append(f"kill recorder, {topic}: heard {loss.heard}, lost {len(loss.lost)} ({loss.lost_s:.2f} s); "
+                      f"not recorded while restarting {gap:.2f} s")  # fmt: skip
+        assert loss.tail_only and loss.lost_s <= MAX_LOSS_S, loss
+    assert sum(1 for _ in iter_valid_records(fixed)) > 0
