@@ -34,6 +34,9 @@ class TrainConfig:
     epsilon_start: float = 0.5
     epsilon_end: float = 0.1
     epsilon_decay_episodes: int = 4000
+    explore_top_k: int = 0  # 0: ε picks uniformly among all actions (paper); k > 0: among the k best lookahead scores
+    rl_demo_fraction: float = 0.0  # share of each RL mini-batch drawn from the IL demonstrations (their MC returns)
+    init_checkpoint: str | None = None  # start from these weights (e.g. an IL result) instead of a fresh network
     target_update_episodes: int = 50  # copy the value network to the target network every … episodes
     memory_capacity: int = 100_000  # RL replay rows (CrowdNav: 100 000)
     optimizer: Literal["sgd", "adam"] = "sgd"  # CrowdNav: SGD with momentum 0.9
@@ -53,6 +56,10 @@ class TrainConfig:
                      "val_interval_episodes", "checkpoint_interval_episodes", "target_update_episodes"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"train.{name} must be > 0, got {getattr(self, name)!r}")
+        if not 0 <= self.rl_demo_fraction <= 1:
+            raise ValueError(f"train.rl_demo_fraction must be in [0, 1], got {self.rl_demo_fraction!r}")
+        if self.explore_top_k < 0:
+            raise ValueError(f"train.explore_top_k must be >= 0, got {self.explore_top_k!r}")
         if not (0 <= self.epsilon_end <= 1 and 0 <= self.epsilon_start <= 1):
             raise ValueError(f"epsilon_start/epsilon_end must be in [0, 1], got {self.epsilon_start}, {self.epsilon_end}")
 

@@ -43,7 +43,7 @@ from ..policy.networks import make_network
 from ..policy.value_policy import ValuePolicy, action_space_for, to_tensors
 from .collect import collect, monte_carlo_returns, outcome_rates
 from .config import VAL_SEED_BASE, TrainConfig
-from .memory import Batch, ReplayMemory
+from .memory import Batch, ReplayMemory, concat_batches
 
 LOG_FIELDS = [
     "phase", "episode", "epoch", "epsilon", "loss", "value_loss", "policy_loss", "train_sr", "train_cr",
@@ -138,7 +138,10 @@ class Trainer:
         self.net = make_network(cfg.policy, robot_dim=robot_dim(self.world.robot.kinematics))
         if _has_head(self.net) and self.net.config.n_actions != self.space.n:
             self.net = make_network(cfg.policy, robot_dim=robot_dim(self.world.robot.kinematics), n_actions=self.space.n)
+        if cfg.init_checkpoint:
+            self._load_init(cfg.init_checkpoint)
         self.target = copy.deepcopy(self.net)
+        self.demo: ReplayMemory | None = None  # IL demonstrations (MC returns), mixed into RL batches
         self.memory = ReplayMemory(cfg.memory_capacity, robot_dim(self.world.robot.kinematics), self.n_humans, HUMAN_DIM)
         self.opt = _optimizer(cfg, self.net.parameters(), cfg.rl_lr)
         self.il_done = False
@@ -148,6 +151,50 @@ class Trainer:
         self.t0 = time.time()
 
     # ---------------------------------------------------------------- helpers
+    def _load_init(self, path: str) -> None:
+        from ..errors import CheckpointError
+        from ..policy.checkpoint import load_checkpoint
+
+        net, _ = load_checkpoint(path, expected_policy=self.cfg.policy)
+        try:
+            self.net.load_state_dict(net.state_dict())
+        except RuntimeError as exc:
+            raise CheckpointError(f"{path}: weights do not fit a {self.cfg.policy} network for this world: {exc}") from exc
+
+    def demonstrations(self) -> tuple[ReplayMemory, dict[str, float]]:
+        """ORCA-robot demonstrations on the IL seeds, each row labelled with its Monte-Carlo return and the
+        nearest discrete action. Deterministic (seeded), so a resumed run regenerates the same rows."""
+        cfg = self.cfg
+        orca = OrcaRobot()
+        parts = []
+        chunk = 250
+        bar = tqdm(total=cfg.il_episodes, desc="demonstrations", unit="ep", leave=False)
+        for start in range(0, cfg.il_episodes, chunk):
+            seeds = [cfg.il_seed(i) for i in range(start, min(cfg.il_episodes, start + chunk))]
+            label = lambda w, s, a: self.space.nearest(a, s.robot_pos, s.robot_goal)  # noqa: E731
+            parts.append(collect(self.world, cfg.scenario, seeds, orca, label))
+            bar.update(len(seeds))
+        bar.close()
+        rows = sum(len(p.reward) for p in parts)
+        demo = ReplayMemory(rows, self.memory.robot.shape[1], self.n_humans, HUMAN_DIM)  # sized: no overwrite
+        for p in parts:
+            g = monte_carlo_returns(p, self.world.step_discount)
+            demo.push(p.state, g, p.next_state, np.ones_like(p.terminal), p.action)
+        assert demo.overwrites == 0
+        return demo, outcome_rates(np.concatenate([p.outcome for p in parts]))
+
+    def rl_batch(self) -> Batch:
+        """A mini-batch of ``rl_batch_size`` rows: ``rl_demo_fraction`` of them from the demonstrations
+        (target = their MC return: ``terminal`` is set), the rest from the RL replay memory."""
+        cfg = self.cfg
+        n_demo = int(round(cfg.rl_demo_fraction * cfg.rl_batch_size)) if self.demo is not None else 0
+        rl = self.memory.sample(self.rng, cfg.rl_batch_size - n_demo)
+        if n_demo == 0:
+            return rl
+        demo = self.demo.sample(self.rng, n_demo)
+        # demo rows teach the value only: MeSA's head imitates the lookahead's choices, not ORCA's
+        return concat_batches(rl, demo._replace(action=np.full_like(demo.action, -1)))
+
     def _max_humans(self) -> int:
         from ..crowd.scenarios import make_episode
 
@@ -215,23 +262,10 @@ class Trainer:
         if cfg.il_episodes == 0:
             self.il_done = True
             return
-        orca = OrcaRobot()
-        parts = []
-        chunk = 250
-        bar = tqdm(total=cfg.il_episodes, desc="demonstrations", unit="ep", leave=False)
-        for start in range(0, cfg.il_episodes, chunk):
-            seeds = [cfg.il_seed(i) for i in range(start, min(cfg.il_episodes, start + chunk))]
-            label = lambda w, s, a: self.space.nearest(a, s.robot_pos, s.robot_goal)  # noqa: E731
-            parts.append(collect(self.world, cfg.scenario, seeds, orca, label))
-            bar.update(len(seeds))
-        bar.close()
-        rows = sum(len(p.reward) for p in parts)
-        demo = ReplayMemory(rows, self.memory.robot.shape[1], self.n_humans, HUMAN_DIM)  # sized: no overwrite
-        for p in parts:
-            g = monte_carlo_returns(p, self.world.step_discount)
-            demo.push(p.state, g, p.next_state, np.ones_like(p.terminal), p.action)
-        assert demo.overwrites == 0
-        demo_rates = outcome_rates(np.concatenate([p.outcome for p in parts]))
+        demo, demo_rates = self.demonstrations()
+        rows = len(demo)
+        if cfg.rl_demo_fraction > 0:
+            self.demo = demo
         self.opt = _optimizer(cfg, self.net.parameters(), cfg.il_lr)
         bar = tqdm(range(cfg.il_epochs), desc="imitation", unit="epoch", leave=False)
         for epoch in bar:
@@ -266,7 +300,7 @@ class Trainer:
         """RL rounds until ``rl_episodes``; ``max_rounds`` stops early (tests simulate a crash with it)."""
         cfg = self.cfg
         rounds = 0
-        policy = ValuePolicy(self.net, self.space, rng=self.rng)
+        policy = ValuePolicy(self.net, self.space, rng=self.rng, explore_top_k=cfg.explore_top_k)
         label = lambda w, s, a: policy.last.best  # noqa: E731  greedy lookahead choice before exploration
         bar = tqdm(total=cfg.rl_episodes, initial=self.rl_episode, desc="RL", unit="ep")
         next_val = (self.rl_episode // cfg.val_interval_episodes + 1) * cfg.val_interval_episodes
@@ -287,7 +321,7 @@ class Trainer:
             if self.rl_episode > cfg.rl_warmup_episodes:
                 updates = int(round(cfg.updates_per_episode * n))
                 for _ in range(updates):
-                    v, p_ = train_step(self.net, self.target, self.opt, self.memory.sample(self.rng, cfg.rl_batch_size),
+                    v, p_ = train_step(self.net, self.target, self.opt, self.rl_batch(),
                                        self.world.step_discount, cfg.policy_head_weight)
                     vl, pl = vl + v, pl + p_
             if self.rl_episode >= next_target:
@@ -319,6 +353,8 @@ class Trainer:
             (self.out / "log.csv").unlink()
         if not self.il_done:
             self.imitation()
+        elif self.cfg.rl_demo_fraction > 0 and self.cfg.il_episodes > 0 and self.demo is None:
+            self.demo, _ = self.demonstrations()  # resumed: the same seeded rows as before the crash
         self.reinforcement(max_rounds)
         if self.rl_episode < self.cfg.rl_episodes:
             return self.out

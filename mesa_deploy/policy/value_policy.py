@@ -33,7 +33,8 @@ class ValuePolicy:
     network: torch.nn.Module
     space: ActionSpace
     mode: str = "lookahead"  # "lookahead" | "head"
-    epsilon: float = 0.0  # probability of a uniformly random action (training exploration)
+    epsilon: float = 0.0  # probability of a random action (training exploration)
+    explore_top_k: int = 0  # 0: the random action is uniform over all; k > 0: uniform over the k best by R + γ̄V
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
     name: str = "value"
     last: Lookahead | None = None
@@ -60,7 +61,13 @@ class ValuePolicy:
             idx = self.last.best
         if self.epsilon > 0:
             explore = self.rng.random(idx.shape[0]) < self.epsilon
-            idx = np.where(explore, self.rng.integers(0, self.space.n, idx.shape[0]), idx)
+            if self.explore_top_k > 0 and self.last is not None and self.mode == "lookahead":
+                k = min(self.explore_top_k, self.space.n)
+                top = np.argsort(-self.last.scores, axis=1, kind="stable")[:, :k]  # (B, k) best first
+                rand = top[np.arange(idx.shape[0]), self.rng.integers(0, k, idx.shape[0])]
+            else:
+                rand = self.rng.integers(0, self.space.n, idx.shape[0])
+            idx = np.where(explore, rand, idx)
         return idx
 
     def __call__(self, cfg: WorldConfig, state: CrowdState) -> np.ndarray:

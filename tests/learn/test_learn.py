@@ -78,9 +78,10 @@ def test_tb3_preset_trains(tmp_path):
 
 
 @pytest.mark.slow
-def test_killed_run_resumes_to_the_same_weights(tmp_path):
+@pytest.mark.parametrize("extra", [{}, {"rl_demo_fraction": 0.5, "explore_top_k": 3, "epsilon_start": 0.5}])
+def test_killed_run_resumes_to_the_same_weights(tmp_path, extra):
     cfg = TrainConfig(scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3),
-                      **{**TINY, "rl_episodes": 16})
+                      **{**TINY, "rl_episodes": 16, **extra})
     a = Trainer(cfg, tmp_path / "a")
     a.run()
     b = Trainer(cfg, tmp_path / "b")
@@ -115,3 +116,62 @@ def test_head_distillation_keeps_the_value_and_learns_the_lookahead(tmp_path):
         after = (student.forward_with_policy(*x)[1].argmax(-1).numpy() == c.action).mean()
     majority = np.bincount(c.action).max() / len(c.action)  # always answering the commonest label
     assert after > before and after >= majority, (before, after, majority)
+
+
+def _circle3(**kw):
+    return TrainConfig(scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3), **{**TINY, **kw})
+
+
+def test_rl_batches_mix_demonstrations_with_their_returns(tmp_path):
+    cfg = _circle3(rl_demo_fraction=0.3, rl_batch_size=50)
+    t = Trainer(cfg, tmp_path)
+    t.imitation()
+    assert t.demo is not None and len(t.demo) > 0
+    t.reinforcement(max_rounds=1)
+    b = t.rl_batch()
+    assert len(b.reward) == 50
+    demo_part = slice(35, 50)  # round(0.3 * 50) = 15 demo rows after 35 RL rows
+    assert b.terminal[demo_part].all() and (b.action[demo_part] == -1).all()
+    assert np.isin(b.reward[demo_part], t.demo.reward[: len(t.demo)]).all()
+    assert (b.action[:35] >= 0).all()  # RL rows carry the greedy lookahead label
+
+
+def test_without_demo_fraction_no_demonstrations_are_kept(tmp_path):
+    t = Trainer(_circle3(), tmp_path)
+    t.imitation()
+    assert t.demo is None
+    t.reinforcement(max_rounds=1)
+    assert len(t.rl_batch().reward) == TrainConfig().rl_batch_size
+
+
+def test_top_k_exploration_only_picks_among_the_best_scores():
+    from mesa_deploy.crowd.scenarios import ScenarioConfig, make_episode
+    from mesa_deploy.crowd.world import WorldConfig, reset
+    from mesa_deploy.policy.networks import make_network
+    from mesa_deploy.policy.value_policy import ValuePolicy, action_space_for
+
+    world = WorldConfig()
+    state = reset(world, [make_episode(ScenarioConfig(name="circle-crossing", n_humans=4), s) for s in range(6)])
+    torch.manual_seed(0)
+    pol = ValuePolicy(make_network("sarl"), action_space_for(world), epsilon=1.0, explore_top_k=3,
+                      rng=np.random.default_rng(1))
+    picks = []
+    for _ in range(20):
+        idx = pol.select(world, state)
+        top = np.argsort(-pol.last.scores, axis=1, kind="stable")[:, :3]
+        assert all(i in t for i, t in zip(idx, top))
+        picks.append(idx)
+    picks = np.stack(picks)  # (20, 6)
+    assert all(len(np.unique(picks[:, b])) == 3 for b in range(6))  # it does explore all three
+
+
+def test_init_checkpoint_is_the_starting_point(tmp_path):
+    a = Trainer(_circle3(rl_episodes=0), tmp_path / "a")
+    a.run()
+    b = Trainer(_circle3(il_epochs=0, rl_episodes=0, init_checkpoint=str(tmp_path / "a" / "best.pt")), tmp_path / "b")
+    for (k, va), (_, vb) in zip(a.net.state_dict().items(), b.net.state_dict().items()):
+        assert torch.equal(va, vb), k
+    from mesa_deploy.errors import CheckpointError
+
+    with pytest.raises(CheckpointError):
+        Trainer(_circle3(policy="sarl", init_checkpoint=str(tmp_path / "a" / "best.pt")), tmp_path / "c")
