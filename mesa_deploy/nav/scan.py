@@ -12,7 +12,8 @@ a whole (``rejected`` says why, nothing of it is used) when its header is not fi
 ``angle_increment``, ``range_max`` ≤ 0, or ``angle_increment`` = 0 with more than one beam), when its
 beam count differs from ``expected_beams``, or — if ``angle_max_rad`` is known — from the count the
 header implies, ``round((angle_max - angle_min) / angle_increment) + 1`` (sensor_msgs/LaserScan: the
-last beam is at ``angle_max``). :class:`ScanGuard` adds the per-stream rule: a stamp older than the
+last beam is at ``angle_max``; one beam fewer is accepted when the span is a full turn, where the
+beam at ``angle_max`` would repeat the first). :class:`ScanGuard` adds the per-stream rule: a stamp older than the
 last accepted one is dropped, and counts every outcome for the node's diagnostics.
 """
 
@@ -86,7 +87,7 @@ def classify_beams(scan: ScanData, expected_beams: int | None = None) -> tuple[n
             n_beams=n, rejected=f"bad scan header angle_min={scan.angle_min_rad} "
             f"angle_increment={scan.angle_increment_rad} range_min={scan.range_min_m} range_max={scan.range_max_m}")
     implied = implied_beams(scan)
-    if implied is not None and n != implied:
+    if implied is not None and n != implied and not (n == implied - 1 and _full_circle(scan)):
         return np.zeros(n, bool), ScanStats(
             n_beams=n, rejected=f"beam count {n} != {implied} implied by angle_min={scan.angle_min_rad} "
             f"angle_max={scan.angle_max_rad} angle_increment={scan.angle_increment_rad}")
@@ -115,6 +116,13 @@ def implied_beams(scan: ScanData) -> int | None:
     if not math.isfinite(k) or abs(k) > 1e6:
         return -1
     return int(round(k)) + 1
+
+
+def _full_circle(scan: ScanData) -> bool:
+    """``angle_max - angle_min`` is a whole turn: drivers that write ``angle_max = angle_min + 2π`` for
+    ``2π / angle_increment`` beams (the beam at ``angle_max`` would repeat the first) are accepted."""
+    span = float(scan.angle_max_rad) - float(scan.angle_min_rad)  # type: ignore[arg-type]
+    return abs(span - 2 * math.pi) < 0.5 * abs(float(scan.angle_increment_rad))
 
 
 def compose(pose_xy_yaw: np.ndarray, offset_xy_yaw: np.ndarray) -> np.ndarray:
