@@ -49,12 +49,23 @@ OUTPUT_TOPIC = {"sim": "scan", "localization": "amcl_pose", "detector": "humans"
 IN_FLIGHT_S = 0.3  # a killed process sends nothing, but its last samples may still be on the way
 
 
-@pytest.fixture(scope="session")
-def fault_scenario(tmp_path_factory) -> Path:  # noqa: ANN001
-    path = tmp_path_factory.mktemp("scenario") / "fault_corridor.yaml"
-    path.write_text(FAULT_SCENARIO_TEXT)
-    assert "150.0" in FAULT_SCENARIO_TEXT and "[6.5, 0.0]" in FAULT_SCENARIO_TEXT and str(REPO) in FAULT_SCENARIO_TEXT
+def write_scenario(directory: Path, goal_x_m: float = 6.5) -> Path:
+    """The fault corridor (start x = 3 m) with its goal at ``goal_x_m`` on the corridor axis."""
+    text = FAULT_SCENARIO_TEXT.replace("goal: [6.5, 0.0]", f"goal: [{goal_x_m}, 0.0]")
+    assert "150.0" in text and f"[{goal_x_m}, 0.0]" in text and str(REPO) in text
+    path = directory / f"fault_corridor_{goal_x_m}.yaml"
+    path.write_text(text)
     return path
+
+
+@pytest.fixture(scope="session")
+def scenario_dir(tmp_path_factory) -> Path:  # noqa: ANN001
+    return tmp_path_factory.mktemp("scenario")
+
+
+@pytest.fixture(scope="session")
+def fault_scenario(scenario_dir) -> Path:  # noqa: ANN001
+    return write_scenario(scenario_dir)
 
 
 def realtime_config(tmp: Path, name: str, scenario: Path, seed: int = 5, **kw) -> StackConfig:
