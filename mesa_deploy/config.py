@@ -109,8 +109,10 @@ def from_mapping(cls: type[T], data: dict[str, Any] | None, *, source: str = "<c
     kwargs = {k: _check_value(source, prefix + k, v, hints[k]) for k, v in data.items()}
     try:
         obj = cls(**kwargs)
-    except ConfigError:
-        raise
+    except ConfigError as exc:  # a validator of cls (e.g. ScenarioError): make sure the file is named
+        if source in str(exc):
+            raise
+        raise type(exc)(f"{source}: {exc}") from exc
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{source}: {exc}") from exc
     return obj

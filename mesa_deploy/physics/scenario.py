@@ -25,6 +25,7 @@ from pathlib import Path
 from ..config import from_mapping, load_yaml
 from ..crowd.orca import OrcaConfig
 from ..errors import ConfigError
+from ..nav.map_file import load_map
 from .odometry import OdometryErrorConfig
 from .robot import DriveConfig
 
@@ -181,7 +182,8 @@ def load_sim(path: str | Path) -> SimConfig:
     """Load and validate ``sim/<map>.yaml``; a bare name (``"corridor"``) means the shipped file.
 
     Raises:
-        ConfigError: unreadable file, unknown key, wrong type or bad value (names file and field).
+        ConfigError: unreadable file, unknown key, wrong type or bad value (names file and field); a
+            ``map`` that does not load (missing or invalid map YAML/image: the map's own error is quoted).
     """
     path = Path(path)
     if path.suffix == "" and not path.exists():
@@ -191,4 +193,9 @@ def load_sim(path: str | Path) -> SimConfig:
         raise ConfigError(f"{path}: unknown field(s) ['source'] for SimConfig")
     if isinstance(data, dict):
         data = {**data, "source": str(path)}
-    return from_mapping(SimConfig, data, source=str(path))
+    cfg = from_mapping(SimConfig, data, source=str(path))
+    try:  # the map is a user file too: validate it before anything starts
+        load_map(cfg.map_path())
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: field 'map' = {cfg.map!r}: {exc}") from exc
+    return cfg
