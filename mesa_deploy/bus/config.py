@@ -1,25 +1,33 @@
 """Zenoh session settings: safe loopback defaults, CLI flags, and the ``zenoh.Config`` they build.
 
-How local processes find each other (no multicast)
---------------------------------------------------
-Multicast scouting is off by default (DESIGN §8), so discovery needs one known address. The
-launcher picks a free loopback port ``P`` (:func:`free_loopback_port`) and starts every node with
-``--connect tcp/127.0.0.1:P``; exactly one long-lived process (the launcher's own session, see
-:func:`hub_settings`) listens on ``tcp/127.0.0.1:P``. Every peer also listens on
-``tcp/127.0.0.1:0`` (an ephemeral loopback port) and gossip is ON: gossip runs over the TCP
-sessions already open (it sends nothing on the network by itself), so the hub tells each peer the
-loopback locators of the others and the peers then talk directly, one hop. Without gossip a peer
-hub does not forward between peers (checked with zenoh 1.10.2: 0 of 5 samples arrived), so gossip
-is needed. Peers retry ``connect`` in the background, so start order does not matter.
+How local processes find each other (no multicast, no gossip)
+-------------------------------------------------------------
+Multicast and gossip scouting are both off (DESIGN §8, issue 8), so discovery needs one known
+address. The launcher picks a free loopback port ``P`` (:func:`free_loopback_port`); its own
+session is a zenoh **router** listening on ``tcp/127.0.0.1:P`` (:func:`hub_settings`) and every
+node is a zenoh **client** of it (:func:`node_settings`: ``--mode client --connect
+tcp/127.0.0.1:P``, no listener at all). A router forwards between its clients, so every sample
+goes node → hub → node: one extra loopback hop, measured with ``tools/bench/bus_latency.py``
+(docs/bus.md). Checked with zenoh 1.10.2, gossip off: router hub + client nodes 5 of 5 samples
+delivered; peer hub + peer nodes 0 of 5; router hub + peer nodes 0 of 5. A client waits up to
+:data:`CLIENT_CONNECT_TIMEOUT_MS` for the hub when it starts first, and reconnects by itself when
+the hub comes back.
 
 Security defaults
 -----------------
-Nothing listens outside 127.0.0.1 and multicast scouting is off unless the user asks for it:
-``ZenohSettings`` refuses a non-loopback endpoint unless ``allow_non_loopback`` is set, which
-:func:`settings_from_args` does only for endpoints typed on the command line (an explicit
-``--connect tcp/192.168.1.10:7447``). A ``--config FILE`` is the user's own zenoh JSON5 file and is
-used as written, except that keys it leaves unset get the loopback defaults above, never zenoh's
-built-in defaults (which listen on ``[::]`` and scout by multicast).
+Nothing listens outside 127.0.0.1 and neither multicast nor gossip scouting runs unless the user
+asks for it: ``ZenohSettings`` refuses a non-loopback endpoint unless ``allow_non_loopback`` is
+set, which :func:`settings_from_args` does only for endpoints typed on the command line (an
+explicit ``--connect tls/192.168.1.10:7447``). Tests check the sockets of real node processes
+(tests/bus/test_bus_config.py).
+
+``--config FILE`` (the hardware profile, ``configs/zenoh-robot.json5``, docs/security.md) is the
+user's own zenoh JSON5 file and is used as written, except that (1) keys it leaves unset get the
+loopback defaults above, never zenoh's built-in defaults (which listen on ``[::]`` and scout by
+multicast), (2) ``--mode/--connect/--listen`` given with it override it, and (3)
+:func:`load_zenoh_file` resolves its file names (``${ENV}`` variables, ``~``, relative to the
+file's folder) and user/password (``${ENV}``), checks that every certificate/key/dictionary file
+exists, and prefixes the access-control key expressions with the namespace.
 """
 
 from __future__ import annotations
@@ -28,6 +36,8 @@ import argparse
 import dataclasses
 import ipaddress
 import json
+import os
+import re
 import socket
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,6 +51,8 @@ LOOPBACK_ANY_PORT = "tcp/127.0.0.1:0"
 # Protocols whose address is a host:port; anything else must be local-only (unix sockets).
 _IP_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
 _LOCAL_PROTOCOLS = ("unixsock-stream", "unixpipe")
+# A client started before the hub retries for this long, then ``zenoh.open`` fails (ConfigError).
+CLIENT_CONNECT_TIMEOUT_MS = 30_000
 
 
 def endpoint_host(endpoint: str) -> tuple[str, str]:
@@ -81,18 +93,18 @@ def is_loopback_endpoint(endpoint: str) -> bool:
 class ZenohSettings:
     """How a process joins the bus. Build with keywords; validated on construction."""
 
-    mode: Mode = "peer"  # zenoh mode: peer (default), client (via a router/peer) or router
+    mode: Mode | None = None  # peer, client (via a router) or router; None: the config file's, else peer
     connect: tuple[str, ...] = ()  # endpoints to connect to, e.g. ("tcp/127.0.0.1:7447",)
     listen: tuple[str, ...] | None = None  # None: peer/router listen on tcp/127.0.0.1:0, client none
     multicast_scouting: bool = False  # UDP multicast discovery on the LAN; off unless asked for
-    gossip: bool = True  # learn other peers' locators over existing sessions (see module doc)
+    gossip: bool = False  # gossip scouting (peers learn each other's locators); off, see module doc
     config_file: str | None = None  # a zenoh JSON5 config used as the base (see module doc)
     namespace: str = ""  # key prefix, e.g. "robot1" → key "robot1/scan"
     distro: str = "humble"  # ROS 2 message definitions: "humble" or "jazzy"
     allow_non_loopback: bool = False  # set only for endpoints the user gave explicitly
 
     def __post_init__(self) -> None:
-        if self.mode not in MODES:
+        if self.mode is not None and self.mode not in MODES:
             raise ConfigError(f"zenoh mode {self.mode!r} is not one of {list(MODES)}")
         if self.distro not in ("humble", "jazzy"):
             raise ConfigError(f"distro {self.distro!r} is not one of ['humble', 'jazzy']")
@@ -113,21 +125,29 @@ class ZenohSettings:
         object.__setattr__(self, "namespace", normalize_namespace(self.namespace))
 
     @property
+    def effective_mode(self) -> str:
+        """``mode``, with ``None`` resolved to ``peer`` (a config file may still set its own)."""
+        return self.mode or "peer"
+
+    @property
     def listen_endpoints(self) -> tuple[str, ...]:
         """The endpoints actually listened on (resolving the ``None`` default by mode)."""
         if self.listen is not None:
             return self.listen
-        return () if self.mode == "client" else (LOOPBACK_ANY_PORT,)
+        return () if self.effective_mode == "client" else (LOOPBACK_ANY_PORT,)
 
     def replace(self, **changes: Any) -> ZenohSettings:
         return dataclasses.replace(self, **changes)
 
     def to_json(self) -> dict[str, Any]:
         """The zenoh config keys these settings set (``key path → value``), for inspection and tests."""
-        out: dict[str, Any] = {"mode": self.mode, "connect/endpoints": list(self.connect)}
+        out: dict[str, Any] = {"mode": self.effective_mode, "connect/endpoints": list(self.connect)}
         out["listen/endpoints"] = list(self.listen_endpoints)
         out["scouting/multicast/enabled"] = self.multicast_scouting
         out["scouting/gossip/enabled"] = self.gossip
+        if self.effective_mode == "client":  # wait for the hub (start order does not matter), then fail
+            out["connect/timeout_ms"] = CLIENT_CONNECT_TIMEOUT_MS
+            out["connect/exit_on_failure"] = True
         return out
 
     def to_zenoh_config(self) -> Any:
@@ -140,20 +160,18 @@ class ZenohSettings:
 
         if self.config_file:
             path = Path(self.config_file)
-            if not path.is_file():
-                raise ConfigError(f"{path}: zenoh config file not found")
-            try:
-                conf = zenoh.Config.from_file(str(path))
-            except Exception as exc:  # zenoh.ZError
-                raise ConfigError(f"{path}: invalid zenoh config: {exc}") from exc
+            conf = load_zenoh_file(path, self.namespace)
             # The file wins; keys it leaves unset get our safe values (see module doc). zenoh
-            # reports an unset listen list as its per-mode default dict, unset booleans as null.
-            defaults = ZenohSettings(mode=self.mode, gossip=self.gossip).to_json()
+            # reports an unset listen list as its per-mode default dict, unset values as null.
+            mode = self.mode or json.loads(conf.get_json("mode")) or "peer"
+            resolved = self.replace(mode=mode)
+            defaults = ZenohSettings(mode=mode, gossip=self.gossip).to_json()
             explicit = self._explicit_keys
-            for key, value in self.to_json().items():
+            for key, value in resolved.to_json().items():
                 current = json.loads(conf.get_json(key))
                 if key in explicit or current is None or (key == "listen/endpoints" and isinstance(current, dict)):
                     _insert(conf, key, value if key in explicit else defaults[key], path)
+            _check_tls_endpoints(conf, path)
             return conf
         conf = zenoh.Config()
         for key, value in self.to_json().items():
@@ -164,6 +182,8 @@ class ZenohSettings:
     def _explicit_keys(self) -> set[str]:
         """Config keys given explicitly alongside a config file (they override the file)."""
         keys = set()
+        if self.mode is not None:
+            keys.add("mode")
         if self.connect:
             keys.add("connect/endpoints")
         if self.listen is not None:
@@ -188,13 +208,21 @@ def free_loopback_port() -> int:
 
 
 def hub_settings(port: int, base: ZenohSettings | None = None) -> ZenohSettings:
-    """Settings for the one process that listens on the known port ``tcp/127.0.0.1:port``."""
-    return (base or ZenohSettings()).replace(listen=(f"tcp/127.0.0.1:{port}",), connect=())
+    """The launcher's hub: a zenoh router listening on ``tcp/127.0.0.1:port`` only, connecting nowhere.
+
+    ``base`` supplies namespace, distro and config file; its mode, listen and connect are replaced
+    (a caller may add the robot's endpoint to ``connect`` afterwards, as ``mesa-deploy robot`` does).
+    """
+    return (base or ZenohSettings()).replace(mode="router", listen=(f"tcp/127.0.0.1:{port}",), connect=())
 
 
 def node_settings(port: int, base: ZenohSettings | None = None) -> ZenohSettings:
-    """Settings for a node that finds the others through the hub on ``tcp/127.0.0.1:port``."""
-    return (base or ZenohSettings()).replace(connect=(f"tcp/127.0.0.1:{port}",))
+    """A node: a zenoh client of the hub on ``tcp/127.0.0.1:port``; it listens on nothing.
+
+    A client keeps one session, to the first endpoint of ``connect`` it reaches, so endpoints a
+    caller appends (the robot's bridge) are a fallback only; the hub forwards everything.
+    """
+    return (base or ZenohSettings()).replace(mode="client", listen=None, connect=(f"tcp/127.0.0.1:{port}",))
 
 
 def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
@@ -207,7 +235,8 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--config", dest="zenoh_config", default=None, metavar="FILE",
                    help="zenoh JSON5 config file (TLS, access control, ...); flags above override it")
     g.add_argument("--namespace", default="", help="topic namespace, e.g. robot1 → key robot1/scan")
-    g.add_argument("--mode", dest="zenoh_mode", choices=MODES, default="peer", help="zenoh mode (default peer)")
+    g.add_argument("--mode", dest="zenoh_mode", choices=MODES, default=None,
+                   help="zenoh mode (default: the --config file's, else peer)")
     g.add_argument("--distro", choices=("humble", "jazzy"), default="humble",
                    help="ROS 2 message definitions (jazzy: cmd_vel is TwistStamped)")
     g.add_argument("--multicast-scouting", action="store_true",
@@ -231,7 +260,7 @@ def settings_from_args(args: argparse.Namespace) -> ZenohSettings:
 
 def settings_to_argv(settings: ZenohSettings) -> list[str]:
     """Inverse of :func:`settings_from_args`, for a launcher starting child processes."""
-    argv: list[str] = ["--mode", settings.mode, "--distro", settings.distro]
+    argv: list[str] = (["--mode", settings.mode] if settings.mode else []) + ["--distro", settings.distro]
     for ep in settings.connect:
         argv += ["--connect", ep]
     for ep in settings.listen or ():
@@ -243,3 +272,116 @@ def settings_to_argv(settings: ZenohSettings) -> list[str]:
     if settings.multicast_scouting:
         argv.append("--multicast-scouting")
     return argv
+
+
+# ---------------------------------------------------------------------------------------------
+# Config files (the hardware profile): file names, credentials, namespace, checks
+# ---------------------------------------------------------------------------------------------
+
+# zenoh 1.10 config fields that name a file (certificates, keys, the user/password dictionary).
+FILE_FIELDS: tuple[str, ...] = (
+    "transport/link/tls/root_ca_certificate",
+    "transport/link/tls/listen_private_key",
+    "transport/link/tls/listen_certificate",
+    "transport/link/tls/connect_private_key",
+    "transport/link/tls/connect_certificate",
+    "transport/auth/usrpwd/dictionary_file",
+    "transport/auth/pubkey/public_key_file",
+    "transport/auth/pubkey/private_key_file",
+    "transport/auth/pubkey/known_keys_file",
+)
+SECRET_FIELDS: tuple[str, ...] = ("transport/auth/usrpwd/user", "transport/auth/usrpwd/password")
+_ENV_RE = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}|\$([A-Za-z_][A-Za-z0-9_]*)")
+
+
+def expand_env(value: str, path: Path | str, field: str, *, secret: bool = False) -> str:
+    """Replace ``${NAME}`` / ``$NAME`` in ``value`` from the environment.
+
+    Raises:
+        ConfigError: a variable is not set (naming file, field and variable; a secret's value is
+            never printed).
+    """
+
+    def sub(m: re.Match[str]) -> str:
+        name = m.group(1) or m.group(2)
+        if name not in os.environ:
+            shown = "<hidden>" if secret else repr(value)
+            raise ConfigError(f"{path}: {field} = {shown} needs environment variable {name}, which is not set")
+        return os.environ[name]
+
+    return _ENV_RE.sub(sub, value)
+
+
+def load_zenoh_file(path: Path | str, namespace: str = "") -> Any:
+    """Read a zenoh JSON5 file into a ``zenoh.Config`` with file names and credentials resolved.
+
+    * every field of :data:`FILE_FIELDS` that is set: ``${ENV}`` expanded, ``~`` expanded, a
+      relative name taken relative to the file's folder; the file must exist;
+    * :data:`SECRET_FIELDS` (usrpwd user/password): ``${ENV}`` expanded (keep passwords out of the
+      file, docs/security.md);
+    * ``access_control/rules[*]/key_exprs``: prefixed with ``namespace/`` when a namespace is set
+      (the profile lists the stack's keys without one, see :func:`stack_key_exprs`).
+
+    Raises:
+        ConfigError: the file is missing or invalid, a variable is unset, a named file is missing.
+    """
+    import zenoh
+
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: zenoh config file not found")
+    try:
+        conf = zenoh.Config.from_file(str(path))
+    except Exception as exc:  # zenoh.ZError
+        raise ConfigError(f"{path}: invalid zenoh config: {exc}") from exc
+    for field in FILE_FIELDS:
+        value = json.loads(conf.get_json(field))
+        if value is None:
+            continue
+        if not isinstance(value, str):
+            raise ConfigError(f"{path}: {field} = {value!r} must be a file name (string)")
+        resolved = Path(expand_env(value, path, field)).expanduser()
+        if not resolved.is_absolute():
+            resolved = path.resolve().parent / resolved
+        if not resolved.is_file():
+            raise ConfigError(f"{path}: {field} = {value!r}: file {resolved} not found")
+        _insert(conf, field, str(resolved), path)
+    for field in SECRET_FIELDS:
+        value = json.loads(conf.get_json(field))
+        if isinstance(value, str):
+            _insert(conf, field, expand_env(value, path, field, secret=True), path)
+    ns = _namespace(namespace)
+    rules = json.loads(conf.get_json("access_control/rules"))
+    if ns and rules:
+        for rule in rules:
+            rule["key_exprs"] = [k if k.startswith(ns + "/") else f"{ns}/{k}" for k in rule.get("key_exprs", [])]
+        _insert(conf, "access_control/rules", rules, path)
+    return conf
+
+
+def _namespace(namespace: str) -> str:
+    from .topics import normalize_namespace  # local import: topics imports nothing from here
+
+    return normalize_namespace(namespace)
+
+
+def _check_tls_endpoints(conf: Any, path: Path) -> None:
+    """A ``tls/`` endpoint needs its certificates configured; zenoh would otherwise fall back to
+    the system's WebPKI roots (connect) or fail late (listen). Raises ConfigError naming the field."""
+    tls = json.loads(conf.get_json("transport/link/tls"))
+    need = {"connect/endpoints": ("root_ca_certificate",),
+            "listen/endpoints": ("listen_certificate", "listen_private_key")}  # fmt: skip
+    for key, fields in need.items():
+        eps = json.loads(conf.get_json(key))
+        eps = [e for v in eps.values() for e in v] if isinstance(eps, dict) else eps
+        if any(str(e).startswith("tls/") for e in eps):
+            for f in fields:
+                if not tls.get(f):
+                    raise ConfigError(f"{path}: {key} has a tls/ endpoint but transport/link/tls/{f} is not set")
+
+
+def stack_key_exprs(namespace: str = "", distro: str = "humble") -> list[str]:
+    """The zenoh keys of every topic of the stack (mesa_deploy/bus/topics.py), for ACL allow-lists."""
+    from .topics import key_for, topic_table
+
+    return [key_for(t, namespace) for t in topic_table(distro).values()]

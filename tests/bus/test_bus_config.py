@@ -1,4 +1,5 @@
-"""Zenoh settings: loopback-only defaults, multicast off, explicit endpoints, config files, CLI flags."""
+"""Zenoh settings: loopback-only defaults, multicast and gossip off, explicit endpoints, config files,
+CLI flags; the sockets real node processes open (launcher topology: router hub, client nodes)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,10 @@ import argparse
 import json
 import os
 import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import pytest
 from hypothesis import given
@@ -38,19 +43,34 @@ def conf_json(settings: ZenohSettings, key: str):
     return json.loads(settings.to_zenoh_config().get_json(key))
 
 
-def test_default_config_is_loopback_peer_without_multicast():
+def test_default_config_is_loopback_peer_without_multicast_or_gossip():
     s = ZenohSettings()
     assert conf_json(s, "mode") == "peer"
     assert conf_json(s, "listen/endpoints") == ["tcp/127.0.0.1:0"]
     assert conf_json(s, "connect/endpoints") == []
     assert conf_json(s, "scouting/multicast/enabled") is False
-    assert conf_json(s, "scouting/gossip/enabled") is True  # over TCP sessions only (see config.py)
+    assert conf_json(s, "scouting/gossip/enabled") is False
     # zenoh's own default would listen on every interface: we must override it
     assert json.loads(zenoh.Config().get_json("listen/endpoints"))["peer"] == ["tcp/[::]:0"]
 
 
 def test_client_mode_listens_nowhere():
     assert conf_json(ZenohSettings(mode="client", connect=("tcp/127.0.0.1:7447",)), "listen/endpoints") == []
+
+
+def test_launcher_topology_is_router_hub_and_client_nodes():
+    base = ZenohSettings(namespace="tb3", distro="jazzy", gossip=True)  # hub/node never turn gossip on
+    hub, node = hub_settings(7001, base), node_settings(7001, base)
+    assert (hub.mode, hub.listen, hub.connect) == ("router", ("tcp/127.0.0.1:7001",), ())
+    assert (node.mode, node.listen_endpoints, node.connect) == ("client", (), ("tcp/127.0.0.1:7001",))
+    assert (node.namespace, node.distro) == ("tb3", "jazzy")
+    for s in (hub_settings(7001), node_settings(7001)):
+        assert conf_json(s, "scouting/multicast/enabled") is False
+        assert conf_json(s, "scouting/gossip/enabled") is False
+    assert conf_json(node_settings(7001), "connect/timeout_ms") == 30000  # waits for a hub started later
+    p = argparse.ArgumentParser()
+    add_zenoh_arguments(p)
+    assert settings_from_args(p.parse_args(settings_to_argv(node_settings(7001)))).mode == "client"
 
 
 @pytest.mark.parametrize(
@@ -95,6 +115,7 @@ def test_cli_flags_round_trip_through_argv():
     assert settings_from_args(p.parse_args(settings_to_argv(s))) == s
     d = parse()
     assert d == ZenohSettings(allow_non_loopback=False) and d.listen_endpoints == ("tcp/127.0.0.1:0",)
+    assert d.mode is None and d.effective_mode == "peer"
     with pytest.raises(ConfigError, match="namespace 'bad ns'"):
         parse("--namespace", "bad ns")
 
@@ -112,6 +133,11 @@ def test_config_file_wins_but_unset_keys_stay_safe(tmp_path):
     assert conf_json(s, "scouting/multicast/enabled") is True
     s = ZenohSettings(config_file=str(f), listen=("tcp/127.0.0.1:7005",))  # flags override the file
     assert conf_json(s, "listen/endpoints") == ["tcp/127.0.0.1:7005"]
+    f.write_text('{ mode: "client", connect: { endpoints: ["tcp/127.0.0.1:7999"] } }')
+    assert conf_json(parse("--config", str(f)), "mode") == "client"  # no --mode: the file's
+    assert conf_json(parse("--config", str(f)), "listen/endpoints") == []
+    assert conf_json(parse("--config", str(f), "--mode", "peer"), "mode") == "peer"
+    assert conf_json(hub_settings(7001, ZenohSettings(config_file=str(f))), "mode") == "router"
 
 
 def test_bad_config_files_raise_config_error(tmp_path):
@@ -123,8 +149,7 @@ def test_bad_config_files_raise_config_error(tmp_path):
         ZenohSettings(config_file=str(f)).to_zenoh_config()
 
 
-def _listening_sockets(pid: int) -> list[tuple[str, str, int]]:
-    """(proto, local ip, port) of every TCP socket in LISTEN and every bound UDP socket of ``pid``."""
+def _own_socket_inodes(pid: int) -> set[str]:
     inodes = set()
     for fd in os.listdir(f"/proc/{pid}/fd"):
         try:
@@ -133,23 +158,42 @@ def _listening_sockets(pid: int) -> list[tuple[str, str, int]]:
             continue
         if target.startswith("socket:["):
             inodes.add(target[8:-1])
+    return inodes
+
+
+def _ip(hexip: str) -> str:
+    raw = bytes.fromhex(hexip)
+    if len(raw) == 4:
+        return socket.inet_ntop(socket.AF_INET, raw[::-1])
+    # /proc stores IPv6 as four little-endian 32-bit words
+    return socket.inet_ntop(socket.AF_INET6, b"".join(raw[i : i + 4][::-1] for i in range(0, 16, 4)))
+
+
+def _sockets(pid: int) -> list[tuple[str, str, str, int, str, int]]:
+    """(proto, state, local ip, local port, remote ip, remote port) of every inet socket of ``pid``.
+
+    From /proc/<pid>/fd (socket inodes) and /proc/<pid>/net/{tcp,tcp6,udp,udp6}; state is the
+    kernel's hex code ("0A" LISTEN, "01" ESTABLISHED, "07" UDP unconnected)."""
+    inodes = _own_socket_inodes(pid)
     out = []
     for proto in ("tcp", "tcp6", "udp", "udp6"):
         with open(f"/proc/{pid}/net/{proto}") as fh:
             next(fh)
             for line in fh:
                 cols = line.split()
-                local, state, inode = cols[1], cols[3], cols[9]
-                if inode not in inodes or (proto.startswith("tcp") and state != "0A"):
-                    continue
-                hexip, hexport = local.split(":")
-                raw = bytes.fromhex(hexip)
-                if len(raw) == 4:
-                    ip = socket.inet_ntop(socket.AF_INET, raw[::-1])
-                else:  # /proc stores IPv6 as four little-endian 32-bit words
-                    ip = socket.inet_ntop(socket.AF_INET6, b"".join(raw[i : i + 4][::-1] for i in range(0, 16, 4)))
-                out.append((proto, ip, int(hexport, 16)))
+                (lip, lport), (rip, rport), state, inode = cols[1].split(":"), cols[2].split(":"), cols[3], cols[9]
+                if inode in inodes:
+                    out.append((proto, state, _ip(lip), int(lport, 16), _ip(rip), int(rport, 16)))
     return out
+
+
+def _listening_sockets(pid: int) -> list[tuple[str, str, int]]:
+    """(proto, local ip, port) of every TCP socket in LISTEN and every UDP socket of ``pid``."""
+    return [(p, lip, lport) for p, st, lip, lport, _r, _rp in _sockets(pid) if p.startswith("udp") or st == "0A"]
+
+
+def _is_loopback_ip(ip: str) -> bool:
+    return ip.startswith("127.") or ip in ("::1", "::ffff:127.0.0.1") or ip.startswith("::ffff:127.")
 
 
 def test_open_sessions_listen_only_on_loopback_at_socket_level():
@@ -158,9 +202,53 @@ def test_open_sessions_listen_only_on_loopback_at_socket_level():
     with Bus(hub_settings(port)) as hub, Bus(node_settings(port)) as node:
         assert node.wait_for_peers(1, timeout_s=10)
         opened = set(_listening_sockets(os.getpid())) - before
-        assert ("tcp", "127.0.0.1", port) in opened
-        assert len([s for s in opened if s[0] == "tcp"]) == 2  # the hub's fixed port + the node's ephemeral one
-        for proto, ip, _port in opened:
-            assert ip == "127.0.0.1" or ip.startswith("127."), (proto, ip)
+        assert opened == {("tcp", "127.0.0.1", port)}  # the hub's fixed port; a client node listens nowhere
         assert not [s for s in opened if s[0].startswith("udp")]  # no multicast scouting socket
         assert hub.session.info.zid() != node.session.info.zid()
+
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.slow
+def test_real_node_processes_listen_nowhere_and_talk_only_to_the_hub(tmp_path):
+    """Two map-node processes started as the launcher starts them: no listener, no UDP socket (so no
+    multicast membership and no multicast/gossip scouting), and exactly one TCP connection each, to
+    the hub's loopback port (with gossip on, peers would also connect to each other)."""
+    port = free_loopback_port()
+    argv_bus = settings_to_argv(node_settings(port))
+    assert argv_bus[:2] == ["--mode", "client"]
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    procs = []
+    with Bus(hub_settings(port)) as hub:
+        try:
+            for i in range(2):
+                ready = tmp_path / f"ready{i}"
+                cmd = [sys.executable, "-m", "mesa_deploy.nodes.map", "--map", "corridor",
+                       "--ready-file", str(ready), *argv_bus]  # fmt: skip
+                procs.append((subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.DEVNULL,
+                                               stderr=subprocess.PIPE, text=True), ready))  # fmt: skip
+            deadline = time.monotonic() + 60
+            while not all(r.exists() for _p, r in procs) and time.monotonic() < deadline:
+                assert all(p.poll() is None for p, _r in procs), [p.stderr.read() for p, _r in procs if p.poll() is not None]
+                time.sleep(0.1)
+            assert all(r.exists() for _p, r in procs)
+            assert hub.get("map", timeout_s=5.0) is not None  # the nodes are really on the bus
+            for p, _r in procs:
+                socks = _sockets(p.pid)
+                assert not [s for s in socks if s[0].startswith("udp")], socks
+                assert not [s for s in socks if s[1] == "0A"], socks  # no listener at all
+                established = [s for s in socks if s[1] == "01"]
+                assert [(s[4], s[5]) for s in established] == [("127.0.0.1", port)], socks
+                assert all(_is_loopback_ip(s[2]) for s in socks), socks
+            hub_socks = _listening_sockets(os.getpid())
+            assert ("tcp", "127.0.0.1", port) in hub_socks
+            assert all(_is_loopback_ip(ip) for _proto, ip, _port in hub_socks), hub_socks
+        finally:
+            for p, _r in procs:
+                p.terminate()
+            for p, _r in procs:
+                try:
+                    p.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    p.kill()

@@ -1,11 +1,15 @@
-"""Publish→receive latency between two processes on loopback (zenoh peer-to-peer, scouting off).
+"""Publish→receive latency between two processes on loopback (the launcher's topology, scouting off).
 
 Measured end to end: from just before ``Publisher.publish(record)`` (so CDR encoding is included)
 in this process to the subscriber callback having the decoded record in a child process. Both
 sides read ``time.monotonic_ns()`` (CLOCK_MONOTONIC is system-wide on Linux), the child prints its
 receive times, and this process pairs them by sequence number.
 
-    .venv/bin/python tools/bench/bus_latency.py [--count 1000] [--rate 100]
+``--via direct``: the hub session itself publishes to the node (one link). ``--via hub`` (default):
+a second node session publishes, as every node of the stack does, so a sample goes node → hub →
+node wherever the hub forwards (router hub, client nodes; see mesa_deploy/bus/config.py).
+
+    .venv/bin/python tools/bench/bus_latency.py [--count 1000] [--rate 100] [--via hub|direct]
 """
 
 from __future__ import annotations
@@ -49,13 +53,15 @@ def main() -> int:
     p.add_argument("--count", type=int, default=1000, help="measured messages per topic")
     p.add_argument("--rate", type=float, default=100.0, help="publish rate [Hz]")
     p.add_argument("--beams", type=int, default=360)
+    p.add_argument("--via", choices=("hub", "direct"), default="hub", help="publisher: another node, or the hub")
     p.add_argument("--role", default="pub", help=argparse.SUPPRESS)
     p.add_argument("--port", type=int, default=0, help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.role == "sub":
         return receiver(args.port, quiet_s=1.5)
     port = free_loopback_port()
-    with Bus(hub_settings(port)) as bus:
+    with Bus(hub_settings(port)) as hub, Bus(node_settings(port)) as sender:
+        bus = sender if args.via == "hub" else hub
         child = subprocess.Popen([sys.executable, __file__, "--role", "sub", "--port", str(port)],
                                  stdout=subprocess.PIPE, text=True)  # fmt: skip
         assert child.stdout is not None
@@ -80,7 +86,7 @@ def main() -> int:
             time.sleep(period / 2)
         out, _ = child.communicate(timeout=60)
     recv = json.loads(out.strip().splitlines()[-1])
-    print(f"bus latency, publish(record) -> decoded record in another process, loopback, {args.rate:.0f} Hz, "
+    print(f"bus latency (via {args.via}), publish(record) -> decoded record in another process, loopback, {args.rate:.0f} Hz, "
           f"{args.count} messages per topic after {warmup} warm-up")  # fmt: skip
     for topic, label in (("scan", f"LaserScan {args.beams} beams"), ("cmd_vel", "Twist (cmd_vel)")):
         lat = np.array([recv[topic][str(s)] - t for s, t in sent[topic].items() if s >= warmup and str(s) in recv[topic]]) * 1e-3
