@@ -33,8 +33,12 @@ sampling Table 8.4), organised like ROS/Nav2 AMCL:
    and covariance (3 × 3, yaw deviations taken about the circular mean).
 
 Initialisation: :meth:`ParticleFilter.set_pose` samples ``max_particles`` from a Gaussian (pose,
-covariance); :meth:`ParticleFilter.global_localise` spreads ``max_particles`` uniformly over the free
-cells with uniform yaw. Global localisation *anneals* the sensor model (Deutscher et al. 2000's
+covariance); :meth:`ParticleFilter.global_localise` spreads ``global_max_particles`` (more than
+AMCL's ``max_particles``: a sparse uniform cloud often has no particle near the true pose) uniformly
+over the free cells with uniform yaw and keeps that cap until the annealing below is over, then
+the KLD bound and ``max_particles`` apply again. A particle outside free space (a wall, unknown or
+off-map cell — where the robot cannot be) has its weight multiplied by ``non_free_weight``; AMCL
+only draws its random poses in free space. Global localisation *anneals* the sensor model (Deutscher et al. 2000's
 annealed particle filter idea): the log-likelihood is scaled by ``global_anneal_start``, doubled
 (``global_anneal_growth``) at every update until 1, so that the sharp independent-beam model does
 not collapse the sparse initial cloud onto the first look-alike place before the robot has moved.
@@ -73,8 +77,10 @@ class AmclConfig:
     recovery_alpha_fast: float = 0.1  # fast average rate (ROS AMCL suggested value; Nav2 ships 0 = off) [-]
     beam_skip_max_random_fraction: float = 1.0  # suspend beam skipping above this recovery probability (1 = never) [-]
     recovery_on_all_beams: bool = False  # w_avg over all beams (True) or the beams kept by beam skipping [-]
-    global_anneal_start: float = 0.05  # after global_localise: first likelihood exponent (1 = off) [-]
-    global_anneal_growth: float = 2.0  # ... multiplied by this each update until it reaches 1 [-]
+    global_anneal_start: float = 0.02  # after global_localise: first likelihood exponent (1 = off) [-]
+    global_anneal_growth: float = 1.8  # ... multiplied by this each update until it reaches 1 [-]
+    global_max_particles: int = 10000  # particles of global_localise, kept as the cap while annealing [-]
+    non_free_weight: float = 1e-6  # weight factor of a particle outside free space (wall / unknown cell; 1 = off) [-]
     sensor_offset_xy_yaw: tuple[float, float, float] = (-0.032, 0.0, 0.0)  # base_scan in base_footprint (TB3 burger)
     motion: MotionModelConfig = field(default_factory=MotionModelConfig)
     laser: LaserModelConfig = field(default_factory=LaserModelConfig)
@@ -89,6 +95,11 @@ class AmclConfig:
                 f"AmclConfig: need 0 < global_anneal_start ≤ 1 and global_anneal_growth > 1, got "
                 f"{self.global_anneal_start}, {self.global_anneal_growth}"
             )
+        if self.global_max_particles < self.min_particles:
+            raise ConfigError(f"AmclConfig: field 'global_max_particles' must be ≥ min_particles, got "
+                              f"{self.global_max_particles}")
+        if not 0.0 < self.non_free_weight <= 1.0:
+            raise ConfigError(f"AmclConfig: field 'non_free_weight' must be in (0, 1], got {self.non_free_weight!r}")
         for name in ("kld_err", "kld_z", "bin_xy_m", "bin_yaw_rad"):
             v = getattr(self, name)
             if not math.isfinite(v) or v <= 0:
@@ -170,6 +181,7 @@ class ParticleFilter:
         self._n_updates = 0
         self._estimate: PoseEstimate | None = None
         self._anneal = 1.0
+        self._global_phase = False
 
     # ------------------------------------------------------------------ setup
     def set_map(self, grid: OccupancyMap) -> None:
@@ -180,6 +192,14 @@ class ParticleFilter:
         if len(self._free_rc) == 0:
             raise ConfigError(f"{grid.source}: map has no free cell to localise in")
 
+    def in_free_space(self, poses: np.ndarray) -> np.ndarray:
+        """(N,) bool: the (N, 3) poses lie in a free map cell (not occupied, not unknown, not off the map)."""
+        rc = self.grid.world_to_cell(np.asarray(poses, dtype=np.float64)[:, :2])
+        ok = self.grid.in_bounds(rc)
+        out = np.zeros(len(rc), bool)
+        out[ok] = self.grid.data[rc[ok, 0], rc[ok, 1]] == 0
+        return out
+
     def _uniform_poses(self, n: int) -> np.ndarray:
         rc = self._free_rc[self.rng.integers(0, len(self._free_rc), n)].astype(np.float64)
         rc += self.rng.random((n, 2)) - 0.5  # anywhere inside the cell
@@ -188,6 +208,7 @@ class ParticleFilter:
 
     def _reset(self, particles: np.ndarray, anneal: float = 1.0) -> None:
         self._anneal = anneal
+        self._global_phase = False
         self.particles = particles
         self.weights = np.full(len(particles), 1.0 / len(particles))
         self.w_slow = self.w_fast = 0.0
@@ -209,7 +230,8 @@ class ParticleFilter:
 
     def global_localise(self) -> None:
         """(Re)initialise with ``max_particles`` uniform over free space (unknown pose)."""
-        self._reset(self._uniform_poses(self.config.max_particles), self.config.global_anneal_start)
+        self._reset(self._uniform_poses(self.config.global_max_particles), self.config.global_anneal_start)
+        self._global_phase = True
 
     # ------------------------------------------------------------------ update
     def update(self, odom_xy_yaw: np.ndarray, scan: ScanData) -> bool:
@@ -243,6 +265,8 @@ class ParticleFilter:
         sc = self.field.score(self.particles, scan, self.config.sensor_offset_xy_yaw, allow_skip)
         logprior = np.log(np.maximum(self.weights, 1e-300))
         logw = logprior + self._anneal * sc.loglik
+        if self.config.non_free_weight < 1.0:
+            logw = logw + math.log(self.config.non_free_weight) * ~self.in_free_space(self.particles)
         self._anneal = min(1.0, self._anneal * self.config.global_anneal_growth)
         w = np.exp(logw - logw.max())
         self.weights = w / w.sum()
@@ -279,16 +303,19 @@ class ParticleFilter:
 
     def _resample(self) -> None:
         cfg = self.config
-        cand = low_variance_resample(self.weights, cfg.max_particles, self.rng)
+        cap = cfg.global_max_particles if self._global_phase else cfg.max_particles
+        if self._global_phase and self._anneal >= 1.0:
+            self._global_phase = False  # annealing over: back to the tracking particle budget
+        cand = low_variance_resample(self.weights, cap, self.rng)
         cand = cand[self.rng.permutation(len(cand))]
         _, keys = self._bin_keys(self.particles[cand])
         _, first = np.unique(keys, return_index=True)
         first.sort()
         count = np.arange(1, len(cand) + 1)
         k = np.searchsorted(first, count - 1, side="right")  # bins among the first `count` candidates
-        need = np.clip(np.maximum(kld_bound(k, cfg.kld_err, cfg.kld_z), cfg.min_particles), None, cfg.max_particles)
+        need = np.clip(np.maximum(kld_bound(k, cfg.kld_err, cfg.kld_z), cfg.min_particles), None, cap)
         ok = np.flatnonzero(count >= need)
-        n = int(count[ok[0]]) if len(ok) else cfg.max_particles
+        n = int(count[ok[0]]) if len(ok) else cap
         new = self.particles[low_variance_resample(self.weights, n, self.rng)]
         p_random = max(0.0, 1.0 - self.w_fast / self.w_slow) if self.w_slow > 0 else 0.0
         if p_random > 0:

@@ -113,10 +113,41 @@ def test_particle_count_adapts_to_spread(room):
     pf.set_pose(np.array([3.0, 2.0, 0.0]), np.diag([1e-4, 1e-4, 1e-4]))
     pf.update(np.zeros(3), s)
     assert len(pf.particles) == 500  # one or two bins: min_particles
-    flat = ParticleFilter(room, AmclConfig(laser=LaserModelConfig(z_hit=0.0, z_rand=1.0)), seed=0)
+    flat = ParticleFilter(room, AmclConfig(global_max_particles=2000, laser=LaserModelConfig(z_hit=0.0, z_rand=1.0)),
+                          seed=0)
     flat.global_localise()
     flat.update(np.zeros(3), s)  # uninformative model: the spread stays → the bound hits max
     assert len(flat.particles) == 2000
+
+
+def test_global_phase_keeps_its_larger_budget_until_annealing_ends(room):
+    s = synthetic_scan(room, np.array([3.0, 2.0, 0.0]), sensor_offset=OFFSET)
+    cfg = AmclConfig(global_max_particles=6000, global_anneal_start=0.25, global_anneal_growth=2.0,
+                     laser=LaserModelConfig(z_hit=0.0, z_rand=1.0))  # flat model: the bound stays at its cap
+    pf = ParticleFilter(room, cfg, seed=0)
+    pf.global_localise()
+    assert len(pf.particles) == 6000
+    counts = []
+    for k in range(4):  # anneal 0.25 → 0.5 → 1 (phase ends at the update that reaches 1)
+        pf.update(np.array([0.3 * (k + 1), 0.0, 0.0]), s)
+        counts.append(len(pf.particles))
+    assert counts[:2] == [6000, 6000] and max(counts[2:]) <= cfg.max_particles
+
+
+def test_particles_outside_free_space_lose_their_weight(room):
+    true = np.array([3.0, 2.0, 0.0])
+    s = synthetic_scan(room, true, sensor_offset=OFFSET)
+    inside_wall = np.array([3.0, 0.02, 0.0])  # row 0 is wall
+    flat = LaserModelConfig(z_hit=0.0, z_rand=1.0)  # both poses explain the scan equally
+    for w in (1e-3, 1.0):
+        pf = ParticleFilter(room, AmclConfig(non_free_weight=w, laser=flat), seed=0)
+        pf.particles = np.vstack([true, inside_wall])
+        pf.weights = np.array([0.5, 0.5])
+        assert list(pf.in_free_space(pf.particles)) == [True, False]
+        pf._sensor_update(s)
+        assert pf.weights[1] / pf.weights[0] == pytest.approx(w, rel=1e-9)
+    with pytest.raises(ConfigError, match="non_free_weight"):
+        AmclConfig(non_free_weight=0.0)
 
 
 # ------------------------------------------------------------------ clustering and estimate

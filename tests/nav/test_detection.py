@@ -164,3 +164,34 @@ def test_crossing_targets_keep_their_ids():
     by_id = {h.id: h for h in out}
     assert by_id[1].velocity_xy[0] == pytest.approx(1.0, abs=0.1)
     assert by_id[2].velocity_xy[0] == pytest.approx(-1.0, abs=0.1)
+
+
+def test_pose_refinement_removes_wall_remnants_of_a_yaw_error():
+    m = box_map()
+    humans = np.array([[7.0, 5.5, 0.25], [4.0, 7.0, 0.25]])
+    s = synthetic_scan(m, ROBOT, range_max_m=5.6, circles_xyr=humans, noise_std_m=0.005,
+                       rng=np.random.default_rng(2))
+    skewed = ROBOT + np.array([0.05, -0.03, math.radians(3.0)])  # odometry drift between filter updates
+    raw = HumanDetector(m, DetectorConfig(refine_pose=False)).detect(s, skewed)
+    fixed = HumanDetector(m).detect(s, skewed)
+    spurious = lambda d: sum(np.linalg.norm(humans[:, :2] - c, axis=1).min() > 0.3 for c in d.centers_xy)
+    assert spurious(raw) > 0  # the walls 4-5 m away moved by ~0.25 m: "humans"
+    assert spurious(fixed) == 0 and len(fixed.centers_xy) == 2
+    assert fixed.pose_refined and abs(fixed.pose_xy_yaw[2] - ROBOT[2]) < math.radians(0.3)
+
+
+def test_a_see_through_beam_separates_two_people_in_front_of_a_wall():
+    m = box_map()
+    robot = np.array([5.0, 5.0, 0.0])
+    # two people at 4 m, shoulder to shoulder with a 0.12 m gap through which beams reach the wall
+    humans = np.array([[9.0, 5.0, 0.25], [9.0, 5.62, 0.25]])
+    s = synthetic_scan(m, robot, range_max_m=5.6, circles_xyr=humans)
+    loose = {"group_distance_m": 0.3, "group_beam_factor": 3.0, "split_depth_m": 10.0}  # no distance / concavity cut
+    d = HumanDetector(m, DetectorConfig(max_beam_gap=1, **loose)).detect(s, robot)
+    assert len(d.centers_xy) == 2
+    for h in humans:
+        assert np.linalg.norm(d.centers_xy - h[:2], axis=1).min() < 0.05
+    merged = HumanDetector(m, DetectorConfig(max_beam_gap=0, **loose)).detect(s, robot)
+    assert len(merged.centers_xy) == 1  # without the gap rule: one circle between the two
+    with pytest.raises(ConfigError, match="max_beam_gap"):
+        DetectorConfig(max_beam_gap=-1)

@@ -9,9 +9,13 @@ not depend on the policy), runs the nav stack on the sensor data only and compar
   (wheel radii +1 % / +0.5 %, i.e. ~1.8°/m of false turning, separation +2 %, 0.01 √m random noise);
 * global localisation: ``global_localise`` at the start — seconds of motion until the estimate is
   within 0.1 m / 5° and stays within 0.3 m afterwards;
-* detection within 5 m: precision and recall against the true humans (a human counts as visible
-  when ≥ 3 scan beams end on its circle; detections of occluded humans are not false positives),
-  using the localiser's pose;
+* detection within 5 m, using the localiser's pose: precision and recall against the true humans.
+  A human is *detectable* when ≥ 3 scan beams end on its circle **and** at least half of the beams
+  that would hit it unoccluded do (``VISIBLE_FRACTION``); a mostly hidden human (a sliver of a
+  person behind another) is not required, and a detection on any true human (≤ 0.3 m) is never a
+  false positive. Recall under the older "≥ 3 beams" definition is printed as well. Detections
+  and detectable humans are matched one-to-one (``linear_sum_assignment``, ≤ 0.3 m). The same
+  scores are given for the published output (confirmed tracks);
 * tracking: RMS of |v_track − v_true| and of the speed error ||v_track| − |v_true|| for confirmed
   tracks matched (≤ 0.3 m) to walking humans (true speed > 0.2 m/s), from 1 s after a track's
   confirmation.
@@ -44,7 +48,8 @@ from mesa_deploy.physics.scenario import load_sim
 from mesa_deploy.physics.world import PhysicsWorld
 
 ROOT = Path(__file__).resolve().parents[2]
-GLOBAL_PARTICLES = 0  # --global-particles: max_particles for the global-localisation runs (0 = default)
+GLOBAL_PARTICLES = 0  # --global-particles: global_max_particles for the global-localisation runs (0 = default)
+VISIBLE_FRACTION = 0.5  # share of its unoccluded beams a human must return to count as detectable
 BAD_ODOM = OdometryErrorConfig(radius_error_left=0.01, radius_error_right=0.005, separation_error=0.02,
                                noise_k_sqrt_m=0.01)
 
@@ -82,7 +87,7 @@ def run(seed: int, odom_errors: OdometryErrorConfig, global_start: bool, with_hu
         cum = arclength(path)
         cfg = replace(AmclConfig(), sensor_offset_xy_yaw=offset)
         if global_start and GLOBAL_PARTICLES:
-            cfg = replace(cfg, max_particles=GLOBAL_PARTICLES)
+            cfg = replace(cfg, global_max_particles=GLOBAL_PARTICLES)
         pf = ParticleFilter(world.map, cfg, seed=seed)
         if global_start:
             pf.global_localise()
@@ -92,7 +97,7 @@ def run(seed: int, odom_errors: OdometryErrorConfig, global_start: bool, with_hu
         trk = MultiTracker()
         confirmed_at: dict[int, float] = {}
         loc_err, yaw_err, times = [], [], []
-        tp = fp = fn = 0
+        counts = np.zeros(10, np.int64)  # detections: tp fp fn tp3 fn3; confirmed tracks: the same
         vel_err, spd_err = [], []
         progress = 0.0
         t = 0.0
@@ -107,8 +112,8 @@ def run(seed: int, odom_errors: OdometryErrorConfig, global_start: bool, with_hu
                 yaw_err.append(abs(float(wrap(est[2] - truth[2]))))
                 times.append(t)
                 if not global_start:
-                    tp_, fp_, fn_, ve, se = score_detection(det, trk, confirmed_at, scan, est, offset, truth, res, t)
-                    tp, fp, fn = tp + tp_, fp + fp_, fn + fn_
+                    c, ve, se = score_detection(det, trk, confirmed_at, scan, est, offset, truth, res, t)
+                    counts += c
                     vel_err += ve
                     spd_err += se
             v, w, progress = pursuit(path, cum, truth, progress)
@@ -129,9 +134,39 @@ def run(seed: int, odom_errors: OdometryErrorConfig, global_start: bool, with_hu
     out["yaw_rms_deg"] = float(math.degrees(math.sqrt((ye[settle] ** 2).mean())))
     out["loc_max_m"] = float(le[settle].max())
     if not global_start:
-        out.update(tp=tp, fp=fp, fn=fn, vel_rms=float(math.sqrt(np.mean(np.square(vel_err)))) if vel_err else None,
+        out.update(counts=counts, vel_rms=float(math.sqrt(np.mean(np.square(vel_err)))) if vel_err else None,
                    spd_rms=float(math.sqrt(np.mean(np.square(spd_err)))) if spd_err else None, n_vel=len(vel_err))
     return out
+
+
+def _match(centers: np.ndarray, truth_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One-to-one matches (≤ 0.3 m) between (D, 2) detections and (H, 2) humans → (det idx, human idx)."""
+    from scipy.optimize import linear_sum_assignment
+
+    if len(centers) == 0 or len(truth_xy) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    dd = np.linalg.norm(centers[:, None] - truth_xy[None], axis=2)
+    r, c = linear_sum_assignment(np.where(dd < 0.3, dd, 1e6))
+    ok = dd[r, c] < 0.3
+    return r[ok], c[ok]
+
+
+def _score(centers: np.ndarray, hp: np.ndarray, robot_xy: np.ndarray, detectable: np.ndarray,
+           three_beams: np.ndarray) -> tuple[int, int, int, int, int]:
+    """(tp, fp, fn, and tp, fn under the ≥ 3-beam definition) of (D, 2) centres against the humans."""
+    centers = np.asarray(centers).reshape(-1, 2)
+    di, _ = _match(centers, hp[detectable])
+    tp = len(di)
+    fn = int(detectable.sum()) - tp
+    d3, _ = _match(centers, hp[three_beams])
+    tp3, fn3 = len(d3), int(three_beams.sum()) - len(d3)
+    fp = 0
+    for j, c in enumerate(centers):
+        if j in set(di.tolist()) or np.linalg.norm(c - robot_xy) > 5.0:
+            continue
+        if len(hp) == 0 or np.linalg.norm(hp - c, axis=1).min() > 0.3:
+            fp += 1
+    return tp, fp, fn, tp3, fn3
 
 
 def score_detection(det, trk, confirmed_at, scan, est, offset, truth, res, t):
@@ -140,30 +175,22 @@ def score_detection(det, trk, confirmed_at, scan, est, offset, truth, res, t):
     d = det.detect(scan, est, offset)
     humans = trk.update(d)
     hp, hv, hr = res.humans.positions, res.humans.velocities, res.humans.radii
+    hp = np.asarray(hp).reshape(-1, 2)
     sensor = compose(truth, np.array(offset))
     ang = scan.angles()
-    tp = fp = fn = 0
     near = np.linalg.norm(hp - truth[:2], axis=1) <= 5.0 if len(hp) else np.zeros(0, bool)
-    vis = np.zeros(len(hp), bool)
+    n_hit = np.zeros(len(hp), np.int64)
+    n_free = np.ones(len(hp), np.int64)
     for i in np.flatnonzero(near):
         r_i = raycast(None, sensor, ang, scan.range_max_m, np.array([[hp[i, 0], hp[i, 1], hr[i]]]))
         with np.errstate(invalid="ignore"):
-            vis[i] = int((np.abs(scan.ranges - r_i) < 0.05).sum()) >= 3
-    matched: set[int] = set()
-    for i in np.flatnonzero(vis):
-        if len(d.centers_xy):
-            dd = np.linalg.norm(d.centers_xy - hp[i], axis=1)
-            j = int(np.argmin(dd))
-            if dd[j] < 0.3 and j not in matched:
-                tp += 1
-                matched.add(j)
-                continue
-        fn += 1
-    for j, c in enumerate(d.centers_xy):
-        if j in matched or np.linalg.norm(c - truth[:2]) > 5.0:
-            continue
-        if len(hp) == 0 or np.linalg.norm(hp - c, axis=1).min() > 0.3:
-            fp += 1
+            n_hit[i] = int((np.abs(scan.ranges - r_i) < 0.05).sum())
+        n_free[i] = max(int(np.isfinite(r_i).sum()), 1)
+    three = near & (n_hit >= 3)
+    detectable = three & (n_hit >= VISIBLE_FRACTION * n_free)
+    c_det = _score(d.centers_xy, hp, truth[:2], detectable, three)
+    tracks = np.array([h.position_xy for h in humans]).reshape(-1, 2)
+    c_trk = _score(tracks, hp, truth[:2], detectable, three)
     ve, se = [], []
     for h in humans:
         confirmed_at.setdefault(h.id, t)
@@ -174,13 +201,19 @@ def score_detection(det, trk, confirmed_at, scan, est, offset, truth, res, t):
         if dd[i] < 0.3 and np.linalg.norm(hv[i]) > 0.2 and near[i]:
             ve.append(float(np.linalg.norm(h.velocity_xy - hv[i])))
             se.append(float(np.linalg.norm(h.velocity_xy) - np.linalg.norm(hv[i])))
-    return tp, fp, fn, ve, se
+    return np.array([*c_det, *c_trk], np.int64), ve, se
+
+
+def pr(c: np.ndarray) -> tuple[float, float, float]:
+    """(precision, recall, recall under the ≥ 3-beam definition) from (tp, fp, fn, tp3, fn3)."""
+    tp, fp, fn, tp3, fn3 = (int(v) for v in c)
+    return tp / max(tp + fp, 1), tp / max(tp + fn, 1), tp3 / max(tp3 + fn3, 1)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=3)
-    ap.add_argument("--global-particles", type=int, default=0, help="max_particles for global localisation runs")
+    ap.add_argument("--global-particles", type=int, default=0, help="global_max_particles for the global localisation runs (0: default)")
     args = ap.parse_args()
     global GLOBAL_PARTICLES
     GLOBAL_PARTICLES = args.global_particles
@@ -199,13 +232,31 @@ def main() -> None:
         print(f"  localisation RMS (odom errors):  {b['loc_rms_m'] * 100:.1f} cm, {b['yaw_rms_deg']:.2f} deg "
               f"(max {b['loc_max_m'] * 100:.1f} cm)")
         print(f"  global localisation converged after {g['converged_s']} s of motion "
-              f"(max_particles {GLOBAL_PARTICLES or AmclConfig().max_particles})")
+              f"(global_max_particles {GLOBAL_PARTICLES or AmclConfig().global_max_particles})")
         for name, r in (("perfect odom", a), ("odom errors", b)):
-            prec = r["tp"] / max(r["tp"] + r["fp"], 1)
-            rec = r["tp"] / max(r["tp"] + r["fn"], 1)
-            print(f"  detection ({name}) within 5 m: precision {prec:.3f} recall {rec:.3f} "
-                  f"(tp {r['tp']} fp {r['fp']} fn {r['fn']}); track velocity RMS {r['vel_rms']:.3f} m/s, "
-                  f"speed RMS {r['spd_rms']:.3f} m/s over {r['n_vel']} track-scans")
+            pd, rd, rd3 = pr(r["counts"][:5])
+            pt, rt, rt3 = pr(r["counts"][5:])
+            tp, fp, fn = r["counts"][:3]
+            print(f"  ({name}) detections within 5 m: precision {pd:.3f} recall {rd:.3f} (≥3-beam definition "
+                  f"{rd3:.3f}; tp {tp} fp {fp} fn {fn}); confirmed tracks: precision {pt:.3f} recall {rt:.3f} "
+                  f"({rt3:.3f}); track velocity RMS {r['vel_rms']:.3f} m/s, speed RMS {r['spd_rms']:.3f} m/s "
+                  f"over {r['n_vel']} track-scans")
+    print(f"summary over {len(rows)} seeds:")
+    conv = [g["converged_s"] for _, _, _, g in rows]
+    print(f"  global localisation within 10 s: {sum(c is not None and c <= 10.0 for c in conv)}/{len(rows)} "
+          f"({[None if c is None else round(c, 1) for c in conv]})")
+    for name, k in (("perfect odom", 1), ("odom errors", 2)):
+        tot = sum(r[k]["counts"] for r in rows)
+        pd, rd, rd3 = pr(tot[:5])
+        pt, rt, rt3 = pr(tot[5:])
+        per = [pr(r[k]["counts"][:5]) for r in rows]
+        vel = [r[k]["vel_rms"] for r in rows]
+        loc = [r[k]["loc_rms_m"] * 100 for r in rows]
+        yaw = [r[k]["yaw_rms_deg"] for r in rows]
+        print(f"  ({name}) loc RMS {min(loc):.1f}-{max(loc):.1f} cm, {min(yaw):.2f}-{max(yaw):.2f} deg; detections "
+              f"P {pd:.3f} R {rd:.3f} (≥3-beam R {rd3:.3f}), per seed P {min(p[0] for p in per):.3f}-"
+              f"{max(p[0] for p in per):.3f} R {min(p[1] for p in per):.3f}-{max(p[1] for p in per):.3f}; "
+              f"tracks P {pt:.3f} R {rt:.3f}; track velocity RMS {min(vel):.3f}-{max(vel):.3f} m/s")
 
 
 if __name__ == "__main__":
