@@ -95,6 +95,42 @@ def monte_carlo_returns(c: Collected, discount: float) -> np.ndarray:
     return out
 
 
+def n_step_transitions(c: Collected, n: int, discount: float) -> tuple[np.ndarray, JointState, np.ndarray]:
+    """n-step targets for every row (rows are episode-major, in time order).
+
+    Row ``t`` gets ``R = Σ_{k<n} γ̄^k r_{t+k}`` (stopping at the episode's end), the state ``s_{t+n}`` and
+    ``terminal = True`` when the episode ended within those ``n`` steps. The TD target is then
+    ``R + γ̄^n V_target(s_{t+n})`` for non-terminal rows and ``R`` (a Monte-Carlo return) for terminal ones,
+    so every non-terminal row bootstraps with the same factor ``γ̄^n``. ``n = 1`` gives the TD(0) rows back.
+
+    Returns:
+        ``(reward (K,), next_state (K, ...), terminal (K,) bool)``.
+    """
+    if n < 1:
+        raise ValueError(f"n-step must be >= 1, got {n}")
+    K = len(c.reward)
+    ret = np.zeros(K, dtype=np.float64)
+    last = np.arange(K)  # row whose next_state is s_{t+n} (or the episode's last row)
+    term = np.zeros(K, dtype=bool)
+    # end of each row's episode: rows [t, end) belong to the same episode
+    starts = np.r_[True, c.episode[1:] != c.episode[:-1]]
+    ends = np.zeros(K, dtype=np.int64)
+    bounds = np.r_[np.nonzero(starts)[0], K]
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        ends[a:b] = b
+    for k in range(n):
+        j = np.arange(K) + k
+        ok = (j < ends) & ~term
+        ret[ok] += discount**k * c.reward[j[ok]]
+        last[ok] = j[ok]
+        term[ok] |= c.terminal[j[ok]].astype(bool)
+    nxt = JointState(*(getattr(c.next_state, f)[last] for f in JointState._fields))
+    short = ~term & (last - np.arange(K) < n - 1)  # fewer than n steps left, yet no terminal: cut-off episode
+    if short.any():
+        raise ValueError("n-step targets need whole episodes (an episode ends without a terminal step)")
+    return ret, nxt, term
+
+
 def outcome_rates(outcome: np.ndarray) -> dict[str, float]:
     n = max(len(outcome), 1)
     return {

@@ -35,6 +35,7 @@ class TrainConfig:
     epsilon_end: float = 0.1
     epsilon_decay_episodes: int = 4000
     explore_top_k: int = 0  # 0: ε picks uniformly among all actions (paper); k > 0: among the k best lookahead scores
+    rl_n_step: int = 1  # TD target over n steps: Σ γ̄^k r + γ̄^n V_target(s_{t+n}); 1 = TD(0) (paper eq. 3)
     rl_demo_fraction: float = 0.0  # share of each RL mini-batch drawn from the IL demonstrations (their MC returns)
     init_checkpoint: str | None = None  # start from these weights (e.g. an IL result) instead of a fresh network
     target_update_episodes: int = 50  # copy the value network to the target network every … episodes
@@ -58,6 +59,8 @@ class TrainConfig:
                 raise ValueError(f"train.{name} must be > 0, got {getattr(self, name)!r}")
         if not 0 <= self.rl_demo_fraction <= 1:
             raise ValueError(f"train.rl_demo_fraction must be in [0, 1], got {self.rl_demo_fraction!r}")
+        if self.rl_n_step < 1:
+            raise ValueError(f"train.rl_n_step must be >= 1, got {self.rl_n_step!r}")
         if self.explore_top_k < 0:
             raise ValueError(f"train.explore_top_k must be >= 0, got {self.explore_top_k!r}")
         if not (0 <= self.epsilon_end <= 1 and 0 <= self.epsilon_start <= 1):

@@ -41,7 +41,7 @@ from ..policy.joint_state import HUMAN_DIM, JointState, robot_dim
 from ..policy.lookahead import current_joint_state, lookahead
 from ..policy.networks import make_network
 from ..policy.value_policy import ValuePolicy, action_space_for, to_tensors
-from .collect import collect, monte_carlo_returns, outcome_rates
+from .collect import collect, monte_carlo_returns, n_step_transitions, outcome_rates
 from .config import VAL_SEED_BASE, TrainConfig
 from .memory import Batch, ReplayMemory, concat_batches
 
@@ -314,7 +314,11 @@ class Trainer:
             policy.epsilon = cfg.epsilon(self.rl_episode)
             seeds = [cfg.rl_seed(self.rl_episode + i) for i in range(n)]
             c = collect(self.world, cfg.scenario, seeds, policy, label)
-            self.memory.push(c.state, c.reward, c.next_state, c.terminal, c.action)
+            if cfg.rl_n_step == 1:
+                self.memory.push(c.state, c.reward, c.next_state, c.terminal, c.action)
+            else:
+                g, nxt, term = n_step_transitions(c, cfg.rl_n_step, self.world.step_discount)
+                self.memory.push(c.state, g, nxt, term, c.action)
             self.rl_episode += n
             vl = pl = 0.0
             updates = 0
@@ -322,7 +326,7 @@ class Trainer:
                 updates = int(round(cfg.updates_per_episode * n))
                 for _ in range(updates):
                     v, p_ = train_step(self.net, self.target, self.opt, self.rl_batch(),
-                                       self.world.step_discount, cfg.policy_head_weight)
+                                       self.world.step_discount**cfg.rl_n_step, cfg.policy_head_weight)
                     vl, pl = vl + v, pl + p_
             if self.rl_episode >= next_target:
                 self.target.load_state_dict(self.net.state_dict())

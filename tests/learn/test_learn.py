@@ -43,6 +43,40 @@ def test_monte_carlo_returns_closed_form():
     np.testing.assert_allclose(g, [10 * 0.81, 10 * 0.9, 10.0, 1 - 0.225, -0.25])
 
 
+def _n_step_case():
+    # two episodes: rewards [0, 0, 10] (3 steps, success) and [1, -0.25] (2 steps, collision)
+    reward = np.array([0.0, 0.0, 10.0, 1.0, -0.25])
+    episode = np.array([0, 0, 0, 1, 1])
+    terminal = np.array([False, False, True, False, True])
+    nxt = _js(5, 1, 0.0)._replace(robot=np.arange(5, dtype=np.float32)[:, None].repeat(5, 1))  # row id in s'
+    return Collected(None, reward, nxt, terminal, None, episode, None, None, None)
+
+
+def test_n_step_targets_closed_form():
+    from mesa_deploy.learn.collect import n_step_transitions
+
+    c = _n_step_case()
+    g, nxt, term = n_step_transitions(c, 2, 0.9)
+    np.testing.assert_allclose(g, [0.0, 9.0, 10.0, 1 - 0.225, -0.25])
+    assert term.tolist() == [False, True, True, True, True]
+    assert nxt.robot[:, 0].tolist() == [1, 2, 2, 4, 4]  # s_{t+2}: next_state of row t+1 (or the last row)
+    g1, nxt1, term1 = n_step_transitions(c, 1, 0.9)  # n = 1 is TD(0): the rows as collected
+    np.testing.assert_allclose(g1, c.reward)
+    assert term1.tolist() == c.terminal.tolist() and nxt1.robot[:, 0].tolist() == [0, 1, 2, 3, 4]
+    g_inf, _, t_inf = n_step_transitions(c, 50, 0.9)  # n beyond every episode: Monte-Carlo returns
+    np.testing.assert_allclose(g_inf, monte_carlo_returns(c, 0.9))
+    assert t_inf.all()
+
+
+def test_n_step_refuses_cut_off_episodes():
+    from mesa_deploy.learn.collect import n_step_transitions
+
+    c = _n_step_case()
+    c = c._replace(terminal=np.array([False, False, True, False, False]))
+    with pytest.raises(ValueError, match="whole episodes"):
+        n_step_transitions(c, 3, 0.9)
+
+
 TINY = dict(il_episodes=6, il_epochs=2, il_batch_size=50, rl_episodes=8, rl_warmup_episodes=0,
             updates_per_episode=1, parallel_episodes=4, val_episodes=3, val_interval_episodes=4,
             checkpoint_interval_episodes=4, target_update_episodes=4, memory_capacity=5000, threads=1)
@@ -78,7 +112,7 @@ def test_tb3_preset_trains(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("extra", [{}, {"rl_demo_fraction": 0.5, "explore_top_k": 3, "epsilon_start": 0.5}])
+@pytest.mark.parametrize("extra", [{}, {"rl_demo_fraction": 0.5, "explore_top_k": 3, "epsilon_start": 0.5, "rl_n_step": 4}])
 def test_killed_run_resumes_to_the_same_weights(tmp_path, extra):
     cfg = TrainConfig(scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3),
                       **{**TINY, "rl_episodes": 16, **extra})
