@@ -193,7 +193,7 @@ def _listening_sockets(pid: int) -> list[tuple[str, str, int]]:
 
 
 def _is_loopback_ip(ip: str) -> bool:
-    return ip.startswith("127.") or ip in ("::1", "::ffff:127.0.0.1") or ip.startswith("::ffff:127.")
+    return ip.startswith(("127.", "::ffff:127.")) or ip in ("::1", "::ffff:127.0.0.1")
 
 
 def test_open_sessions_listen_only_on_loopback_at_socket_level():

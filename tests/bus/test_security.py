@@ -31,9 +31,9 @@ from mesa_deploy.errors import ConfigError
 
 zenoh = pytest.importorskip("zenoh")
 x509 = pytest.importorskip("cryptography.x509")
-from cryptography.hazmat.primitives import hashes, serialization  # noqa: E402
-from cryptography.hazmat.primitives.asymmetric import ec  # noqa: E402
-from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID  # noqa: E402
+from cryptography.hazmat.primitives import hashes, serialization
+from cryptography.hazmat.primitives.asymmetric import ec
+from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 ROOT = Path(__file__).resolve().parents[2]
 LAPTOP_PROFILE = ROOT / "configs" / "zenoh-robot.json5"
@@ -55,8 +55,8 @@ def _write_key(key: ec.EllipticCurvePrivateKey, path: Path) -> None:
 def make_pki(d: Path) -> Path:
     """A CA and two leaf certificates (robot: server, CN robot; laptop: client, CN mesa-laptop), both
     valid for 127.0.0.1 and localhost, written as ca.pem, robot.pem/robot-key.pem, laptop.pem/laptop-key.pem."""
-    now = datetime.datetime.now(datetime.timezone.utc)
-    life = dict(not_valid_before=now - datetime.timedelta(minutes=5), not_valid_after=now + datetime.timedelta(hours=2))
+    now = datetime.datetime.now(datetime.UTC)
+    life = {"not_valid_before": now - datetime.timedelta(minutes=5), "not_valid_after": now + datetime.timedelta(hours=2)}
     ca_key = ec.generate_private_key(ec.SECP256R1())
     ca = (x509.CertificateBuilder().subject_name(_name("mesa test CA")).issuer_name(_name("mesa test CA"))
           .public_key(ca_key.public_key()).serial_number(x509.random_serial_number())
