@@ -22,6 +22,7 @@ from __future__ import annotations
 import fnmatch
 import heapq
 import itertools
+import logging
 import random
 import threading
 import time
@@ -29,6 +30,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from ..errors import ConfigError
+
+log = logging.getLogger(__name__)
 
 # Periodic streams: losing one sample is what a lossy link does. One-shot topics (goal_pose,
 # initialpose), latched ones (map, tf_static) and diagnostics are left alone unless asked for.
@@ -153,8 +156,8 @@ class FaultInjector:
                 _, _, fn = heapq.heappop(self._queue)
             try:
                 fn()  # outside the lock: the callback may take the node's lock
-            except Exception:  # noqa: BLE001 - the subscription counts its own errors; keep delivering
-                pass
+            except Exception:  # the subscription counts its own errors; keep delivering
+                log.exception("delayed delivery failed")
 
     def close(self) -> None:
         """Stop the scheduler; samples still waiting are discarded."""

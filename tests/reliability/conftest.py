@@ -59,12 +59,12 @@ def write_scenario(directory: Path, goal_x_m: float = 6.5) -> Path:
 
 
 @pytest.fixture(scope="session")
-def scenario_dir(tmp_path_factory) -> Path:  # noqa: ANN001
+def scenario_dir(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("scenario")
 
 
 @pytest.fixture(scope="session")
-def fault_scenario(scenario_dir) -> Path:  # noqa: ANN001
+def fault_scenario(scenario_dir) -> Path:
     return write_scenario(scenario_dir)
 
 
@@ -91,14 +91,29 @@ class Listener:
         self.samples: dict[str, list[Sample]] = defaultdict(list)
         self._lock = threading.Lock()
         self.bus = Bus(node_settings(port, ZenohSettings()))
+        self.ready = threading.Event()  # subscribed (the hub exists only once the run has started)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._connect, daemon=True)
 
-    def __enter__(self) -> Listener:
-        self.bus.open()
-        for topic in self.TOPICS:
-            self.bus.subscribe(topic, lambda rec, topic=topic: self._add(topic, rec))
+    def _connect(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self.bus.open()  # a zenoh client fails to open while its router is not up yet
+            except Exception:  # noqa: BLE001 - BusError: retry
+                self._stop.wait(0.1)
+                continue
+            for topic in self.TOPICS:
+                self.bus.subscribe(topic, lambda rec, topic=topic: self._add(topic, rec))
+            self.ready.set()
+            return
+
+    def __enter__(self) -> Listener:  # noqa: PYI034
+        self._thread.start()
         return self
 
     def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join(30)
         self.bus.close()
 
     def _add(self, topic: str, rec: object) -> None:
@@ -143,7 +158,7 @@ class Killer:
         t.start()
         return t
 
-    def _wait(self, cond, timeout_s: float = 120.0) -> bool:  # noqa: ANN001
+    def _wait(self, cond, timeout_s: float = 120.0) -> bool:
         deadline = time.monotonic() + timeout_s
         while not cond():
             if time.monotonic() > deadline or self.run.stop.is_set() or getattr(self.run, "sup", None) and self.run.sup.done:
@@ -153,13 +168,13 @@ class Killer:
 
     def _main(self) -> None:
         rng = random.Random(self.seed)
-        if not self._wait(lambda: hasattr(self.run, "sup") and self.run._last_stamp > 0):
+        if not self._wait(lambda: self.listener.ready.is_set() and hasattr(self.run, "sup") and self.run._last_stamp > 0):
             self.error = "the run never started"
             return
         base = self.run._last_stamp + int(self.first_after_s * 1e9)
         for name in self.names:
             at = base + int(rng.uniform(*self.wait_range_s) * 1e9)
-            if not self._wait(lambda: self.run._last_stamp >= at):
+            if not self._wait(lambda at=at: self.run._last_stamp >= at):
                 self.error = f"episode ended before {name} could be killed"
                 return
             pid = self.run.sup.pid(name)
@@ -169,12 +184,12 @@ class Killer:
             self.kills.append(k)
             ready = self.run.ready_dir / name
             # recovered: the new process is up and ready, and the robot got a moving command after that
-            if not self._wait(lambda: self.run.sup.nodes[name].restarts >= 1 and self.run.sup.pid(name) != pid
-                              and ready.exists()):  # fmt: skip
+            if not self._wait(lambda name=name, pid=pid, ready=ready: self.run.sup.nodes[name].restarts >= 1
+                              and self.run.sup.pid(name) != pid and ready.exists()):  # fmt: skip
                 self.error = f"{name} was not restarted"
                 return
             t_ready = time.monotonic()
-            if not self._wait(lambda: any(s.t > t_ready and s.v != 0.0 for s in self.listener.get("cmd_vel")[-20:])):
+            if not self._wait(lambda t_ready=t_ready: any(s.t > t_ready and s.v != 0.0 for s in self.listener.get("cmd_vel")[-20:])):
                 self.error = f"the robot did not drive again after {name} restarted"
                 return
             base = self.run._last_stamp

@@ -13,7 +13,6 @@ its death makes nothing stale: it is only restarted.
 from __future__ import annotations
 
 import warnings
-from collections import defaultdict
 
 import pytest
 from rosbags.highlevel import AnyReader

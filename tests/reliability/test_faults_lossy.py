@@ -51,6 +51,7 @@ def test_dropped_and_delayed_samples_degrade_gracefully_within_limits(tmp_path, 
     run = StackRun(realtime_config(tmp_path, "lossy", scenario, seed=6, extra_args=extra), log=lambda s: None)
     with Listener(run.port) as listener:
         code = run.run()
+    assert listener.ready.is_set()
     assert code in (EXIT_OK, EXIT_EPISODE_FAILED), run.node_status
     (res,) = run.results
     assert res.outcome in ("success", "timeout") and res.collisions == 0, res  # completes, or stops safely

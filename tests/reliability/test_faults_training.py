@@ -25,10 +25,10 @@ from mesa_deploy.policy.checkpoint import load_checkpoint
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
 
 # tiny budget (as tests/learn/test_learn.py): 4 episodes per round, checkpoints every 3 rounds
-TINY = dict(il_episodes=6, il_epochs=2, il_batch_size=50, rl_episodes=24, rl_warmup_episodes=0,
-            updates_per_episode=1, parallel_episodes=4, val_episodes=3, val_interval_episodes=4,
-            checkpoint_interval_episodes=12, target_update_episodes=4, memory_capacity=5000, threads=1,
-            scenario={"name": "circle-crossing", "n_humans": 3})  # fmt: skip
+TINY = {"il_episodes": 6, "il_epochs": 2, "il_batch_size": 50, "rl_episodes": 24, "rl_warmup_episodes": 0,
+        "updates_per_episode": 1, "parallel_episodes": 4, "val_episodes": 3, "val_interval_episodes": 4,
+        "checkpoint_interval_episodes": 12, "target_update_episodes": 4, "memory_capacity": 5000, "threads": 1,
+        "scenario": {"name": "circle-crossing", "n_humans": 3}}  # fmt: skip
 KILL_AFTER_ROW = 16  # RL episode whose log row triggers the kill (last checkpoint: 12)
 MESA_DEPLOY = [sys.executable, "-m", "mesa_deploy.cli"]
 
