@@ -23,6 +23,7 @@ from ..bus.messages import (
     Vec3,
 )
 from ..nav.detection import DetectorConfig, HumanDetector
+from ..nav.scan import ScanGuard
 from ..nav.tracking import MultiTracker, TrackedHuman, TrackerConfig
 from .convert import grid_from_record, pose_to_xy_yaw, scan_data
 from .runtime import NodeContext, run_node
@@ -84,6 +85,7 @@ def setup(ctx: NodeContext) -> None:
     pub_h, pub_m = ctx.bus.publisher("humans"), ctx.bus.publisher("humans/markers")
     join = StampJoin(("scan", "amcl_pose"))
     cache = AnswerCache()
+    guard = ScanGuard()  # counts bad scans; a rejected scan yields no detections (the tracks coast)
 
     def handle(name: str, stamp_ns: int, item: object) -> None:
         st = cache.check(stamp_ns)
@@ -96,16 +98,21 @@ def setup(ctx: NodeContext) -> None:
             return
         scan: LaserScan = got["scan"]
         pose = pose_to_xy_yaw(got["amcl_pose"].pose)
-        dets = detector.detect(scan_data(scan), pose, np.array(SENSOR_OFFSET))
+        data = scan_data(scan)
+        if guard.check(data) == "stamp_backwards":
+            return
+        dets = detector.detect(data, pose, np.array(SENSOR_OFFSET))
         tracks = state["tracker"].update(dets)
         answers = [(pub_h.publish, pub_h.publish(humans_record(stamp_ns, tracks))),
                    (pub_m.publish, pub_m.publish(markers_record(stamp_ns, tracks)))]  # fmt: skip
         cache.remember(stamp_ns, answers)
-        ctx.health.values.update(detections=len(dets.radii_m), tracks=len(tracks), replays=cache.replays)
+        ctx.health.values.update(detections=len(dets.radii_m), tracks=len(tracks), replays=cache.replays,
+                                 **{f"scan_{k}": v for k, v in guard.counts.items()})
         ctx.health.ok("tracking")
 
     def on_initialpose(_: PoseWithCovarianceStamped) -> None:
         state["tracker"] = MultiTracker(TrackerConfig())
+        guard.reset()
         join.reset()
         cache.reset()
 

@@ -34,7 +34,9 @@ from ..bus.messages import (
     Vec3,
 )
 from ..nav.amcl import AmclConfig, ParticleFilter
+from ..nav.scan import ScanGuard, compose
 from .convert import (
+    OdomGuard,
     cov3_from_ros,
     grid_from_record,
     odom_xy_yaw,
@@ -91,35 +93,63 @@ def odom_at(odoms: list[Odometry], stamp_ns: int) -> Odometry:
 
 
 class Localizer:
-    """Node logic (no bus): feed initial poses, scans and odometry; get records to publish."""
+    """Node logic (no bus): feed initial poses, scans and odometry; get records to publish.
+
+    Bad input degrades instead of corrupting the filter: a scan that :class:`~mesa_deploy.nav.scan.ScanGuard`
+    rejects (bad header, wrong beam count) gets a pose from odometry alone (no sensor update; the motion
+    is applied at the next good scan, as AMCL's gating does); a scan or odometry stamped before the last
+    one is dropped (no answer); an odometry jump is absorbed by :class:`~.convert.OdomGuard` (that step
+    counts as no motion) and the published ``map → odom`` keeps the robot's own ``odom`` frame.
+    """
 
     def __init__(self, pf: ParticleFilter) -> None:
         self.pf = pf
         self.initialised = False
         self.initial_cov = np.diag([0.25**2, 0.25**2, 0.2**2])
         self.updates = 0
+        self.scan_guard = ScanGuard()
+        self.odom_guard = OdomGuard()
+
+    def _reset_guards(self) -> None:
+        self.scan_guard.reset()
+        self.odom_guard.reset()
 
     def set_pose(self, xy_yaw: np.ndarray, cov3: np.ndarray) -> None:
         self.pf.set_pose(xy_yaw, cov3)
         self.initial_cov = np.asarray(cov3, dtype=np.float64)
         self.initialised = True
+        self._reset_guards()
 
     def global_localise(self) -> None:
         self.pf.global_localise()
         self.initialised = True
+        self._reset_guards()
+
+    def counters(self) -> dict[str, int]:
+        """Guard counters for diagnostics (``scan_*`` and ``odom_*``)."""
+        out = {f"scan_{k}": v for k, v in self.scan_guard.counts.items()}
+        out.update({f"odom_{k}": v for k, v in self.odom_guard.counts.items()})
+        return out
 
     def step(self, scan: LaserScan, odom: Odometry) -> list[tuple[str, Any]]:
         """(topic, record) pairs for one scan: amcl_pose, tf (map→odom), particle_cloud after an update."""
         if not self.initialised:
             return []
-        o = odom_xy_yaw(odom)
-        updated = self.pf.update(o, scan_data(scan))
+        data = scan_data(scan)
+        verdict = self.scan_guard.check(data)
+        if verdict == "stamp_backwards":
+            return []
+        o = self.odom_guard.check(odom.stamp_ns, odom_xy_yaw(odom))
+        if o is None:
+            return []
+        updated = self.pf.update(o, data) if verdict == "" else False
         self.updates += int(updated)
         est = self.pf.estimate
         cov = est.covariance if est is not None else self.initial_cov
         pose = self.pf.pose_at(o)
         stamp = scan.stamp_ns
-        m2o = self.pf.map_to_odom()
+        # the filter runs in the guarded odom frame (guard output = offset ⊕ raw odom): map → raw odom
+        m2o = compose(self.pf.map_to_odom(), self.odom_guard.offset_xy_yaw)
         tf = TFMessage(
             (TransformStamped(stamp, "map", "odom", Vec3(m2o[0], m2o[1], 0.0), Quat.from_yaw(m2o[2])),)
         )
@@ -150,7 +180,7 @@ def setup(ctx: NodeContext) -> None:
         cache.remember(scan.stamp_ns, answers)
         est = loc.pf.estimate
         ctx.health.values.update(updates=loc.updates, particles=len(loc.pf.particles), replays=cache.replays,
-                                 clusters=est.n_clusters if est is not None else 0)  # fmt: skip
+                                 clusters=est.n_clusters if est is not None else 0, **loc.counters())  # fmt: skip
         if loc.initialised:
             ctx.health.ok("tracking")
         else:
