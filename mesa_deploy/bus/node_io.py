@@ -159,6 +159,11 @@ class Bus:
             raise BusError("bus is not open (use `with Bus(settings) as bus:`)")
         return self._session
 
+    @property
+    def subscriptions(self) -> tuple[Subscription, ...]:
+        """Every subscription declared on this bus (their counters feed the node's diagnostics)."""
+        return tuple(self._subscriptions)
+
     def topic(self, name: str | Topic) -> Topic:
         return name if isinstance(name, Topic) else get_topic(name, self.codec.distro)
 

@@ -229,6 +229,7 @@ class Trainer:
             "memory": mem, "rng": json.dumps(self.rng.bit_generator.state), "torch_rng": torch.get_rng_state(),
             "il_done": self.il_done, "rl_episode": self.rl_episode, "wall_s": self.wall(),
             "best_key": json.dumps(self.best_key), "config": json.dumps(to_dict(self.cfg)),
+            "log_bytes": (self.out / "log.csv").stat().st_size if (self.out / "log.csv").exists() else 0,
         }
         tmp = self.out / "train_state.pt.tmp"
         torch.save(state, tmp)
@@ -254,6 +255,10 @@ class Trainer:
         bk = json.loads(s["best_key"])
         self.best_key = tuple(bk) if bk is not None else None
         self.wall_offset, self.t0 = float(s["wall_s"]), time.time()
+        log = self.out / "log.csv"
+        if log.exists() and "log_bytes" in s:  # drop rows logged after this checkpoint: they are redone now
+            with log.open("r+b") as f:
+                f.truncate(int(s["log_bytes"]))
         return True
 
     # ---------------------------------------------------------------- phases

@@ -106,6 +106,9 @@ class NodeContext:
 
     def publish_diagnostics(self, stamp_ns: int | None = None) -> None:
         self.health.values["callback_errors"] = self.callback_errors
+        for sub in self.bus.subscriptions:  # undecodable payloads, per subscribed topic (never silent)
+            if sub.topic is not None and sub.dropped:
+                self.health.values[f"dropped/{sub.topic.name}"] = sub.dropped
         if self.bus.faults is not None:
             self.health.values.update(self.bus.faults.counters())
         self._diag.publish(self.health.status(time.time_ns() if stamp_ns is None else stamp_ns))

@@ -1,13 +1,13 @@
 """Launch and supervise the deployment stack: ``sim`` (every node + pybullet) or ``robot`` (every node
 minus sim, against a TurtleBot3's zenoh-bridge-ros2dds).
 
-The launcher's own bus session is the discovery hub (``hub_settings`` on a free loopback port; every
-node connects to it, gossip does the rest, see docs/bus.md). Through it the launcher listens to
+The launcher's own bus session is the hub: a zenoh router (``hub_settings``) on a free loopback port;
+every node is a zenoh client of it (``node_settings``), so no gossip or multicast is needed (docs/bus.md). Through it the launcher listens to
 ``diagnostics`` (node health → :meth:`Supervisor.heartbeat`; the sim's episode events) and, in sim
 mode, to the ground-truth and estimate topics that :mod:`.metrics` scores.
 
 Start-up barrier: every node touches a ready file once subscribed; when all are ready (and after a
-settle time for the peer-to-peer links), the launcher creates the sim's start file. Restarts:
+settle time for the client links), the launcher creates the sim's start file. Restarts:
 localization gets the last ``amcl_pose`` back as ``initialpose``, the planner the last ``goal_pose``,
 the sim resumes with the episodes still to run, a recorder writes a new ``.partN.mcap`` file (the
 killed one stays as it was; ``mesa-deploy recover`` completes it).
@@ -91,7 +91,7 @@ class StackRun:
     # ------------------------------------------------------------------ node command lines
     def _specs(self) -> list[NodeSpec]:
         cfg = self.cfg
-        node = node_settings(self.port, cfg.zenoh)  # the hub, plus the robot's bridge in robot mode
+        node = node_settings(self.port, cfg.zenoh)  # a client of the hub (robot mode: the bridge endpoint is a fallback)
         bus_argv = settings_to_argv(
             node.replace(connect=node.connect + cfg.zenoh.connect, allow_non_loopback=True)
         )

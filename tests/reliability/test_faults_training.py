@@ -97,22 +97,7 @@ def test_sigkilled_training_resumes_to_the_same_weights(runs):
     assert sa["rng"] == sb["rng"] and torch.equal(sa["torch_rng"], sb["torch_rng"])
 
 
-@pytest.mark.xfail(strict=True, reason="resume appends to log.csv without dropping the rows written after the "
-                   "last checkpoint, so the redone rounds appear twice (fix: truncate log.csv to the checkpoint's "
-                   "rl_episode in Trainer.load_state)")  # fmt: skip
 def test_sigkilled_training_resumes_to_the_same_log(runs):
     a, b = log_rows(runs["a"]), log_rows(runs["b"])
     assert [(r["phase"], r["episode"]) for r in b] == [(r["phase"], r["episode"]) for r in a]
     assert b == a
-
-
-def test_the_resumed_log_differs_only_by_the_redone_rows(runs):
-    """What the xfail above is about, exactly: the values are identical; only the rows logged between
-    the checkpoint and the kill (RL episodes 13..16) are there twice, the killed run's copy first."""
-    a, b = log_rows(runs["a"]), log_rows(runs["b"])
-    key = [(r["phase"], r["episode"], r["epoch"]) for r in b]
-    dup = sorted({k for k in key if key.count(k) > 1})
-    assert dup == [("rl", "16", "")]
-    first = key.index(dup[0])
-    assert b[:first] + b[first + 1 :] == a  # drop the killed run's copy → the uninterrupted log
-    assert runs["rows_at_kill"] == first + 1

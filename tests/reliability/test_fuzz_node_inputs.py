@@ -197,7 +197,6 @@ def test_a_failing_callback_is_counted_and_the_next_sample_still_handled():
     assert "ValueError: boom" in sub.last_error and "boom" in ctx.health.message
 
 
-@pytest.mark.xfail(reason="runtime.py publishes callback_errors but not Subscription.dropped (report: issue 8)")
 def test_dropped_payloads_appear_in_the_diagnostics():
     ctx, session = node_context(planner, "planner", [])
     sub = next(s for s in ctx.bus._subscriptions if s.topic is not None and s.topic.name == "amcl_pose")
