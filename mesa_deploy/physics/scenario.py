@@ -129,6 +129,7 @@ class PhysicsConfig:
     wall_height_m: float = 1.0  # extrusion height of occupied cells [m]
     solver_iterations: int = 50  # Bullet constraint solver iterations [-]
     human_rays: str = "analytic"  # LiDAR vs humans: analytic (closed form) | bullet (ray cast bodies)
+    wall_rays: str = "analytic"  # LiDAR vs wall boxes: analytic (slab test) | bullet (p.rayTestBatch)
 
     def __post_init__(self) -> None:
         if not 30.0 <= self.physics_hz <= 2000.0:
@@ -141,8 +142,11 @@ class PhysicsConfig:
             )
         if self.lidar not in ("hokuyo", "lds01"):
             raise ValueError(f"field 'physics.lidar' = {self.lidar!r} is not one of ['hokuyo', 'lds01']")
-        if self.human_rays not in ("analytic", "bullet"):
-            raise ValueError(f"field 'physics.human_rays' = {self.human_rays!r} is not one of ['analytic', 'bullet']")
+        for name in ("human_rays", "wall_rays"):
+            if getattr(self, name) not in ("analytic", "bullet"):
+                raise ValueError(
+                    f"field 'physics.{name}' = {getattr(self, name)!r} is not one of ['analytic', 'bullet']"
+                )
         if self.lidar_noise_std_m is not None and self.lidar_noise_std_m < 0:
             raise ValueError(f"field 'physics.lidar_noise_std_m' must be >= 0, got {self.lidar_noise_std_m!r}")
         if not self.wall_height_m > 0 or self.solver_iterations < 1:

@@ -173,7 +173,11 @@ class PhysicsWorld:
         p.changeDynamics(
             self.robot.body, -1, activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=self.client
         )
-        self.lidar = Lidar(self.client, self.lidar_profile, self.sim.physics.human_rays)
+        centres, half, grid_yaw = boxes_to_world(self.map, self.wall_boxes)
+        self.lidar = Lidar(
+            self.client, self.lidar_profile, self.sim.physics.human_rays, self.sim.physics.wall_rays,
+            (centres, half, grid_yaw, self.sim.physics.wall_height_m),
+        )  # fmt: skip
         self.odom = WheelOdometry(
             self.model.wheel_radius_m, self.model.wheel_separation_m, self.sim.robot.odometry,
             np.random.default_rng(odom_ss),

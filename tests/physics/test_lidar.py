@@ -10,7 +10,16 @@ import pytest
 from physics_helpers import room_sim, with_flow, with_physics
 
 from mesa_deploy.errors import ConfigError
-from mesa_deploy.physics.lidar import HOKUYO, LDS01, LidarProfile, ranges_from_hits, ray_circle_distances
+from mesa_deploy.physics.lidar import (
+    HOKUYO,
+    LDS01,
+    LidarProfile,
+    ranges_from_hits,
+    ray_box_distances,
+    ray_circle_distances,
+)
+from mesa_deploy.physics.scenario import load_sim
+from mesa_deploy.physics.walls import boxes_to_world
 from mesa_deploy.physics.world import PhysicsWorld
 
 
@@ -107,3 +116,65 @@ def test_profile_validation() -> None:
         LidarProfile(range_min_m=3.0, range_max_m=2.0)
     with pytest.raises(ConfigError, match="'beams' must be in"):
         dataclasses.replace(LDS01, beams=0)
+
+
+def test_ray_box_closed_form() -> None:
+    # unit square centred at (2, 0); a 45° grid yaw turns it into a diamond with corners on the axes
+    d = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [math.sqrt(0.5), math.sqrt(0.5)]])
+    t = ray_box_distances(np.zeros(2), d, np.array([[2.0, 0.0]]), np.array([[0.5, 0.5]]), 0.0)
+    np.testing.assert_allclose(t[:2], [1.5, np.inf])
+    assert t[2] == np.inf
+    assert t[3] == np.inf  # y = x stays above the square (y ≤ 0.5 only for x ≤ 0.5 < 1.5)
+    rot = ray_box_distances(np.zeros(2), d[:1], np.array([[2.0, 0.0]]), np.array([[0.5, 0.5]]), math.pi / 4)
+    np.testing.assert_allclose(rot, [2.0 - math.sqrt(0.5)])  # the diamond's left corner
+    inside = ray_box_distances(np.array([2.1, 0.0]), d, np.array([[2.0, 0.0]]), np.array([[0.5, 0.5]]), 0.3)
+    np.testing.assert_array_equal(inside, 0.0)
+    assert ray_box_distances(np.zeros(2), d, np.zeros((0, 2)), np.zeros((0, 2)), 0.0).tolist() == [np.inf] * 4
+
+
+@pytest.mark.parametrize("name", ["corridor", "office"])
+def test_analytic_wall_rays_equal_bullet_cast(name: str) -> None:
+    """Closed-form wall hits equal Bullet's ray batch, except beams grazing a box corner (< 4 cm away:
+    Bullet rounds box corners by its 0.04 m collision margin)."""
+    sim = load_sim(name)
+    sweeps: dict[str, list] = {}
+    for mode in ("analytic", "bullet"):
+        cfg = dataclasses.replace(
+            sim, physics=dataclasses.replace(sim.physics, wall_rays=mode, lidar_noise_std_m=0.0),
+            humans=dataclasses.replace(sim.humans, max_humans=0),
+        )  # fmt: skip
+        with PhysicsWorld(cfg) as world:
+            res = world.reset(seed=3)
+            out = []
+            for _ in range(20):
+                x, y, _, yaw = world.robot.pose()
+                off = world.robot.scan_offset
+                sensor = np.array([x + math.cos(yaw) * off[0] - math.sin(yaw) * off[1],
+                                   y + math.sin(yaw) * off[0] + math.cos(yaw) * off[1]])  # fmt: skip
+                out.append((res.scan.ranges.astype(np.float64), sensor, yaw + world.lidar_profile.angles()))
+                res = world.step((0.2, 0.6))
+            corners = _box_corners(world)
+        sweeps[mode] = out
+    n_beams = bad = 0
+    for (ra, sensor, ang), (rb, _, _) in zip(sweeps["analytic"], sweeps["bullet"]):
+        assert np.array_equal(np.isfinite(ra), np.isfinite(rb))
+        fin = np.isfinite(ra)
+        n_beams += int(fin.sum())
+        diff = np.zeros_like(ra)
+        diff[fin] = np.abs(ra[fin] - rb[fin])
+        for i in np.flatnonzero(diff > 5e-3):
+            bad += 1
+            near = min(ra[i], rb[i])
+            hit = sensor + near * np.array([math.cos(ang[i]), math.sin(ang[i])])
+            assert np.min(np.hypot(*(corners - hit).T)) < 0.04, (i, ra[i], rb[i])
+    assert n_beams > 5000 and bad <= n_beams * 1e-3
+
+
+def _box_corners(world: PhysicsWorld) -> np.ndarray:
+    centres, half, yaw = boxes_to_world(world.map, world.wall_boxes)
+    c, s = math.cos(yaw), math.sin(yaw)
+    out = []
+    for sx, sy in ((-1, -1), (-1, 1), (1, -1), (1, 1)):
+        lx, ly = sx * half[:, 0], sy * half[:, 1]
+        out.append(centres + np.stack([c * lx - s * ly, s * lx + c * ly], axis=-1))
+    return np.concatenate(out)
