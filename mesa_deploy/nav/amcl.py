@@ -48,12 +48,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from ..errors import ConfigError
+from .global_loc import (GlobalLocConfig, Mixture, candidate_poses, mixture_allocation, scan_hypotheses,
+                         see_through, see_through_fraction)
 from .laser_model import LaserModelConfig, LikelihoodField
 from .map_file import OccupancyMap
 from .motion_model import MotionModelConfig, sample, wrap
@@ -80,6 +83,8 @@ class AmclConfig:
     global_anneal_start: float = 0.02  # after global_localise: first likelihood exponent (1 = off) [-]
     global_anneal_growth: float = 1.8  # ... multiplied by this each update until it reaches 1 [-]
     global_max_particles: int = 10000  # particles of global_localise, kept as the cap while annealing [-]
+    global_init: Literal["uniform", "scan_match"] = "scan_match"  # how the first scan after global_localise seeds [-]
+    global_loc: GlobalLocConfig = field(default_factory=GlobalLocConfig)  # scan_match seeding, mixture, consistency
     non_free_weight: float = 1e-6  # weight factor of a particle outside free space (wall / unknown cell; 1 = off) [-]
     sensor_offset_xy_yaw: tuple[float, float, float] = (-0.032, 0.0, 0.0)  # base_scan in base_footprint (TB3 burger)
     motion: MotionModelConfig = field(default_factory=MotionModelConfig)
@@ -98,6 +103,9 @@ class AmclConfig:
         if self.global_max_particles < self.min_particles:
             raise ConfigError(f"AmclConfig: field 'global_max_particles' must be ≥ min_particles, got "
                               f"{self.global_max_particles}")
+        if self.global_init not in ("uniform", "scan_match"):
+            raise ConfigError(f"AmclConfig: field 'global_init' = {self.global_init!r} is not one of "
+                              f"['uniform', 'scan_match']")
         if not 0.0 < self.non_free_weight <= 1.0:
             raise ConfigError(f"AmclConfig: field 'non_free_weight' must be in (0, 1], got {self.non_free_weight!r}")
         for name in ("kld_err", "kld_z", "bin_xy_m", "bin_yaw_rad"):
@@ -182,12 +190,17 @@ class ParticleFilter:
         self._estimate: PoseEstimate | None = None
         self._anneal = 1.0
         self._global_phase = False
+        self._seed_pending = False
+        self._candidates: np.ndarray | None = None
+        self._mixture: Mixture | None = None
+        self.hypotheses = None  # global_loc.Hypotheses of the last scan-matched seeding (None: none yet)
 
     # ------------------------------------------------------------------ setup
     def set_map(self, grid: OccupancyMap) -> None:
         """Use a new static map (likelihood field and free cells are recomputed)."""
         self.grid = grid
         self.field = LikelihoodField(grid, self.config.laser)
+        self._candidates = None
         self._free_rc = np.argwhere(grid.data == 0)
         if len(self._free_rc) == 0:
             raise ConfigError(f"{grid.source}: map has no free cell to localise in")
@@ -209,6 +222,8 @@ class ParticleFilter:
     def _reset(self, particles: np.ndarray, anneal: float = 1.0) -> None:
         self._anneal = anneal
         self._global_phase = False
+        self._seed_pending = False
+        self._mixture = None
         self.particles = particles
         self.weights = np.full(len(particles), 1.0 / len(particles))
         self.w_slow = self.w_fast = 0.0
@@ -232,6 +247,28 @@ class ParticleFilter:
         """(Re)initialise with ``max_particles`` uniform over free space (unknown pose)."""
         self._reset(self._uniform_poses(self.config.global_max_particles), self.config.global_anneal_start)
         self._global_phase = True
+        self._seed_pending = self.config.global_init == "scan_match"
+
+    def _seed_from_scan(self, scan: ScanData, extra: np.ndarray | None = None) -> None:
+        """Replace the cloud by Gaussian clouds around scan-matched hypotheses (and the (3,) pose
+        ``extra`` if given) and enter the mixture phase; keeps the cloud when there is no hypothesis."""
+        g = self.config.global_loc
+        if self._candidates is None:
+            self._candidates = candidate_poses(self.grid, self.field.distance_m, g)
+        h = scan_hypotheses(self.field, scan, np.asarray(self.config.sensor_offset_xy_yaw), g, self._candidates)
+        self.hypotheses = h
+        poses = h.poses_xy_yaw if extra is None else np.vstack([h.poses_xy_yaw, np.asarray(extra).reshape(1, 3)])
+        if len(poses) == 0:
+            return
+        k = g.particles_per_hypothesis
+        around = np.repeat(poses, k, axis=0)
+        around += self.rng.standard_normal(around.shape) * [g.spread_xy_m, g.spread_xy_m, g.spread_yaw_rad]
+        around[:, 2] = wrap(around[:, 2])
+        self.particles = around
+        self.weights = np.full(len(around), 1.0 / len(around))
+        self._mixture = Mixture(labels=np.repeat(np.arange(len(poses)), k))
+        self._anneal = 1.0  # the hypotheses are already matched: no annealing
+        self._global_phase = False
 
     # ------------------------------------------------------------------ update
     def update(self, odom_xy_yaw: np.ndarray, scan: ScanData) -> bool:
@@ -253,6 +290,9 @@ class ParticleFilter:
             self.particles = sample(self.particles, self._odom_last, odom, self.config.motion, self.rng)
         self._force = False
         self._odom_last = odom.copy()
+        if self._seed_pending:
+            self._seed_pending = False
+            self._seed_from_scan(scan)
         self._sensor_update(scan)
         self._estimate = self._compute_estimate(odom)
         self._n_updates += 1
@@ -262,11 +302,14 @@ class ParticleFilter:
 
     def _sensor_update(self, scan: ScanData) -> None:
         allow_skip = self.random_fraction <= self.config.beam_skip_max_random_fraction
-        sc = self.field.score(self.particles, scan, self.config.sensor_offset_xy_yaw, allow_skip)
+        groups = None if self._mixture is None else self._mixture.labels  # skip only beams no hypothesis explains
+        sc = self.field.score(self.particles, scan, self.config.sensor_offset_xy_yaw, allow_skip, groups)
         logprior = np.log(np.maximum(self.weights, 1e-300))
         logw = logprior + self._anneal * sc.loglik
         if self.config.non_free_weight < 1.0:
             logw = logw + math.log(self.config.non_free_weight) * ~self.in_free_space(self.particles)
+        if self._mixture is not None:  # negative information per hypothesis: beams through mapped walls
+            logw = logw + self._see_through_loglik(scan)[self._mixture.labels]
         self._anneal = min(1.0, self._anneal * self.config.global_anneal_growth)
         w = np.exp(logw - logw.max())
         self.weights = w / w.sum()
@@ -286,6 +329,32 @@ class ParticleFilter:
             self.w_slow += self.config.recovery_alpha_slow * (w_avg - self.w_slow)
             self.w_fast += self.config.recovery_alpha_fast * (w_avg - self.w_fast)
 
+    def hypothesis_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """Mixture phase: (H, 3) weighted mean pose and (H,) mass of every hypothesis label (mass 0:
+        dropped). Raises ConfigError outside the mixture phase."""
+        if self._mixture is None:
+            raise ConfigError("ParticleFilter.hypothesis_poses: not in the mixture phase")
+        lab = self._mixture.labels
+        n_h = int(lab.max()) + 1
+        mass = np.bincount(lab, weights=self.weights, minlength=n_h)
+        m = np.maximum(mass, 1e-300)
+        xy = np.column_stack([np.bincount(lab, weights=self.weights * self.particles[:, k], minlength=n_h) / m
+                              for k in (0, 1)])
+        yaw = np.arctan2(np.bincount(lab, weights=self.weights * np.sin(self.particles[:, 2]), minlength=n_h),
+                         np.bincount(lab, weights=self.weights * np.cos(self.particles[:, 2]), minlength=n_h))
+        return np.column_stack([xy, yaw]), mass
+
+    def _see_through_loglik(self, scan: ScanData) -> np.ndarray:
+        """(H,) ``see_through_loglik`` × beams through walls at each live hypothesis' mean pose."""
+        poses, mass = self.hypothesis_poses()
+        out = np.zeros(len(mass))
+        live = np.flatnonzero(mass > 0)
+        g = self.config.global_loc
+        through, _ = see_through(self.grid, poses[live], scan, np.asarray(self.config.sensor_offset_xy_yaw), g,
+                                 self.config.laser.occupied_threshold)
+        out[live] = g.see_through_loglik * through
+        return out
+
     def _bin_keys(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N, 3) int64 histogram bin indices and (N,) int64 scalar keys."""
         cfg = self.config
@@ -301,8 +370,33 @@ class ParticleFilter:
         off = 1 << 20
         return ((ix + off) << 27) | ((iy + off) << 6) | it
 
+    def _resample_mixture(self, mix: Mixture) -> None:
+        """Per-hypothesis low-variance resampling with :func:`.global_loc.mixture_allocation` counts."""
+        g = self.config.global_loc
+        mass, counts = mixture_allocation(self.weights, mix.labels, g)
+        mix.n_updates += 1
+        if mix.n_updates >= g.max_mixture_updates:
+            counts = np.where(np.arange(len(counts)) == int(np.argmax(mass)), counts, 0)
+        parts, labels, weights = [], [], []
+        for h in np.flatnonzero(counts):
+            idx = np.flatnonzero(mix.labels == h)
+            pick = idx[low_variance_resample(self.weights[idx], int(counts[h]), self.rng)]
+            parts.append(self.particles[pick])
+            labels.append(np.full(len(pick), h))
+            weights.append(np.full(len(pick), mass[h] / len(pick)))
+        self.particles = np.vstack(parts)
+        w = np.concatenate(weights)
+        self.weights = w / w.sum()
+        mix.labels = np.concatenate(labels)
+        if np.count_nonzero(counts) == 1:
+            self._mixture = None  # one hypothesis left: ordinary AMCL from the next update on
+            self.weights = np.full(len(self.particles), 1.0 / len(self.particles))
+
     def _resample(self) -> None:
         cfg = self.config
+        if self._mixture is not None:
+            self._resample_mixture(self._mixture)
+            return
         cap = cfg.global_max_particles if self._global_phase else cfg.max_particles
         if self._global_phase and self._anneal >= 1.0:
             self._global_phase = False  # annealing over: back to the tracking particle budget
@@ -357,8 +451,13 @@ class ParticleFilter:
         return label[inv.ravel()], int(n_comp)
 
     def _compute_estimate(self, odom: np.ndarray) -> PoseEstimate:
-        label, n_comp = self.clusters()
-        wsum = np.bincount(label, weights=self.weights, minlength=n_comp)
+        if self._mixture is not None:  # mixture phase: the heaviest hypothesis
+            label = self._mixture.labels
+            wsum = np.bincount(label, weights=self.weights)
+            n_comp = int(np.count_nonzero(wsum))
+        else:
+            label, n_comp = self.clusters()
+            wsum = np.bincount(label, weights=self.weights, minlength=n_comp)
         best = label == int(np.argmax(wsum))
         p = self.particles[best]
         w = self.weights[best] / self.weights[best].sum()

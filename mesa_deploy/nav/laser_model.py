@@ -38,6 +38,7 @@ from typing import Literal
 
 import numpy as np
 from scipy import ndimage
+from scipy.sparse import coo_matrix
 
 from ..errors import ConfigError
 from .map_file import OccupancyMap
@@ -133,7 +134,8 @@ class LikelihoodField:
         return self.score(particles, scan, sensor_offset).loglik
 
     def score(self, particles: np.ndarray, scan: ScanData,
-              sensor_offset: np.ndarray = (0.0, 0.0, 0.0), allow_skip: bool = True) -> BeamScore:
+              sensor_offset: np.ndarray = (0.0, 0.0, 0.0), allow_skip: bool = True,
+              groups: np.ndarray | None = None) -> BeamScore:
         """Score ``scan`` for (N, 3) particle poses (map frame).
 
         Args:
@@ -142,6 +144,9 @@ class LikelihoodField:
             sensor_offset: (3,) ``base_scan`` pose in the robot frame.
             allow_skip: False disables beam skipping for this call (the filter does so while it
                 recovers: skipping assumes the cloud is roughly right).
+            groups: optional (N,) int hypothesis label per particle: a beam is then skipped only when
+                *no* group has ``beam_skip_threshold`` of its particles explaining it (a beam that
+                tells two look-alike places apart is explained by one of them and must stay).
         Returns:
             :class:`BeamScore` (all zeros, no information, when no beam is valid).
         """
@@ -161,7 +166,15 @@ class LikelihoodField:
         pz = cfg.z_hit * np.exp(-(d * d) / (2.0 * cfg.sigma_hit_m**2)) + cfg.z_rand / scan.range_max_m
         keep = np.ones(len(ranges), bool)
         if cfg.beam_skip and allow_skip and n > 0:
-            explained = (d < cfg.beam_skip_distance_m).mean(axis=0) >= cfg.beam_skip_threshold
+            near = d < cfg.beam_skip_distance_m
+            if groups is None:
+                explained = near.mean(axis=0) >= cfg.beam_skip_threshold
+            else:
+                _, inv = np.unique(np.asarray(groups), return_inverse=True)
+                inv = inv.ravel()
+                member = coo_matrix((np.ones(n), (inv, np.arange(n))), shape=(int(inv.max()) + 1, n)).tocsr()
+                frac = (member @ near.astype(np.float64)) / np.bincount(inv)[:, None]
+                explained = (frac >= cfg.beam_skip_threshold).any(axis=0)
             if explained.mean() >= 1.0 - cfg.beam_skip_error_threshold:
                 keep = explained
         if cfg.combine == "amcl":

@@ -172,3 +172,70 @@ def move_points(points_xy: np.ndarray, pose_from: np.ndarray, pose_to: np.ndarra
     c, s = math.cos(a), math.sin(a)
     rel = np.asarray(points_xy, dtype=np.float64) - np.asarray(pose_from[:2], dtype=np.float64)
     return np.column_stack([c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1]]) + pose_to[:2]
+
+
+@dataclass(frozen=True)
+class BatchMatch:
+    """Outcome of :func:`refine_poses` for M poses.
+
+    Attributes:
+        poses_xy_yaw: (M, 3) refined robot poses (map frame; yaw wrapped).
+        n_inliers: (M,) inlier points at the refined poses.
+        rms_m: (M,) RMS distance of the inliers to the map [m] (``inf`` without inliers).
+    """
+
+    poses_xy_yaw: np.ndarray
+    n_inliers: np.ndarray
+    rms_m: np.ndarray
+
+
+def refine_poses(field: DistanceField, points_robot_xy: np.ndarray, poses_xy_yaw: np.ndarray,
+                 config: ScanMatchConfig | None = None) -> BatchMatch:
+    """:func:`refine_pose` for many candidate poses at once (same scan), vectorised over the poses.
+
+    The same objective and Gauss–Newton step as :func:`refine_pose`, each pose with its own prior
+    centred on itself; a pose with fewer than ``min_inliers`` inliers at an iteration is not moved
+    in that iteration. Used to polish global-localisation candidates (:mod:`.global_loc`).
+
+    Args:
+        field: distance field of the static map.
+        points_robot_xy: (P, 2) scan endpoints in the *robot* frame (``base_footprint``) [m].
+        poses_xy_yaw: (M, 3) starting robot poses (map frame).
+        config: parameters (``max_points`` subsamples the points).
+    Returns:
+        :class:`BatchMatch`.
+    """
+    cfg = config or ScanMatchConfig()
+    x0 = np.asarray(poses_xy_yaw, dtype=np.float64).reshape(-1, 3)
+    q = np.asarray(points_robot_xy, dtype=np.float64).reshape(-1, 2)
+    if len(q) > cfg.max_points:
+        q = q[np.linspace(0, len(q) - 1, cfg.max_points).round().astype(np.int64)]
+    m_poses, n_pts = len(x0), len(q)
+    prior_inv = np.array([cfg.prior_xy_m**-2, cfg.prior_xy_m**-2, cfg.prior_yaw_rad**-2])
+    x = x0.copy()
+
+    def residuals(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        c, s = np.cos(x[:, 2])[:, None], np.sin(x[:, 2])[:, None]
+        rel = np.stack([c * q[None, :, 0] - s * q[None, :, 1], s * q[None, :, 0] + c * q[None, :, 1]], axis=-1)
+        d, g = field.value_and_gradient((rel + x[:, None, :2]).reshape(-1, 2), outside_m=cfg.inlier_m + 1.0)
+        return d.reshape(m_poses, n_pts), g.reshape(m_poses, n_pts, 2), rel
+
+    for _ in range(cfg.iterations):
+        d, g, rel = residuals(x)
+        inl = d < cfg.inlier_m
+        w = np.where(inl, np.minimum(1.0, cfg.huber_m / np.maximum(np.abs(d), 1e-12)), 0.0) / cfg.point_std_m**2
+        jac = np.concatenate([g, (-g[..., 0] * rel[..., 1] + g[..., 1] * rel[..., 0])[..., None]], axis=-1)
+        hess = np.einsum("mpi,mp,mpj->mij", jac, w, jac) + np.diag(prior_inv)[None]
+        dx = x - x0
+        dx[:, 2] = np.arctan2(np.sin(dx[:, 2]), np.cos(dx[:, 2]))
+        rhs = -(np.einsum("mpi,mp->mi", jac, w * d) + prior_inv[None] * dx)
+        step = np.linalg.solve(hess, rhs[..., None])[..., 0]
+        step[inl.sum(axis=1) < cfg.min_inliers] = 0.0
+        x = x + step
+    d, _, _ = residuals(x)
+    inl = d < cfg.inlier_m
+    n_in = inl.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rms = np.where(n_in > 0, np.sqrt(np.where(inl, d * d, 0.0).sum(axis=1) / np.maximum(n_in, 1)), np.inf)
+    x[:, 2] = np.arctan2(np.sin(x[:, 2]), np.cos(x[:, 2]))
+    return BatchMatch(x, n_in, rms)

@@ -113,8 +113,8 @@ def test_particle_count_adapts_to_spread(room):
     pf.set_pose(np.array([3.0, 2.0, 0.0]), np.diag([1e-4, 1e-4, 1e-4]))
     pf.update(np.zeros(3), s)
     assert len(pf.particles) == 500  # one or two bins: min_particles
-    flat = ParticleFilter(room, AmclConfig(global_max_particles=2000, laser=LaserModelConfig(z_hit=0.0, z_rand=1.0)),
-                          seed=0)
+    flat = ParticleFilter(room, AmclConfig(global_max_particles=2000, global_init="uniform",
+                                           laser=LaserModelConfig(z_hit=0.0, z_rand=1.0)), seed=0)
     flat.global_localise()
     flat.update(np.zeros(3), s)  # uninformative model: the spread stays → the bound hits max
     assert len(flat.particles) == 2000
@@ -122,7 +122,7 @@ def test_particle_count_adapts_to_spread(room):
 
 def test_global_phase_keeps_its_larger_budget_until_annealing_ends(room):
     s = synthetic_scan(room, np.array([3.0, 2.0, 0.0]), sensor_offset=OFFSET)
-    cfg = AmclConfig(global_max_particles=6000, global_anneal_start=0.25, global_anneal_growth=2.0,
+    cfg = AmclConfig(global_max_particles=6000, global_anneal_start=0.25, global_anneal_growth=2.0, global_init="uniform",
                      laser=LaserModelConfig(z_hit=0.0, z_rand=1.0))  # flat model: the bound stays at its cap
     pf = ParticleFilter(room, cfg, seed=0)
     pf.global_localise()
