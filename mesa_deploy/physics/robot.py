@@ -9,7 +9,12 @@ with a bounded torque, so wheel slip, inertia and contact with humans/walls act 
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import sys
+import xml.etree.ElementTree as ET
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,10 +26,13 @@ from ..errors import ConfigError
 URDF_DIR = Path(__file__).resolve().parents[2] / "robots" / "turtlebot3_urdf"
 
 #: collision filter groups (bits): static world (ground, walls), robot links, human bodies.
-#: The robot collides with world and humans; LiDAR rays never hit the robot.
-WORLD_GROUP = 1
+#: The robot collides with world and humans; LiDAR rays never hit the robot. A pair is tested only
+#: if each one's group is in the other's mask; pybullet's ray queries carry group RAY_GROUP
+#: (Bullet's DefaultFilter, bit 1), so a body that rays must hit has that bit in its mask.
+RAY_GROUP = 1
 ROBOT_GROUP = 2
 HUMAN_GROUP = 4
+WORLD_GROUP = 8
 
 
 @dataclass(frozen=True)
@@ -95,8 +103,60 @@ def slew(current: float, target: float, max_step: float) -> float:
     return current + min(max(target - current, -max_step), max_step)
 
 
+def fixed_offset(urdf_path: Path, parent: str, child: str) -> np.ndarray:
+    """Position (3,) [m] of link ``child`` in link ``parent`` along a chain of fixed joints (pure URDF parse).
+
+    Raises:
+        ConfigError: no chain of fixed joints from ``parent`` to ``child``.
+    """
+    joints = {}
+    for j in ET.parse(urdf_path).getroot().findall("joint"):
+        if j.get("type") == "fixed":
+            o = j.find("origin")
+            xyz = [float(v) for v in (o.get("xyz", "0 0 0") if o is not None else "0 0 0").split()]
+            rpy = [float(v) for v in (o.get("rpy", "0 0 0") if o is not None else "0 0 0").split()]
+            joints[j.find("child").get("link")] = (j.find("parent").get("link"), np.array(xyz), rpy)  # type: ignore[union-attr]
+    pos, link = np.zeros(3), child
+    while link != parent:
+        if link not in joints:
+            raise ConfigError(f"{urdf_path}: no fixed joint chain from {parent!r} to {child!r}")
+        up, xyz, rpy = joints[link]
+        rot = np.array(p.getMatrixFromQuaternion(p.getQuaternionFromEuler(rpy))).reshape(3, 3)
+        pos = xyz + rot @ pos  # child frame → parent frame
+        link = up
+    return pos
+
+
+@contextlib.contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    """Silence C-level stdout, file descriptor 1 (pybullet's URDF importer prints every merged link)."""
+    fd = 1
+    try:
+        sys.stdout.flush()
+        saved = os.dup(fd)
+    except OSError:  # no fd 1: nothing to silence
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), fd)
+        yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+
+
 class RobotBody:
-    """A loaded TurtleBot3 in one pybullet client (ids, joint indices, motor commands)."""
+    """A loaded TurtleBot3 in one pybullet client (ids, joint indices, motor commands).
+
+    The URDF is loaded with ``URDF_MERGE_FIXED_LINKS``: every link attached by a fixed joint
+    (base_link, casters, imu_link, base_scan) becomes part of one rigid base body (compound
+    collision shape, combined mass and inertia), which is what fixed joints mean physically, and
+    leaves Bullet two articulated links (the wheels) instead of six: a 240 Hz sub-step costs
+    ~20 µs instead of ~110 µs. The merged base is frictionless (the casters' ``<contact>``
+    values; the base's other shapes only touch humans and walls), the wheels keep the drive's
+    friction. ``base_scan``'s pose comes from the URDF (:func:`fixed_offset`).
+    """
 
     def __init__(
         self, client: int, model: RobotModel, drive: DriveConfig, xy_yaw: tuple[float, float, float]
@@ -105,13 +165,14 @@ class RobotBody:
         self.model = model
         self.drive = drive
         x, y, yaw = xy_yaw
-        self.body = p.loadURDF(
-            str(model.urdf_path),
-            [x, y, 0.0],
-            p.getQuaternionFromEuler([0.0, 0.0, yaw]),
-            flags=p.URDF_USE_INERTIA_FROM_FILE,
-            physicsClientId=client,
-        )
+        with _quiet_stdout():
+            self.body = p.loadURDF(
+                str(model.urdf_path),
+                [x, y, 0.0],
+                p.getQuaternionFromEuler([0.0, 0.0, yaw]),
+                flags=p.URDF_USE_INERTIA_FROM_FILE | p.URDF_MERGE_FIXED_LINKS,
+                physicsClientId=client,
+            )
         self.links: dict[str, int] = {}
         self.joints: dict[str, int] = {}
         base_name = p.getBodyInfo(self.body, physicsClientId=client)[0].decode()
@@ -120,12 +181,11 @@ class RobotBody:
             info = p.getJointInfo(self.body, j, physicsClientId=client)
             self.joints[info[1].decode()] = j
             self.links[info[12].decode()] = j
-        for required in ("wheel_left_joint", "wheel_right_joint", "scan_joint"):
+        for required in ("wheel_left_joint", "wheel_right_joint"):
             if required not in self.joints:
                 raise ConfigError(f"{model.urdf_path}: joint {required!r} missing; joints: {sorted(self.joints)}")
         self.left = self.joints["wheel_left_joint"]
         self.right = self.joints["wheel_right_joint"]
-        self.scan_link = self.links["base_scan"]
         for link in self.links.values():
             p.setCollisionFilterGroupMask(
                 self.body, link, ROBOT_GROUP, WORLD_GROUP | HUMAN_GROUP, physicsClientId=client
@@ -135,17 +195,12 @@ class RobotBody:
                 self.body, wheel, lateralFriction=drive.wheel_friction, rollingFriction=0.0,
                 spinningFriction=0.0, physicsClientId=client,
             )  # fmt: skip
-        for name, link in self.links.items():
-            if name.startswith("caster"):
-                p.changeDynamics(
-                    self.body, link, lateralFriction=0.0, rollingFriction=0.0, spinningFriction=0.0,
-                    physicsClientId=client,
-                )  # fmt: skip
-        # fixed offset of base_scan in base_footprint (all TurtleBot3 joints here are fixed)
-        base_pos, base_orn = p.getBasePositionAndOrientation(self.body, physicsClientId=client)
-        scan_pos = p.getLinkState(self.body, self.scan_link, physicsClientId=client)[4]
-        inv_pos, inv_orn = p.invertTransform(base_pos, base_orn)
-        self.scan_offset = np.array(p.multiplyTransforms(inv_pos, inv_orn, scan_pos, [0, 0, 0, 1])[0])
+        # the merged base carries the ball casters: frictionless
+        p.changeDynamics(
+            self.body, -1, lateralFriction=0.0, rollingFriction=0.0, spinningFriction=0.0, physicsClientId=client
+        )
+        # fixed offset of base_scan in base_footprint (the URDF's fixed joints)
+        self.scan_offset = fixed_offset(model.urdf_path, base_name, "base_scan")
         self.cmd = (0.0, 0.0)  # slewed (v, ω) actually sent to the motors
         self.set_wheels(0.0, 0.0)
 

@@ -25,13 +25,19 @@ from ..nav.map_file import OccupancyMap, load_map
 from .humans import HumanCrowd
 from .lidar import Lidar, lidar_profile
 from .odometry import WheelOdometry
-from .robot import HUMAN_GROUP, WORLD_GROUP, RobotBody, clamp_cmd, robot_model
+from .robot import HUMAN_GROUP, RAY_GROUP, ROBOT_GROUP, WORLD_GROUP, RobotBody, clamp_cmd, robot_model
 from .scenario import SimConfig, load_sim
 from .types import HumansTruth, LaserScan, Odometry, RobotTruth, StepResult
 from .walls import boxes_to_world, merge_cells, outline_segments
 
 NS = 1_000_000_000
 PARK_Z = -50.0  # height [m] at which humans far from the robot wait (out of contact and ray reach)
+# Contact pairs Bullet has to compute: only those with the robot. Ground, walls and the kinematic
+# humans never act on each other (humans move by the crowd model), yet with masks of -1 every wall
+# box resting on the ground plane and every human capsule reaching below it made a contact manifold
+# per sub-step (~100 µs of a ~120 µs sub-step). RAY_GROUP in the mask keeps them visible to the
+# LiDAR's ray batch (walls, and humans in "bullet" mode).
+STATIC_MASK = ROBOT_GROUP | RAY_GROUP  # ground, walls and humans: touched by the robot and by rays only
 
 
 class PhysicsWorld:
@@ -102,7 +108,7 @@ class PhysicsWorld:
         if self.gui:
             p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=c)
         ground = p.createMultiBody(0, p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c), physicsClientId=c)
-        p.setCollisionFilterGroupMask(ground, -1, WORLD_GROUP, -1, physicsClientId=c)
+        p.setCollisionFilterGroupMask(ground, -1, WORLD_GROUP, STATIC_MASK, physicsClientId=c)
         self.ground = ground
         self.wall_bodies: set[int] = set()
         if self.wall_boxes.shape[0]:
@@ -118,7 +124,7 @@ class PhysicsWorld:
                         p.GEOM_BOX, halfExtents=[hx, hy, h / 2], rgbaColor=[0.7, 0.7, 0.75, 1.0], physicsClientId=c
                     )
                 body = p.createMultiBody(0, col, vis, basePosition=[x, y, h / 2], baseOrientation=orn, physicsClientId=c)
-                p.setCollisionFilterGroupMask(body, -1, WORLD_GROUP, -1, physicsClientId=c)
+                p.setCollisionFilterGroupMask(body, -1, WORLD_GROUP, STATIC_MASK, physicsClientId=c)
                 self.wall_bodies.add(body)
 
     def _human_shape(self, radius: float) -> tuple[int, int]:
@@ -146,7 +152,7 @@ class PhysicsWorld:
         body = p.createMultiBody(
             0, col, vis, basePosition=[x, y, self.sim.humans.height_m / 2], physicsClientId=self.client
         )
-        p.setCollisionFilterGroupMask(body, -1, HUMAN_GROUP, -1, physicsClientId=self.client)
+        p.setCollisionFilterGroupMask(body, -1, HUMAN_GROUP, STATIC_MASK, physicsClientId=self.client)
         self._human_bodies[slot] = body
 
     def _remove_human(self, slot: int) -> None:

@@ -100,6 +100,11 @@ def test_humans_visible_analytic_equals_bullet_cast(room) -> None:
             res = world.reset(seed=3)
             scans[mode] = res.scan.ranges
             humans = res.humans
+            x, y, _, yaw = world.robot.pose()
+            off = world.robot.scan_offset
+            sensor = np.array([x + math.cos(yaw) * off[0] - math.sin(yaw) * off[1],
+                               y + math.sin(yaw) * off[0] + math.cos(yaw) * off[1]])  # fmt: skip
+            angles = yaw + world.lidar_profile.angles()
     assert len(humans.ids) >= 2
     # the humans shadow part of the walls ...
     walls_only = PhysicsWorld(with_physics(room_sim(start=(2.0, 0.6, 0.0)), lidar_noise_std_m=0.0), room)
@@ -107,8 +112,19 @@ def test_humans_visible_analytic_equals_bullet_cast(room) -> None:
     walls_only.close()
     shadowed = scans["analytic"] < empty - 0.05
     assert shadowed.sum() >= 5
-    # ... and the closed-form hits agree with Bullet's cast against the cylinder bodies
-    np.testing.assert_allclose(scans["analytic"], scans["bullet"], atol=5e-3)
+    # ... and the closed-form hits agree with Bullet's cast against the capsule bodies, except beams
+    # that graze a human's circle (tangent within 5 mm: Bullet's hit tolerance decides either way)
+    a, b = scans["analytic"].astype(np.float64), scans["bullet"].astype(np.float64)
+    assert np.array_equal(np.isfinite(a), np.isfinite(b))
+    diff = np.zeros_like(a)
+    diff[np.isfinite(a)] = np.abs(a - b)[np.isfinite(a)]
+    bad = np.flatnonzero(diff > 5e-3)
+    assert bad.size <= 2
+    for i in bad:
+        u = np.array([math.cos(angles[i]), math.sin(angles[i])])
+        rel = humans.positions - sensor
+        miss = np.abs(rel[:, 0] * u[1] - rel[:, 1] * u[0]) - humans.radii  # beam line to circle edge [m]
+        assert np.min(np.abs(miss)) < 5e-3, (i, a[i], b[i])
 
 
 def test_profile_validation() -> None:

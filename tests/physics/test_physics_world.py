@@ -151,3 +151,19 @@ def test_step_before_reset_and_bad_model(room) -> None:
     with pytest.raises(ValueError, match="'robot.model' = 'kobuki'"):
         dataclasses.replace(room_sim().robot, model="kobuki")
     assert HumansConfig().max_humans == 15
+
+
+def test_bullet_computes_contacts_only_with_the_robot() -> None:
+    """Ground, walls and humans never touch each other in Bullet (no contact manifolds to solve);
+    the robot still stands on the ground and rays still see walls and humans (test_lidar.py)."""
+    import pybullet as p
+
+    with PhysicsWorld.from_file("corridor") as world:
+        world.reset(seed=0)
+        for _ in range(5):
+            world.step((0.2, 0.0))
+        contacts = p.getContactPoints(physicsClientId=world.client)
+        assert contacts, "the robot's wheels touch the ground"
+        assert all(world.robot.body in (cp[1], cp[2]) for cp in contacts)
+        assert world.robot.links == {"base_footprint": -1, "wheel_left_link": 0, "wheel_right_link": 1}
+        np.testing.assert_allclose(world.robot.scan_offset, [-0.032, 0.0, 0.182])  # base_link 0.010 + 0.172
