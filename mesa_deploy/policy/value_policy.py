@@ -16,6 +16,7 @@ from ..crowd.world import CrowdState, WorldConfig
 from .actions import ActionSpace
 from .joint_state import JointState
 from .lookahead import Lookahead, current_joint_state, lookahead
+from .traced_head import TracedHead
 
 
 def to_tensors(js: JointState) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -44,6 +45,7 @@ class ValuePolicy:
             raise ValueError(f"mode must be 'lookahead' or 'head', got {self.mode!r}")
         if self.mode == "head" and not hasattr(self.network, "forward_with_policy"):
             raise ValueError(f"{type(self.network).__name__} has no policy head")
+        self._head = TracedHead(self.network) if self.mode == "head" else None
 
     def value_fn(self, js: JointState) -> np.ndarray:
         with torch.inference_mode():
@@ -54,7 +56,7 @@ class ValuePolicy:
         if self.mode == "head":
             js = current_joint_state(cfg, state)
             with torch.inference_mode():
-                _, logits = self.network.forward_with_policy(*to_tensors(js))
+                _, logits = self._head(*to_tensors(js))
             idx = logits.argmax(dim=-1).numpy()
         else:
             self.last = lookahead(cfg, self.space, state, self.value_fn)

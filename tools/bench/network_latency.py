@@ -4,7 +4,7 @@ Measures, under ``torch.inference_mode()`` with ``torch.set_num_threads(1)``:
 
 - value of the lookahead batch: ``B = 81`` candidate next states x ``N = 15`` humans, every network;
 - the same with a padded batch (``N = 20`` slots, 5..15 real humans per row), every network;
-- MeSA's one-pass policy head (``forward_with_policy``) on ``1 x 15``.
+- MeSA's one-pass policy head (``forward_with_policy``) on ``1 x 15``, eager and traced (what ``ValuePolicy`` runs).
 
 Prints median and p90 wall time and median thread-CPU time in milliseconds, and the load average. Targets (issue 3): MeSA value 81 x 15 <= 3 ms median, policy
 head <= 0.5 ms median. Run: ``.venv/bin/python tools/bench/network_latency.py [--repeats 300]``.
@@ -22,6 +22,7 @@ from collections.abc import Callable
 import torch
 
 from mesa_deploy.policy.networks import NETWORKS, MesaNetwork, make_network
+from mesa_deploy.policy.traced_head import TracedHead
 
 
 def _time_ms(fn: Callable[[], object], repeats: int, warmup: int) -> tuple[float, float, float]:
@@ -82,6 +83,9 @@ def main() -> None:
             )
         head = _time_ms(lambda: mesa.forward_with_policy(*one), args.repeats, args.warmup)
         rows.append(("mesa policy head", "1 x 15", *head))
+        traced = TracedHead(mesa)  # what ValuePolicy(mode="head") runs (mesa_deploy/policy/traced_head.py)
+        rows.append(("mesa head (traced)", "1 x 15", *_time_ms(lambda: traced(*one), args.repeats, args.warmup)))
+        print(f"traced/eager head cpu-time ratio: {rows[-1][4] / head[2]:.2f}")
     print(f"{'network':<20} {'batch':<12} {'median ms':>10} {'p90 ms':>10} {'cpu ms':>10}")
     for name, batch, med, p90, cpu in rows:
         print(f"{name:<20} {batch:<12} {med:>10.3f} {p90:>10.3f} {cpu:>10.3f}")
