@@ -211,18 +211,22 @@ class SimPublisher:
         self.publish("goal_pose", PoseStamped(stamp_ns, "map", Pose.from_xy_yaw(float(gx), float(gy), 0.0)))
 
     def step(self, res: StepResult, offset_ns: int) -> bool:
-        """Publish a step's outputs with stamps shifted by ``offset_ns``; True if it had a scan."""
+        """Publish a step's outputs with stamps shifted by ``offset_ns``; True if it had a scan.
+
+        The pipeline's inputs (``odom``, then ``scan``) go out first, so localization starts while the
+        sim still encodes ``clock``, ``tf`` and the ground truth (which nothing on the scan → cmd_vel
+        path waits for).
+        """
         stamp = offset_ns + res.stamp_ns
-        odom = _restamp(odom_record(res.odom), stamp)
+        self.inputs = [("odom", self.publish("odom", _restamp(odom_record(res.odom), stamp)))]
+        if res.scan is not None:
+            self.inputs.append(("scan", self.publish("scan", _restamp(scan_record(res.scan), stamp))))
         tr = odom_transform(res.odom)
         tr = TransformStamped(stamp, tr.frame_id, tr.child_frame_id, tr.translation_m, tr.rotation)
         self.publish("clock", Clock(stamp))
+        self.publish("tf", TFMessage((tr,)))
         self.publish("ground_truth/pose", _restamp(truth_pose_record(res.robot), stamp))
         self.publish("ground_truth/humans", _restamp(truth_humans_record(res.humans), stamp))
-        self.publish("tf", TFMessage((tr,)))
-        self.inputs = [("odom", self.publish("odom", odom))]
-        if res.scan is not None:
-            self.inputs.append(("scan", self.publish("scan", _restamp(scan_record(res.scan), stamp))))
         return res.scan is not None
 
     def resend(self) -> None:

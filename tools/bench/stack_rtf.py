@@ -1,17 +1,26 @@
-"""Benchmark: the full deployment stack headless (every node its own process, lockstep) in the corridor
-with ~15 humans kept present; real-time factor and scan → cmd_vel latency over zenoh.
+"""Benchmark: the full deployment stack headless (every node its own process, lockstep or pipelined) in
+the corridor with ~15 humans kept present; real-time factor and scan → cmd_vel latency over zenoh.
 
-The latency is measured by the sim node: from publishing a step (scan, odom, ...) to receiving the
-``cmd_vel`` computed from it, i.e. localization + detector + planner + policy and 4–5 zenoh hops.
-The RTF is simulated time over wall time of the run phase (start-up excluded).
+The latency is measured by the sim node: from publishing a step (odom and scan first, then clock, tf,
+ground truth) to receiving the ``cmd_vel`` computed from it, i.e. localization + detector + planner +
+policy and 4–5 zenoh hops (every one through the launcher's router). The RTF is simulated time over
+wall time of the run phase (start-up excluded).
 
-    .venv/bin/python tools/bench/stack_rtf.py [--episodes 2] [--humans 15] [--checkpoint straight-line]
+``--hops`` also runs the recorder and splits the path per stage from the MCAP: the recorder's receive
+time (``log_time``) of ``scan``, ``amcl_pose``, ``subgoal``, ``humans`` (joined on their header stamp)
+and ``cmd_vel`` (the i-th command answers the i-th scan). Each stage is "node compute + one hop", seen
+from one more hop away (the recorder's), so the stages add up to the scan → cmd_vel time; the recorder
+itself costs CPU, so the RTF of a ``--hops`` run is lower.
+
+    .venv/bin/python tools/bench/stack_rtf.py [--episodes 2] [--humans 15] [--mode lockstep|pipelined]
+        [--checkpoint straight-line] [--head] [--hops]
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import struct
 import sys
 import tempfile
 from pathlib import Path
@@ -37,6 +46,37 @@ def crowded_corridor(path: Path, humans: int) -> None:
     path.write_text(yaml.safe_dump(data))
 
 
+def hop_breakdown(mcap_path: Path) -> dict[str, np.ndarray]:
+    """Per-scan stage times [ms] from a recording (see module doc): scan→amcl_pose, amcl_pose→subgoal,
+    amcl_pose→humans, last input→cmd_vel, scan→cmd_vel, and cmd_vel→next scan (the sim's step)."""
+    from mcap.reader import make_reader
+
+    recv: dict[str, dict[int, int]] = {t: {} for t in ("scan", "amcl_pose", "subgoal", "humans")}
+    cmd: list[int] = []
+    with open(mcap_path, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(log_time_order=True):
+            topic = channel.topic.lstrip("/")
+            if topic == "cmd_vel":
+                cmd.append(message.log_time)
+            elif topic in recv:
+                sec, nsec = struct.unpack_from("<iI", message.data, 4)  # std_msgs/Header stamp after the CDR header
+                recv[topic].setdefault(sec * 1_000_000_000 + nsec, message.log_time)
+    scans = sorted(recv["scan"].items())
+    rows = []
+    for i, (stamp, t_scan) in enumerate(scans[: len(cmd)]):
+        t = [recv[k].get(stamp) for k in ("amcl_pose", "subgoal", "humans")]
+        if None in t:
+            continue
+        t_pose, t_sub, t_hum = t  # type: ignore[misc]
+        t_next = scans[i + 1][1] if i + 1 < len(scans) else None
+        rows.append((t_pose - t_scan, t_sub - t_pose, t_hum - t_pose, cmd[i] - max(t_sub, t_hum), cmd[i] - t_scan,
+                     (t_next - cmd[i]) if t_next is not None else np.nan))  # fmt: skip
+    a = np.asarray(rows, dtype=np.float64).reshape(-1, 6) * 1e-6
+    names = ("scan -> amcl_pose (localization)", "amcl_pose -> subgoal (planner)", "amcl_pose -> humans (detector)",
+             "last input -> cmd_vel (policy)", "scan -> cmd_vel (total)", "cmd_vel -> next scan (sim step)")  # fmt: skip
+    return {n: a[:, k] for k, n in enumerate(names)}
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--episodes", type=int, default=2)
@@ -46,6 +86,7 @@ def main() -> int:
     )
     p.add_argument("--head", action="store_true")
     p.add_argument("--record", action="store_true", help="also run the recorder")
+    p.add_argument("--hops", action="store_true", help="record and print the per-stage breakdown (implies --record)")
     p.add_argument("--mode", choices=("lockstep", "pipelined"), default="lockstep")
     args = p.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
@@ -53,9 +94,10 @@ def main() -> int:
         crowded_corridor(scen, args.humans)
         cfg = StackConfig(map="corridor", scenario=str(scen), episodes=args.episodes, seed=100, mode=args.mode,
                           checkpoint=args.checkpoint, head=args.head, run_dir=Path(tmp) / "run",
-                          record=Path(tmp) / "run.mcap" if args.record else None)  # fmt: skip
+                          record=Path(tmp) / "run.mcap" if args.record or args.hops else None)  # fmt: skip
         run = StackRun(cfg, log=print)
         code = run.run()
+        hops = hop_breakdown(Path(tmp) / "run.mcap") if args.hops else None
     sim_s = sum(float(v["time_s"]) for v in run.episode_events if v.get("event") == "end")
     lat50 = [float(v["latency_p50_ms"]) for v in run.episode_events if "latency_p50_ms" in v]
     lat99 = [float(v["latency_p99_ms"]) for v in run.episode_events if "latency_p99_ms" in v]
@@ -72,6 +114,11 @@ def main() -> int:
             f"scan -> cmd_vel latency per episode: p50 {np.round(lat50, 2).tolist()} ms, "
             f"p99 {np.round(lat99, 2).tolist()} ms, max {np.round(latmax, 2).tolist()} ms"
         )
+    if hops:
+        print(f"per stage over {len(next(iter(hops.values())))} scans (recorder receive times) [ms]: p50 / p99")
+        for name, v in hops.items():
+            v = v[np.isfinite(v)]
+            print(f"  {name:36s} {np.percentile(v, 50):7.2f} {np.percentile(v, 99):7.2f}")
     return code
 
 
