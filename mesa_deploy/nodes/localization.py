@@ -107,6 +107,7 @@ class Localizer:
         self.initialised = False
         self.initial_cov = np.diag([0.25**2, 0.25**2, 0.2**2])
         self.updates = 0
+        self.predictions = 0  # scans answered before the filter update (Localizer.predicted)
         self.scan_guard = ScanGuard()
         self.odom_guard = OdomGuard()
 
@@ -132,31 +133,75 @@ class Localizer:
         return out
 
     def step(self, scan: LaserScan, odom: Odometry) -> list[tuple[str, Any]]:
-        """(topic, record) pairs for one scan: amcl_pose, tf (map→odom), particle_cloud after an update."""
+        """(topic, record) pairs for one scan: amcl_pose, tf (map→odom), particle_cloud after an update.
+
+        The pose is the one after this scan's filter update (if the update ran). The node itself uses
+        :meth:`prepare` / :meth:`predicted` / :meth:`finish` to publish the pose before the update.
+        """
+        pending = self.prepare(scan, odom)
+        return [] if pending is None else self.finish(pending)
+
+    def prepare(self, scan: LaserScan, odom: Odometry) -> _Pending | None:
+        """Guard one scan + odometry pair; None when it gets no answer (not initialised, stamps back)."""
         if not self.initialised:
-            return []
+            return None
         data = scan_data(scan)
         verdict = self.scan_guard.check(data)
         if verdict == "stamp_backwards":
-            return []
+            return None
         o = self.odom_guard.check(odom.stamp_ns, odom_xy_yaw(odom))
         if o is None:
+            return None
+        return _Pending(scan.stamp_ns, data, verdict == "", o)
+
+    def predicted(self, pending: _Pending) -> list[tuple[str, Any]]:
+        """amcl_pose + tf *before* the filter update: the last ``map → odom`` with this odometry.
+
+        That is the pose published for every scan that does not pass the update gate anyway; for a
+        scan that does, the update's correction reaches the pose one scan later — as with ROS AMCL,
+        whose consumers compose the last ``map → odom`` with the newest odometry while the update runs.
+        Empty (no prediction) while the filter has no estimate (until the first, forced update after
+        ``initialpose`` or global initialisation): then the caller waits for :meth:`finish`. Marks
+        ``pending`` as answered.
+        """
+        if self.pf.estimate is None:
             return []
-        updated = self.pf.update(o, data) if verdict == "" else False
+        pending.answered = True
+        self.predictions += 1
+        return self._pose_records(pending)
+
+    def finish(self, pending: _Pending) -> list[tuple[str, Any]]:
+        """Run the (gated) filter update; amcl_pose + tf unless :meth:`predicted` already answered,
+        and particle_cloud after an update."""
+        updated = self.pf.update(pending.odom_xy_yaw, pending.data) if pending.good_scan else False
         self.updates += int(updated)
+        out = [] if pending.answered else self._pose_records(pending)
+        if updated:
+            out.append(("particle_cloud", PoseArray(pending.stamp_ns, "map", particles_to_poses(self.pf.particles))))
+        return out
+
+    def _pose_records(self, pending: _Pending) -> list[tuple[str, Any]]:
         est = self.pf.estimate
         cov = est.covariance if est is not None else self.initial_cov
-        pose = self.pf.pose_at(o)
-        stamp = scan.stamp_ns
+        pose = self.pf.pose_at(pending.odom_xy_yaw)
+        stamp = pending.stamp_ns
         # the filter runs in the guarded odom frame (guard output = offset ⊕ raw odom): map → raw odom
         m2o = compose(self.pf.map_to_odom(), self.odom_guard.offset_xy_yaw)
         tf = TFMessage(
             (TransformStamped(stamp, "map", "odom", Vec3(m2o[0], m2o[1], 0.0), Quat.from_yaw(m2o[2])),)
         )
-        out: list[tuple[str, Any]] = [("amcl_pose", pose_cov_record(stamp, pose, cov)), ("tf", tf)]
-        if updated:
-            out.append(("particle_cloud", PoseArray(stamp, "map", particles_to_poses(self.pf.particles))))
-        return out
+        return [("amcl_pose", pose_cov_record(stamp, pose, cov)), ("tf", tf)]
+
+
+@dataclasses.dataclass
+class _Pending:
+    """One guarded scan + odometry pair between :meth:`Localizer.prepare` and :meth:`Localizer.finish`."""
+
+    stamp_ns: int
+    data: Any  # ScanData
+    good_scan: bool  # passed the scan guard (else: pose from odometry only, no sensor update)
+    odom_xy_yaw: np.ndarray  # guarded odometry (3,)
+    answered: bool = False  # amcl_pose + tf already published by Localizer.predicted
 
 
 def setup(ctx: NodeContext) -> None:
@@ -175,11 +220,17 @@ def setup(ctx: NodeContext) -> None:
 
     def process(scan: LaserScan, odom: Odometry) -> None:
         answers = []
-        for topic, rec in loc.step(scan, odom):
-            answers.append((pubs[topic].publish, pubs[topic].publish(rec)))
+        pending = loc.prepare(scan, odom)
+        if pending is not None:
+            # the pose goes out before the filter update (Localizer.predicted), so the detector,
+            # planner and policy work while the particle filter runs
+            for phase in (loc.predicted, loc.finish):
+                for topic, rec in phase(pending):
+                    answers.append((pubs[topic].publish, pubs[topic].publish(rec)))
         cache.remember(scan.stamp_ns, answers)
         est = loc.pf.estimate
-        ctx.health.values.update(updates=loc.updates, particles=len(loc.pf.particles), replays=cache.replays,
+        ctx.health.values.update(updates=loc.updates, predicted=loc.predictions, particles=len(loc.pf.particles),
+                                 replays=cache.replays,
                                  clusters=est.n_clusters if est is not None else 0, **loc.counters())  # fmt: skip
         if loc.initialised:
             ctx.health.ok("tracking")

@@ -155,3 +155,58 @@ def test_sigkilled_nodes_recorder_and_sim_do_not_stop_the_run(tmp_path):
     with AnyReader([fixed], default_typestore=get_codec().typestore) as reader:
         assert sum(1 for _ in reader.messages()) == s.message_count
     assert inspect(second).complete
+
+
+# ------------------------------------------------------------------ localization: pose before the update
+def test_localization_predicted_pose_is_the_pre_update_pose_and_the_filter_is_unchanged() -> None:
+    """The node publishes amcl_pose before the filter update (Localizer.predicted): on scans without an
+    update it equals step()'s pose exactly; on update scans it is the last map→odom ⊕ odometry, the
+    correction arrives one scan later; the particle filter evolves identically either way."""
+    import numpy as np
+
+    from mesa_deploy.bus.messages import LaserScan, Odometry, Pose, Vec3
+    from mesa_deploy.nav.amcl import AmclConfig, ParticleFilter
+    from mesa_deploy.nav.map_file import OccupancyMap
+    from mesa_deploy.nav.raycast import synthetic_scan
+    from mesa_deploy.nodes.convert import pose_to_xy_yaw
+    from mesa_deploy.nodes.localization import Localizer
+
+    d = np.zeros((80, 200), np.int8)
+    d[:2, :] = d[-2:, :] = d[:, :2] = d[:, -2:] = 100
+    d[0:20, 60:64] = d[50:80, 120:124] = d[30:36, 150:160] = 100
+    grid = OccupancyMap(data=d, resolution_m=0.05, source="room")
+    ref, new = (Localizer(ParticleFilter(grid, AmclConfig(), seed=0)) for _ in range(2))
+    for loc in (ref, new):
+        loc.set_pose(np.array([2.0, 2.0, 0.0]), np.diag([0.05**2, 0.05**2, 0.02**2]))
+    n_upd = n_pred = 0
+    for k in range(40):
+        stamp = (k + 1) * 100_000_000
+        truth = np.array([2.0 + 0.03 * k, 2.0 + 0.005 * k, 0.02 * k])
+        s = synthetic_scan(grid, truth, stamp_ns=stamp)
+        scan = LaserScan(stamp_ns=stamp, angle_min_rad=0.0, angle_max_rad=(len(s.ranges) - 1) * s.angle_increment_rad,
+                         angle_increment_rad=s.angle_increment_rad, range_min_m=s.range_min_m,
+                         range_max_m=s.range_max_m, ranges_m=s.ranges)  # fmt: skip
+        odom = Odometry(stamp_ns=stamp, pose=Pose.from_xy_yaw(*truth), linear_mps=Vec3(0.3, 0.0, 0.0))
+        m2o_before = new.pf.map_to_odom()
+        had_estimate = new.pf.estimate is not None
+        want = dict(ref.step(scan, odom))
+        pending = new.prepare(scan, odom)
+        early = dict(new.predicted(pending))
+        late = dict(new.finish(pending))
+        got = {**early, **late}
+        assert set(got) == set(want)
+        assert ("particle_cloud" in got) == ("particle_cloud" in late)
+        updated = "particle_cloud" in want
+        n_upd += updated
+        if early:
+            n_pred += 1
+            assert had_estimate and "amcl_pose" not in late
+            from mesa_deploy.nav.scan import compose
+
+            np.testing.assert_allclose(pose_to_xy_yaw(early["amcl_pose"].pose), compose(m2o_before, truth), atol=1e-9)
+        if not updated or not early:
+            g, w = got["amcl_pose"], want["amcl_pose"]
+            assert g.pose == w.pose and g.stamp_ns == w.stamp_ns
+            np.testing.assert_array_equal(g.covariance, w.covariance)
+        np.testing.assert_array_equal(new.pf.particles, ref.pf.particles)
+    assert n_upd >= 4 and n_pred == 39  # gated updates every ~0.25 m; all but the first scan answered early
