@@ -1,0 +1,19 @@
+# Variant of mesa-rl.yaml: exploration 0.3 -> 0.1 among the 5 best lookahead actions; policy head not trained in RL.
+init_checkpoint: runs/train/mesa-paper/best.pt
+il_episodes: 3000
+il_epochs: 0
+optimizer: adam
+rl_lr: 0.0001
+rl_warmup_episodes: 0
+updates_per_episode: 5
+rl_demo_fraction: 0.5
+rl_n_step: 16
+val_interval_episodes: 320
+checkpoint_interval_episodes: 320
+threads: 1
+rl_episodes: 3200
+epsilon_start: 0.3
+epsilon_end: 0.1
+epsilon_decay_episodes: 1600
+explore_top_k: 5
+policy_head_weight: 0.0
