@@ -55,12 +55,13 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from ..errors import ConfigError
-from .global_loc import (GlobalLocConfig, Mixture, candidate_poses, mixture_allocation, scan_hypotheses,
-                         see_through, see_through_fraction)
-from .laser_model import LaserModelConfig, LikelihoodField
+from .global_loc import (GlobalLocConfig, Mixture, candidate_poses, coarse_table, group_logsumexp, mixture_allocation,
+                         scan_hypotheses, see_through)
+from .laser_model import BeamScore, LaserModelConfig, LikelihoodField
 from .map_file import OccupancyMap
 from .motion_model import MotionModelConfig, sample, wrap
-from .scan import ScanData, compose
+from .scan import ScanData, compose, scan_to_points
+from .scan_match import DistanceField, refine_poses
 
 
 @dataclass(frozen=True)
@@ -194,12 +195,17 @@ class ParticleFilter:
         self._candidates: np.ndarray | None = None
         self._mixture: Mixture | None = None
         self.hypotheses = None  # global_loc.Hypotheses of the last scan-matched seeding (None: none yet)
+        self.see_through_fraction = float("nan")  # share of checked beams through walls at the last estimate
+        self.n_relocalisations = 0  # re-seedings triggered by the wrong-convergence check
+        self._n_suspect = 0
+        self._reseed_extra = False
 
     # ------------------------------------------------------------------ setup
     def set_map(self, grid: OccupancyMap) -> None:
         """Use a new static map (likelihood field and free cells are recomputed)."""
         self.grid = grid
         self.field = LikelihoodField(grid, self.config.laser)
+        self._dfield = DistanceField(grid, self.field.distance_m)
         self._candidates = None
         self._free_rc = np.argwhere(grid.data == 0)
         if len(self._free_rc) == 0:
@@ -224,6 +230,8 @@ class ParticleFilter:
         self._global_phase = False
         self._seed_pending = False
         self._mixture = None
+        self._n_suspect = 0
+        self.see_through_fraction = float("nan")
         self.particles = particles
         self.weights = np.full(len(particles), 1.0 / len(particles))
         self.w_slow = self.w_fast = 0.0
@@ -255,7 +263,9 @@ class ParticleFilter:
         g = self.config.global_loc
         if self._candidates is None:
             self._candidates = candidate_poses(self.grid, self.field.distance_m, g)
-        h = scan_hypotheses(self.field, scan, np.asarray(self.config.sensor_offset_xy_yaw), g, self._candidates)
+            self._coarse_table = coarse_table(self.field, g)
+        h = scan_hypotheses(self.field, scan, np.asarray(self.config.sensor_offset_xy_yaw), g, self._candidates,
+                            self._coarse_table)
         self.hypotheses = h
         poses = h.poses_xy_yaw if extra is None else np.vstack([h.poses_xy_yaw, np.asarray(extra).reshape(1, 3)])
         if len(poses) == 0:
@@ -292,24 +302,59 @@ class ParticleFilter:
         self._odom_last = odom.copy()
         if self._seed_pending:
             self._seed_pending = False
-            self._seed_from_scan(scan)
+            extra = self.pose_at(odom) if self._reseed_extra and self._estimate is not None else None
+            self._reseed_extra = False
+            self._seed_from_scan(scan, extra)
         self._sensor_update(scan)
         self._estimate = self._compute_estimate(odom)
         self._n_updates += 1
+        self._check_consistency(scan)
         if self._n_updates % self.config.resample_interval == 0:
             self._resample()
         return True
 
+    def _check_consistency(self, scan: ScanData) -> None:
+        """Wrong-convergence check (tracking only): the share of beams that pass through mapped walls
+        at the estimate (:func:`.global_loc.see_through`). Above ``wrong_fraction`` for
+        ``wrong_updates`` updates in a row, the next update re-seeds from its scan with the current
+        estimate kept as one more hypothesis (so a map change cannot throw a right pose away)."""
+        g = self.config.global_loc
+        if self._mixture is not None or self._estimate is None or g.wrong_fraction > 1.0:
+            return
+        through, checked = see_through(self.field, self._estimate.pose_xy_yaw, scan,
+                                       np.asarray(self.config.sensor_offset_xy_yaw), g)
+        if checked[0] < g.min_checked_beams:
+            self.see_through_fraction = float("nan")
+            return
+        self.see_through_fraction = float(through[0] / checked[0])
+        self._n_suspect = self._n_suspect + 1 if self.see_through_fraction > g.wrong_fraction else 0
+        if self._n_suspect >= g.wrong_updates and self.config.global_init == "scan_match":
+            self._n_suspect = 0
+            self.n_relocalisations += 1
+            self._seed_pending = True
+            self._reseed_extra = True
+            self._force = True  # re-seed at the next scan, whatever the motion
+
     def _sensor_update(self, scan: ScanData) -> None:
         allow_skip = self.random_fraction <= self.config.beam_skip_max_random_fraction
-        groups = None if self._mixture is None else self._mixture.labels  # skip only beams no hypothesis explains
-        sc = self.field.score(self.particles, scan, self.config.sensor_offset_xy_yaw, allow_skip, groups)
+        n = len(self.particles)
+        if self._mixture is None:
+            sc = self.field.score(self.particles, scan, self.config.sensor_offset_xy_yaw, allow_skip)
+        else:  # score the refined hypothesis poses with the particles: same beams kept for both
+            hyp_pose, hyp_label = self._refined_hypotheses(scan)
+            full = self.field.score(np.vstack([self.particles, hyp_pose]), scan, self.config.sensor_offset_xy_yaw,
+                                    allow_skip, np.concatenate([self._mixture.labels, hyp_label]))
+            sc = BeamScore(full.loglik[:n], full.n_used, full.loglik_all[:n], full.n_all)
+            hyp_ll = np.full(int(self._mixture.labels.max()) + 1, -np.inf)
+            hyp_ll[hyp_label] = full.loglik[n:]
+            hyp_all = np.zeros((len(hyp_ll), 3))
+            hyp_all[hyp_label] = hyp_pose
         logprior = np.log(np.maximum(self.weights, 1e-300))
         logw = logprior + self._anneal * sc.loglik
         if self.config.non_free_weight < 1.0:
             logw = logw + math.log(self.config.non_free_weight) * ~self.in_free_space(self.particles)
-        if self._mixture is not None:  # negative information per hypothesis: beams through mapped walls
-            logw = logw + self._see_through_loglik(scan)[self._mixture.labels]
+        if self._mixture is not None:
+            logw = self._mixture_weights(logprior, logw, hyp_ll, hyp_all, scan)
         self._anneal = min(1.0, self._anneal * self.config.global_anneal_growth)
         w = np.exp(logw - logw.max())
         self.weights = w / w.sum()
@@ -329,6 +374,35 @@ class ParticleFilter:
             self.w_slow += self.config.recovery_alpha_slow * (w_avg - self.w_slow)
             self.w_fast += self.config.recovery_alpha_fast * (w_avg - self.w_fast)
 
+    def _refined_hypotheses(self, scan: ScanData) -> tuple[np.ndarray, np.ndarray]:
+        """(L, 3) live hypotheses' mean poses polished by scan matching (:func:`.scan_match.refine_poses`)
+        and their (L,) labels."""
+        poses, mass = self.hypothesis_poses()
+        live = np.flatnonzero(mass > 0)
+        pts = scan_to_points(scan, np.zeros(3), np.asarray(self.config.sensor_offset_xy_yaw)).points_xy
+        if len(pts) == 0:
+            return poses[live], live
+        return refine_poses(self._dfield, pts, poses[live], self.config.global_loc.match).poses_xy_yaw, live
+
+    def _mixture_weights(self, logprior: np.ndarray, logw: np.ndarray, hyp_ll: np.ndarray, hyp_pose: np.ndarray,
+                         scan: ScanData) -> np.ndarray:
+        """(N,) log weights in the mixture phase. Within a hypothesis: the full likelihood, as in
+        MCL. Between hypotheses: the mass moves by ``mass_tempering`` × the *profile* likelihood
+        ``hyp_ll`` (the scan's log-likelihood at the hypothesis' scan-matched mean pose, relative to
+        the best) plus ``see_through_loglik`` per beam through a wall there. Why not the integrated
+        evidence ``log Σ_{i∈h} w̃_i p_i``: with a sharp 60-beam likelihood that sum is set by the
+        few best particles and is noisy — two identical look-alike rooms drifted 10–20 nats apart
+        in 4–8 updates (tests/nav/test_global_loc.py) — while the profile likelihood of identical
+        places is identical."""
+        g = self.config.global_loc
+        lab = self._mixture.labels
+        n_h = int(lab.max()) + 1
+        mass_before = group_logsumexp(logprior, lab, n_h)
+        after = group_logsumexp(logw, lab, n_h)
+        rel = np.where(np.isfinite(hyp_ll), hyp_ll - hyp_ll[np.isfinite(hyp_ll)].max(), -np.inf)
+        mass = mass_before + g.mass_tempering * rel + self._see_through_loglik(scan, hyp_pose)
+        return logw - after[lab] + mass[lab]
+
     def hypothesis_poses(self) -> tuple[np.ndarray, np.ndarray]:
         """Mixture phase: (H, 3) weighted mean pose and (H,) mass of every hypothesis label (mass 0:
         dropped). Raises ConfigError outside the mixture phase."""
@@ -344,14 +418,14 @@ class ParticleFilter:
                          np.bincount(lab, weights=self.weights * np.cos(self.particles[:, 2]), minlength=n_h))
         return np.column_stack([xy, yaw]), mass
 
-    def _see_through_loglik(self, scan: ScanData) -> np.ndarray:
-        """(H,) ``see_through_loglik`` × beams through walls at each live hypothesis' mean pose."""
-        poses, mass = self.hypothesis_poses()
-        out = np.zeros(len(mass))
-        live = np.flatnonzero(mass > 0)
+    def _see_through_loglik(self, scan: ScanData, hyp_pose: np.ndarray) -> np.ndarray:
+        """(H,) ``see_through_loglik`` × beams through walls at each live hypothesis' (H, 3)
+        scan-matched pose (0 for dropped hypotheses, whose ``hyp_ll`` is ``-inf``)."""
         g = self.config.global_loc
-        through, _ = see_through(self.grid, poses[live], scan, np.asarray(self.config.sensor_offset_xy_yaw), g,
-                                 self.config.laser.occupied_threshold)
+        lab = self._mixture.labels
+        live = np.flatnonzero(np.bincount(lab, minlength=len(hyp_pose)) > 0)
+        out = np.zeros(len(hyp_pose))
+        through, _ = see_through(self.field, hyp_pose[live], scan, np.asarray(self.config.sensor_offset_xy_yaw), g)
         out[live] = g.see_through_loglik * through
         return out
 

@@ -34,7 +34,6 @@ import numpy as np
 from ..errors import ConfigError
 from .laser_model import LikelihoodField
 from .map_file import OccupancyMap
-from .raycast import raycast
 from .scan import ScanData, compose, scan_to_points
 from .scan_match import DistanceField, ScanMatchConfig, refine_poses
 
@@ -48,6 +47,7 @@ class GlobalLocConfig:
     min_clearance_m: float = 0.1  # candidates at least this far from an obstacle [m]
     coarse_beams: int = 36  # beams used for the coarse score [-]
     coarse_sigma_m: float = 0.25  # σ of the smoothed coarse likelihood [m]
+    coarse_unknown_m: float = 0.1  # coarse: endpoints in unknown/off-map cells farther than this from a wall count as unexplained (0 = off) [m]
     coarse_floor: float = 0.05  # ε added to the coarse per-beam likelihood (robust to people) [-]
     n_refine: int = 150  # candidates polished by Gauss–Newton [-]
     nms_xy_m: float = 0.4  # non-maximum suppression radius (position) [m]
@@ -61,15 +61,20 @@ class GlobalLocConfig:
     spread_yaw_rad: float = 0.05  # seeding: std of those particles (yaw) [rad]
     min_particles_per_hypothesis: int = 100  # mixture phase: every live hypothesis keeps this many [-]
     mixture_budget: int = 2000  # mixture phase: further particles shared in proportion to the masses [-]
+    mass_tempering: float = 0.5  # mixture phase: weight of a hypothesis' profile log-likelihood (see amcl) [-]
     kill_nats: float = 25.0  # mixture phase: a hypothesis this far below the best (log mass) is dropped [nat]
     max_mixture_updates: int = 40  # mixture phase ends after this many updates (best hypothesis kept) [-]
     see_through_margin_m: float = 0.3  # a beam longer than the map's ray by this went through a wall [m]
     see_through_beams: int = 90  # beams ray-cast for the check [-]
     see_through_loglik: float = -3.0  # log-likelihood of one beam through a wall (hypothesis evidence) [nat]
+    wrong_fraction: float = 0.08  # tracking: see-through share above this at the estimate is suspect (> 1 = off) [-]
+    wrong_updates: int = 3  # ... for this many updates in a row → re-seed from the scan (relocalise) [-]
+    min_checked_beams: int = 20  # fewer checkable beams: no verdict for that update [-]
 
     def __post_init__(self) -> None:
         for name in ("candidate_xy_m", "coarse_sigma_m", "coarse_floor", "nms_xy_m", "nms_yaw_rad",
-                     "keep_loglik_per_beam", "see_through_margin_m", "spread_xy_m", "spread_yaw_rad", "kill_nats"):
+                     "keep_loglik_per_beam", "see_through_margin_m", "spread_xy_m", "spread_yaw_rad", "kill_nats", "wrong_fraction",
+                     "mass_tempering"):
             v = getattr(self, name)
             if not math.isfinite(v) or v <= 0:
                 raise ConfigError(f"GlobalLocConfig: field '{name}' must be finite and > 0, got {v!r}")
@@ -79,7 +84,7 @@ class GlobalLocConfig:
             raise ConfigError(f"GlobalLocConfig: field 'min_clearance_m' must be finite and ≥ 0, got "
                               f"{self.min_clearance_m!r}")
         for name in ("candidate_yaw_n", "coarse_beams", "n_refine", "max_hypotheses", "see_through_beams",
-                     "particles_per_hypothesis", "min_particles_per_hypothesis", "max_mixture_updates"):
+                     "particles_per_hypothesis", "min_particles_per_hypothesis", "max_mixture_updates", "wrong_updates"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"GlobalLocConfig: field '{name}' must be ≥ 1, got {getattr(self, name)!r}")
 
@@ -111,6 +116,15 @@ class Mixture:
 
     labels: np.ndarray
     n_updates: int = 0
+
+
+def group_logsumexp(values: np.ndarray, labels: np.ndarray, n_groups: int) -> np.ndarray:
+    """(G,) ``log Σ_{i: labels_i = g} exp(values_i)`` (``-inf`` for an empty group or all ``-inf``)."""
+    mx = np.full(n_groups, -np.inf)
+    np.maximum.at(mx, labels, values)
+    safe = np.where(np.isfinite(mx), mx, 0.0)
+    with np.errstate(divide="ignore"):
+        return safe + np.log(np.bincount(labels, weights=np.exp(values - safe[labels]), minlength=n_groups))
 
 
 def mixture_allocation(weights: np.ndarray, labels: np.ndarray, config: GlobalLocConfig) -> tuple[np.ndarray,
@@ -177,8 +191,48 @@ def suppress(poses: np.ndarray, order: np.ndarray, n_max: int, xy_m: float, yaw_
     return np.array(taken, dtype=np.int64)
 
 
+def coarse_table(field_: LikelihoodField, config: GlobalLocConfig) -> np.ndarray:
+    """(H·W + 1,) float32 per-cell coarse log-likelihood ``log(exp(-D²/(2σ_c²)) + ε)`` (row-major;
+    the last entry is for endpoints off the map). A cell of unknown space farther than
+    ``coarse_unknown_m`` from a wall scores as an unexplained endpoint (``D`` = the field's clip): an
+    endpoint there means the beam passed through a wall."""
+    clip = field_.config.likelihood_max_dist_m
+    d = field_.distance_m.astype(np.float64)
+    if config.coarse_unknown_m > 0:
+        d = np.where((field_.grid.data < 0) & (d > config.coarse_unknown_m), clip, d)
+    inv2s2 = 0.5 / config.coarse_sigma_m**2
+    cell = np.log(np.exp(-d * d * inv2s2) + config.coarse_floor)
+    off = math.log(math.exp(-clip * clip * inv2s2) + config.coarse_floor)
+    return np.append(cell.ravel(), off).astype(np.float32)
+
+
+def coarse_scores(field_: LikelihoodField, points_robot_xy: np.ndarray, candidates: np.ndarray,
+                  config: GlobalLocConfig, table: np.ndarray | None = None) -> np.ndarray:
+    """(K,) coarse score ``Σ_i table[cell(p_i)]`` of (P, 2) robot-frame endpoints at (K, 3) poses,
+    in chunks of 20 000 poses (memory). ``table``: :func:`coarse_table` (computed when None)."""
+    if table is None:
+        table = coarse_table(field_, config)
+    grid = field_.grid
+    h, w = grid.shape
+    ox, oy, oyaw = grid.origin_xy_yaw
+    c0, s0, inv = math.cos(oyaw), math.sin(oyaw), 1.0 / grid.resolution_m
+    q = np.asarray(points_robot_xy, dtype=np.float64)
+    out = np.empty(len(candidates))
+    for a in range(0, len(candidates), 20000):
+        c = candidates[a:a + 20000]
+        cs, sn = np.cos(c[:, 2:3]), np.sin(c[:, 2:3])
+        ex = c[:, 0:1] + cs * q[None, :, 0] - sn * q[None, :, 1] - ox
+        ey = c[:, 1:2] + sn * q[None, :, 0] + cs * q[None, :, 1] - oy
+        col = np.floor((c0 * ex + s0 * ey) * inv).astype(np.int64)
+        row = np.floor((-s0 * ex + c0 * ey) * inv).astype(np.int64)
+        inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
+        out[a:a + 20000] = table[np.where(inside, row * w + col, h * w)].sum(axis=1, dtype=np.float64)
+    return out
+
+
 def scan_hypotheses(field_: LikelihoodField, scan: ScanData, sensor_offset: np.ndarray,
-                    config: GlobalLocConfig | None = None, candidates: np.ndarray | None = None) -> Hypotheses:
+                    config: GlobalLocConfig | None = None, candidates: np.ndarray | None = None,
+                    table: np.ndarray | None = None) -> Hypotheses:
     """Pose hypotheses for ``scan`` anywhere on the map (see module doc).
 
     Args:
@@ -187,6 +241,7 @@ def scan_hypotheses(field_: LikelihoodField, scan: ScanData, sensor_offset: np.n
         sensor_offset: (3,) ``base_scan`` pose in the robot frame.
         config: parameters.
         candidates: (K, 3) candidate poses (default: :func:`candidate_poses`).
+        table: :func:`coarse_table` of ``field_`` (computed when None; the filter caches it).
     Returns:
         :class:`Hypotheses` (empty when the scan has no valid return).
     """
@@ -198,22 +253,15 @@ def scan_hypotheses(field_: LikelihoodField, scan: ScanData, sensor_offset: np.n
     if len(pts) == 0 or len(candidates) == 0:
         return Hypotheses(np.zeros((0, 3)), np.zeros(0), len(candidates))
     q = pts[np.unique(np.linspace(0, len(pts) - 1, cfg.coarse_beams).round().astype(np.int64))]
-    # coarse score, in chunks to bound memory: (K, Bc) endpoint lookups
-    coarse = np.empty(len(candidates))
-    inv2s2 = 0.5 / cfg.coarse_sigma_m**2
-    for a in range(0, len(candidates), 20000):
-        c = candidates[a:a + 20000]
-        cs, sn = np.cos(c[:, 2:3]), np.sin(c[:, 2:3])
-        ex = c[:, 0:1] + cs * q[None, :, 0] - sn * q[None, :, 1]
-        ey = c[:, 1:2] + sn * q[None, :, 0] + cs * q[None, :, 1]
-        d = field_.distance_at(np.stack([ex, ey], axis=-1))
-        coarse[a:a + 20000] = np.log(np.exp(-d * d * inv2s2) + cfg.coarse_floor).sum(axis=1)
-    order = np.argsort(-coarse, kind="stable")
-    top = suppress(candidates, order[: 50 * cfg.n_refine], cfg.n_refine, 0.5 * cfg.nms_xy_m, 0.5 * cfg.nms_yaw_rad)
+    coarse = coarse_scores(field_, q, candidates, cfg, table)
+    n_top = min(len(coarse), 50 * cfg.n_refine)
+    order = np.argpartition(-coarse, n_top - 1)[:n_top]
+    order = order[np.argsort(-coarse[order], kind="stable")]
+    top = suppress(candidates, order, cfg.n_refine, 0.5 * cfg.nms_xy_m, 0.5 * cfg.nms_yaw_rad)
     dfield = DistanceField(grid, field_.distance_m)
     refined = refine_poses(dfield, pts, candidates[top], cfg.match).poses_xy_yaw
     sc = field_.score(refined, scan, sensor_offset, allow_skip=False)
-    through, _ = see_through(grid, refined, scan, sensor_offset, cfg)
+    through, _ = see_through(field_, refined, scan, sensor_offset, cfg)
     ll = sc.loglik_all + cfg.see_through_loglik * through
     order = np.argsort(-ll, kind="stable")
     keep = suppress(refined, order, cfg.max_hypotheses, cfg.nms_xy_m, cfg.nms_yaw_rad)
@@ -221,14 +269,48 @@ def scan_hypotheses(field_: LikelihoodField, scan: ScanData, sensor_offset: np.n
     return Hypotheses(refined[keep], ll[keep], len(candidates))
 
 
-def see_through(grid: OccupancyMap, poses_xy_yaw: np.ndarray, scan: ScanData, sensor_offset: np.ndarray,
-                config: GlobalLocConfig | None = None, occupied_threshold: int = 65) -> tuple[np.ndarray, np.ndarray]:
+def cast_rays(field_: LikelihoodField, sensor_xy_yaw: np.ndarray, angles_rad: np.ndarray, range_max_m: float,
+              max_steps: int = 64) -> np.ndarray:
+    """(P, B) ranges [m] to the first occupied cell along beams at ``angles_rad`` (B,) from each of
+    (P, 3) sensor poses, by *sphere tracing* the likelihood field's distance field: a ray advances
+    by ``max(D − 1.5·res, res/2)`` (``D`` is measured between cell centres, so the true clearance is
+    at least ``D − √2·res``; half a cell per step never jumps a wall ≥ 1 cell thick) and stops in a
+    cell with ``D = 0``. ``inf``: nothing within ``range_max_m``; ``nan``: not decided within
+    ``max_steps`` (a ray grazing along a wall) — callers treat it as unknown. Much cheaper than
+    :func:`.raycast.raycast` (fixed ``res/4`` steps), which the tests compare it with.
+    """
+    res = field_.grid.resolution_m
+    s = np.asarray(sensor_xy_yaw, dtype=np.float64).reshape(-1, 3)
+    a = s[:, 2:3] + np.asarray(angles_rad, dtype=np.float64)[None, :]
+    dx, dy = np.cos(a), np.sin(a)
+    t = np.zeros(a.shape)
+    out = np.full(a.shape, np.nan)
+    active = np.ones(a.shape, bool)
+    for _ in range(max_steps):
+        px = s[:, 0:1] + t * dx
+        py = s[:, 1:2] + t * dy
+        d = field_.distance_at(np.stack([px, py], axis=-1))
+        hit = active & (d <= 0.0)
+        out[hit] = t[hit]
+        active &= ~hit
+        t = np.where(active, t + np.maximum(d - 1.5 * res, 0.5 * res), t)
+        gone = active & (t > range_max_m)
+        out[gone] = np.inf
+        active &= ~gone
+        if not active.any():
+            break
+    return out
+
+
+def see_through(field_: LikelihoodField, poses_xy_yaw: np.ndarray, scan: ScanData, sensor_offset: np.ndarray,
+                config: GlobalLocConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Beams that pass through a mapped wall at each of (P, 3) robot poses (module doc).
 
-    Beams used: ``see_through_beams`` evenly over the scan. A beam *can be checked* when the map's
-    ray hits a wall within ``range_max − see_through_margin_m`` and the measurement is a valid
-    return or a no-return (beyond ``range_max``; NaN and too-short beams are ignored); it *went
-    through* when it is a no-return or longer than the map's ray by more than the margin.
+    Beams used: ``see_through_beams`` evenly over the scan, ray-cast with :func:`cast_rays`. A beam
+    *can be checked* when the map's ray hits a wall within ``range_max − see_through_margin_m`` and
+    the measurement is a valid return or a no-return (beyond ``range_max``; NaN and too-short beams
+    are ignored); it *went through* when it is a no-return or longer than the map's ray by more than
+    the margin.
 
     Returns:
         (P,) int64 beams that went through and (P,) int64 beams that could be checked.
@@ -236,26 +318,24 @@ def see_through(grid: OccupancyMap, poses_xy_yaw: np.ndarray, scan: ScanData, se
     cfg = config or GlobalLocConfig()
     poses = np.asarray(poses_xy_yaw, dtype=np.float64).reshape(-1, 3)
     r = np.asarray(scan.ranges, dtype=np.float64).reshape(-1)
+    if len(r) == 0 or len(poses) == 0:
+        return np.zeros(len(poses), np.int64), np.zeros(len(poses), np.int64)
     idx = np.unique(np.linspace(0, len(r) - 1, min(cfg.see_through_beams, len(r))).round().astype(np.int64))
     meas = r[idx]
     angles = scan.angle_min_rad + scan.angle_increment_rad * idx
     with np.errstate(invalid="ignore"):
         no_return = ~np.isnan(meas) & (meas > scan.range_max_m)
         usable = no_return | (np.isfinite(meas) & (meas >= scan.range_min_m) & (meas <= scan.range_max_m))
-    through = np.zeros(len(poses), np.int64)
-    checked = np.zeros(len(poses), np.int64)
-    for k, p in enumerate(poses):
-        sensor = compose(p, np.asarray(sensor_offset, dtype=np.float64))
-        expect = raycast(grid, sensor, angles, scan.range_max_m, occupied_threshold=occupied_threshold)
-        hit = usable & np.isfinite(expect) & (expect < scan.range_max_m - cfg.see_through_margin_m)
-        with np.errstate(invalid="ignore"):
-            through[k] = int((hit & (no_return | (meas > expect + cfg.see_through_margin_m))).sum())
-        checked[k] = int(hit.sum())
-    return through, checked
+    sensor = compose(poses, np.asarray(sensor_offset, dtype=np.float64))
+    expect = cast_rays(field_, sensor, angles, scan.range_max_m)
+    with np.errstate(invalid="ignore"):
+        hit = usable[None] & np.isfinite(expect) & (expect < scan.range_max_m - cfg.see_through_margin_m)
+        through = hit & (no_return[None] | (meas[None] > expect + cfg.see_through_margin_m))
+    return through.sum(axis=1).astype(np.int64), hit.sum(axis=1).astype(np.int64)
 
 
-def see_through_fraction(grid: OccupancyMap, poses_xy_yaw: np.ndarray, scan: ScanData, sensor_offset: np.ndarray,
-                         config: GlobalLocConfig | None = None, occupied_threshold: int = 65) -> np.ndarray:
+def see_through_fraction(field_: LikelihoodField, poses_xy_yaw: np.ndarray, scan: ScanData,
+                         sensor_offset: np.ndarray, config: GlobalLocConfig | None = None) -> np.ndarray:
     """(P,) share of the checkable beams that went through a wall (:func:`see_through`; 0 when none)."""
-    through, checked = see_through(grid, poses_xy_yaw, scan, sensor_offset, config, occupied_threshold)
+    through, checked = see_through(field_, poses_xy_yaw, scan, sensor_offset, config)
     return np.where(checked > 0, through / np.maximum(checked, 1), 0.0)
