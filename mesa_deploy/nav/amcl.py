@@ -33,15 +33,36 @@ sampling Table 8.4), organised like ROS/Nav2 AMCL:
    and covariance (3 × 3, yaw deviations taken about the circular mean).
 
 Initialisation: :meth:`ParticleFilter.set_pose` samples ``max_particles`` from a Gaussian (pose,
-covariance); :meth:`ParticleFilter.global_localise` spreads ``global_max_particles`` (more than
-AMCL's ``max_particles``: a sparse uniform cloud often has no particle near the true pose) uniformly
-over the free cells with uniform yaw and keeps that cap until the annealing below is over, then
-the KLD bound and ``max_particles`` apply again. A particle outside free space (a wall, unknown or
-off-map cell — where the robot cannot be) has its weight multiplied by ``non_free_weight``; AMCL
-only draws its random poses in free space. Global localisation *anneals* the sensor model (Deutscher et al. 2000's
-annealed particle filter idea): the log-likelihood is scaled by ``global_anneal_start``, doubled
-(``global_anneal_growth``) at every update until 1, so that the sharp independent-beam model does
-not collapse the sparse initial cloud onto the first look-alike place before the robot has moved.
+covariance). A particle outside free space (a wall, unknown or off-map cell — where the robot
+cannot be) has its weight multiplied by ``non_free_weight``; AMCL only draws its random poses in
+free space.
+
+Global localisation (:meth:`ParticleFilter.global_localise`), ``global_init``:
+
+* ``"scan_match"`` (default; not in AMCL, whose global localisation is the uniform cloud below):
+  the cloud is uniform until the first scan, which is matched against the whole map
+  (:func:`.global_loc.scan_hypotheses`: exhaustive coarse search, Gauss–Newton polish, laser model
+  + see-through score). ``particles_per_hypothesis`` particles go around each hypothesis and the
+  filter enters the **mixture phase** (Vermaak et al. 2003's mixture particle filter idea): every
+  particle carries its hypothesis label; within a hypothesis the weights follow MCL; a hypothesis'
+  mass follows its *profile* likelihood (the scan at its scan-matched mean pose, tempered by
+  ``mass_tempering``) plus ``see_through_loglik`` per beam that passes through a mapped wall there;
+  beam skipping drops only beams that no hypothesis explains (a beam telling look-alikes apart
+  stays); resampling is per hypothesis with a floor of ``min_particles_per_hypothesis``
+  (:func:`.global_loc.mixture_allocation`), dropping hypotheses ``kill_nats`` below the best. The
+  estimate is the heaviest hypothesis. With one hypothesis left (or after ``max_mixture_updates``)
+  the filter is plain AMCL again. No random-particle recovery during the mixture phase.
+* ``"uniform"`` (AMCL's way, the behaviour before): ``global_max_particles`` uniform particles
+  kept as the cap while the sensor model is *annealed* (Deutscher et al. 2000's annealed particle
+  filter idea: the log-likelihood is scaled by ``global_anneal_start``, ×``global_anneal_growth``
+  per update until 1), then KLD and ``max_particles`` again.
+
+**Wrong-convergence check** (tracking, both modes): after every update the share of beams passing
+through mapped walls at the estimate is computed (:func:`.global_loc.see_through`,
+``see_through_fraction``; people only shorten beams, so crowds do not raise it). Above
+``wrong_fraction`` for ``wrong_updates`` updates in a row, the next update re-seeds from its scan
+with the current estimate kept as an extra hypothesis (``n_relocalisations`` counts these; only
+with ``global_init: scan_match``). AMCL's w_fast/w_slow recovery stays as well.
 """
 
 from __future__ import annotations
@@ -55,8 +76,16 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from ..errors import ConfigError
-from .global_loc import (GlobalLocConfig, Mixture, candidate_poses, coarse_table, group_logsumexp, mixture_allocation,
-                         scan_hypotheses, see_through)
+from .global_loc import (
+    GlobalLocConfig,
+    Mixture,
+    candidate_poses,
+    coarse_table,
+    group_logsumexp,
+    mixture_allocation,
+    scan_hypotheses,
+    see_through,
+)
 from .laser_model import BeamScore, LaserModelConfig, LikelihoodField
 from .map_file import OccupancyMap
 from .motion_model import MotionModelConfig, sample, wrap

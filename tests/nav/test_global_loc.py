@@ -14,8 +14,15 @@ import pytest
 
 from mesa_deploy.errors import ConfigError
 from mesa_deploy.nav.amcl import AmclConfig, ParticleFilter
-from mesa_deploy.nav.global_loc import (GlobalLocConfig, cast_rays, mixture_allocation, scan_hypotheses, see_through,
-                                        see_through_fraction, suppress)
+from mesa_deploy.nav.global_loc import (
+    GlobalLocConfig,
+    cast_rays,
+    mixture_allocation,
+    scan_hypotheses,
+    see_through,
+    see_through_fraction,
+    suppress,
+)
 from mesa_deploy.nav.laser_model import LaserModelConfig, LikelihoodField
 from mesa_deploy.nav.map_file import OccupancyMap
 from mesa_deploy.nav.motion_model import wrap

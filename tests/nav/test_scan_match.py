@@ -88,3 +88,23 @@ def test_too_few_inliers_keep_the_given_pose_and_move_points_is_rigid():
     assert np.allclose(move_points(moved, pose + np.array([1.0, -2.0, 0.7]), pose), pts)
     with pytest.raises(ConfigError, match="inlier_m"):
         ScanMatchConfig(inlier_m=0.0)
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.floats(-0.15, 0.15), st.floats(-0.15, 0.15), st.floats(-0.08, 0.08))
+def test_batched_refinement_equals_the_single_pose_loop(dx, dy, dyaw):
+    """refine_poses (vectorised over poses, robot-frame points) = refine_pose per pose (map-frame points)."""
+    from mesa_deploy.nav.scan_match import refine_poses
+
+    m = room()
+    f = field_of(m)
+    true = np.array([2.0, 3.0, 0.4])
+    s = synthetic_scan(m, true, range_max_m=5.6, noise_std_m=0.01, rng=np.random.default_rng(3))
+    starts = np.array([true + [dx, dy, dyaw], true - [dy, dx, dyaw], true + [dx, -dy, 0.5 * dyaw]])
+    cfg = ScanMatchConfig(iterations=8)
+    batch = refine_poses(f, scan_to_points(s).points_xy, starts, cfg)
+    for k, x0 in enumerate(starts):
+        one = refine_pose(f, scan_to_points(s, x0).points_xy, x0, cfg)
+        assert np.allclose(batch.poses_xy_yaw[k], one.pose_xy_yaw, atol=2e-4)
+        assert batch.n_inliers[k] == one.n_inliers
+        assert batch.rms_m[k] == pytest.approx(one.rms_m, abs=1e-4)

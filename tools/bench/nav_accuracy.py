@@ -8,7 +8,9 @@ not depend on the policy), runs the nav stack on the sensor data only and compar
   RMS position and yaw error over the traverse, with perfect and with imperfect odometry
   (wheel radii +1 % / +0.5 %, i.e. ~1.8°/m of false turning, separation +2 %, 0.01 √m random noise);
 * global localisation: ``global_localise`` at the start — seconds of motion until the estimate is
-  within 0.1 m / 5° and stays within 0.3 m afterwards;
+  within 0.1 m / 5° and stays within 0.3 m afterwards (with the default ``global_init:
+  scan_match``: scan-matched hypotheses, mixture phase; also printed: the slowest update and the
+  wrong-convergence re-seedings of the global and tracking runs, which should be 0 there);
 * detection within 5 m, using the localiser's pose: precision and recall against the true humans.
   A human is *detectable* when ≥ 3 scan beams end on its circle **and** at least half of the beams
   that would hit it unoccluded do (``VISIBLE_FRACTION``); a mostly hidden human (a sliver of a
@@ -28,6 +30,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -96,7 +99,7 @@ def run(seed: int, odom_errors: OdometryErrorConfig, global_start: bool, with_hu
         det = HumanDetector(world.map)
         trk = MultiTracker()
         confirmed_at: dict[int, float] = {}
-        loc_err, yaw_err, times = [], [], []
+        loc_err, yaw_err, times, upd_s = [], [], [], []
         counts = np.zeros(10, np.int64)  # detections: tp fp fn tp3 fn3; confirmed tracks: the same
         vel_err, spd_err = [], []
         progress = 0.0
@@ -106,7 +109,9 @@ def run(seed: int, odom_errors: OdometryErrorConfig, global_start: bool, with_hu
             odom = np.array([res.odom.x_m, res.odom.y_m, res.odom.yaw_rad])
             if res.scan is not None:
                 scan = to_scan(res.scan)
-                pf.update(odom, scan)
+                t0 = time.perf_counter()
+                if pf.update(odom, scan):
+                    upd_s.append(time.perf_counter() - t0)
                 est = pf.pose_at(odom)
                 loc_err.append(float(np.linalg.norm(est[:2] - truth[:2])))
                 yaw_err.append(abs(float(wrap(est[2] - truth[2]))))
@@ -129,6 +134,8 @@ def run(seed: int, odom_errors: OdometryErrorConfig, global_start: bool, with_hu
             conv = float(tt[i])
             break
     out["converged_s"] = conv
+    out["relocalisations"] = pf.n_relocalisations
+    out["max_update_s"] = max(upd_s) if upd_s else 0.0
     settle = tt >= 2.0
     out["loc_rms_m"] = float(math.sqrt((le[settle] ** 2).mean()))
     out["yaw_rms_deg"] = float(math.degrees(math.sqrt((ye[settle] ** 2).mean())))
@@ -232,7 +239,9 @@ def main() -> None:
         print(f"  localisation RMS (odom errors):  {b['loc_rms_m'] * 100:.1f} cm, {b['yaw_rms_deg']:.2f} deg "
               f"(max {b['loc_max_m'] * 100:.1f} cm)")
         print(f"  global localisation converged after {g['converged_s']} s of motion "
-              f"(global_max_particles {GLOBAL_PARTICLES or AmclConfig().global_max_particles})")
+              f"(global_init {AmclConfig().global_init}; slowest update {g['max_update_s']:.2f} s; "
+              f"wrong-convergence re-seedings: global run {g['relocalisations']}, tracking runs "
+              f"{a['relocalisations']} / {b['relocalisations']})")
         for name, r in (("perfect odom", a), ("odom errors", b)):
             pd, rd, rd3 = pr(r["counts"][:5])
             pt, rt, rt3 = pr(r["counts"][5:])

@@ -18,6 +18,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -42,8 +43,10 @@ def room() -> OccupancyMap:
     return OccupancyMap(data=d, resolution_m=0.05, source="bench-room")
 
 
-def time_update(grid: OccupancyMap, n: int, repeats: int = 200) -> tuple[float, float]:
+def time_update(grid: OccupancyMap, n: int, repeats: int = 200, check: bool = True) -> tuple[float, float]:
     cfg = AmclConfig(min_particles=n, max_particles=max(n, 2000))
+    if not check:  # wrong-convergence check off (wrong_fraction > 1)
+        cfg = replace(cfg, global_loc=replace(cfg.global_loc, wrong_fraction=2.0))
     pf = ParticleFilter(grid, cfg, seed=0)
     true = np.array([3.0, 2.0, 0.2])
     pf.set_pose(true, np.diag([0.02, 0.02, 0.02]))
@@ -85,11 +88,53 @@ def traverse(grid: OccupancyMap, seed: int, global_start: bool) -> tuple[float, 
     return math.sqrt((a[:, 0] ** 2).mean()), math.degrees(math.sqrt((a[:, 1] ** 2).mean())), converged_s
 
 
+def time_check(grid: OccupancyMap, repeats: int = 200) -> float:
+    """Median time [ms] of the wrong-convergence check alone (see-through at the estimate)."""
+    from mesa_deploy.nav.global_loc import see_through
+    from mesa_deploy.nav.laser_model import LikelihoodField
+
+    field = LikelihoodField(grid)
+    true = np.array([3.0, 2.0, 0.2])
+    scan = synthetic_scan(grid, true, sensor_offset=OFFSET, noise_std_m=0.01, rng=np.random.default_rng(0))
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        see_through(field, true, scan, np.array(OFFSET))
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times) * 1e3)
+
+
+def time_seeding(grid: OccupancyMap, repeats: int = 5) -> tuple[float, float]:
+    """Median time [ms] of the first update after ``global_localise`` (scan-matched seeding + the
+    mixture update) and of the second update (mixture phase)."""
+    first, second = [], []
+    for k in range(repeats):
+        pf = ParticleFilter(grid, AmclConfig(), seed=k)
+        true = np.array([3.0 + 0.5 * k, 2.0, 0.2])
+        pf.global_localise()
+        s0 = synthetic_scan(grid, true, sensor_offset=OFFSET, noise_std_m=0.01, rng=np.random.default_rng(k))
+        t0 = time.perf_counter()
+        pf.update(np.zeros(3), s0)
+        first.append(time.perf_counter() - t0)
+        true2 = compose(true, np.array([0.3, 0.0, 0.0]))
+        s1 = synthetic_scan(grid, true2, sensor_offset=OFFSET, noise_std_m=0.01, rng=np.random.default_rng(k))
+        t0 = time.perf_counter()
+        pf.update(np.array([0.3, 0.0, 0.0]), s1)
+        second.append(time.perf_counter() - t0)
+    return float(np.median(first) * 1e3), float(np.median(second) * 1e3)
+
+
 def main() -> None:
     grid = room()
     for n in (500, 2000):
         med, p95 = time_update(grid, n)
-        print(f"update time, {n} particles x 60 beams: median {med:.2f} ms, p95 {p95:.2f} ms (target ≤ 10 ms @500)")
+        off, _ = time_update(grid, n, check=False)
+        print(f"update time, {n} particles x 60 beams: median {med:.2f} ms, p95 {p95:.2f} ms (target ≤ 10 ms @500); "
+              f"without the wrong-convergence check median {off:.2f} ms")
+    print(f"  the check alone (90-beam see-through at the estimate): median {time_check(grid):.2f} ms")
+    seed_ms, mix_ms = time_seeding(grid)
+    print(f"global localisation: first update (scan-matched seeding) median {seed_ms:.0f} ms, "
+          f"next (mixture phase) {mix_ms:.0f} ms")
     for seed in range(3):
         pos, yaw, _ = traverse(grid, seed, global_start=False)
         _, _, conv = traverse(grid, seed, global_start=True)
