@@ -148,9 +148,7 @@ def _slab_kernel(rel: np.ndarray, half: np.ndarray, u: np.ndarray) -> np.ndarray
             t_near = max(min(ax, bx), min(ay, by))
             t_far = min(max(ax, bx), max(ay, by))
             if t_far >= t_near and t_far >= 0.0:
-                t = max(t_near, 0.0)
-                if t < best:
-                    best = t
+                best = min(best, max(t_near, 0.0))
         out[i] = best
     return out
 

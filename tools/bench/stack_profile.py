@@ -23,6 +23,7 @@ import tempfile
 import time
 from collections import defaultdict
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -47,7 +48,7 @@ from mesa_deploy.physics.scenario import load_sim
 from mesa_deploy.physics.world import PhysicsWorld
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from stack_rtf import crowded_corridor  # noqa: E402
+from stack_rtf import crowded_corridor
 
 TIMES: dict[str, list[float]] = defaultdict(list)
 
@@ -55,11 +56,11 @@ TIMES: dict[str, list[float]] = defaultdict(list)
 class Timed:
     """Accumulates the wall time of a wrapped callable into ``TIMES[name]`` (summed per control step)."""
 
-    acc: dict[str, float] = defaultdict(float)
+    acc: ClassVar[dict[str, float]] = defaultdict(float)
 
     @classmethod
-    def wrap(cls, name: str, fn):  # noqa: ANN001, ANN206
-        def inner(*a, **k):  # noqa: ANN002, ANN003, ANN202
+    def wrap(cls, name: str, fn):
+        def inner(*a, **k):
             t0 = time.perf_counter()
             try:
                 return fn(*a, **k)
@@ -79,7 +80,7 @@ def instrument() -> None:
     """Wrap the physics internals (module-level names the world and the LiDAR look up at call time)."""
 
     class P:  # a pybullet proxy whose hot calls are timed
-        def __getattr__(self, name):  # noqa: ANN001, ANN204
+        def __getattr__(self, name):
             return getattr(p, name)
 
     proxy = P()
@@ -140,8 +141,8 @@ def main() -> int:
         warm = k < 20
         t = time.perf_counter
 
-        def lap(name: str, t0: float) -> float:
-            t1 = t()
+        def lap(name: str, t0: float, warm: bool = warm) -> float:
+            t1 = time.perf_counter()
             if not warm:
                 TIMES[name].append((t1 - t0) * 1e3)
             return t1
@@ -216,7 +217,7 @@ def main() -> int:
     return 0
 
 
-def codec_enc(m, codec, rec) -> bytes:  # noqa: ANN001
+def codec_enc(m, codec, rec) -> bytes:
     return m.encode(rec, codec)
 
 
