@@ -49,7 +49,7 @@ Global localisation (:meth:`ParticleFilter.global_localise`), ``global_init``:
   ``mass_tempering``) plus ``see_through_loglik`` per beam that passes through a mapped wall there;
   beam skipping drops only beams that no hypothesis explains (a beam telling look-alikes apart
   stays); resampling is per hypothesis with a floor of ``min_particles_per_hypothesis``
-  (:func:`.global_loc.mixture_allocation`), dropping hypotheses ``kill_nats`` below the best. The
+  (:func:`.mixture.mixture_allocation`), dropping hypotheses ``kill_nats`` below the best. The
   estimate is the heaviest hypothesis. With one hypothesis left (or after ``max_mixture_updates``)
   the filter is plain AMCL again. No random-particle recovery during the mixture phase.
 * ``"uniform"`` (AMCL's way, the behaviour before): ``global_max_particles`` uniform particles
@@ -76,21 +76,14 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from ..errors import ConfigError
-from .global_loc import (
-    GlobalLocConfig,
-    Mixture,
-    candidate_poses,
-    coarse_table,
-    group_logsumexp,
-    mixture_allocation,
-    scan_hypotheses,
-    see_through,
-)
+from .global_loc import GlobalLocConfig
 from .laser_model import BeamScore, LaserModelConfig, LikelihoodField
 from .map_file import OccupancyMap
+from .mixture import Mixture, MixturePhase
 from .motion_model import MotionModelConfig, sample, wrap
-from .scan import ScanData, compose, scan_to_points
-from .scan_match import DistanceField, refine_poses
+from .resampling import kld_bound, low_variance_resample
+from .scan import ScanData, compose
+from .scan_match import DistanceField
 
 
 @dataclass(frozen=True)
@@ -169,35 +162,13 @@ class PoseEstimate:
     odom_xy_yaw: np.ndarray
 
 
-def kld_bound(k: np.ndarray, err: float, z: float) -> np.ndarray:
-    """KLD sample bound for ``k`` occupied bins (any shape; 0 where ``k ≤ 1``). Fox 2003, eq. 12."""
-    k = np.asarray(k, dtype=np.float64)
-    km1 = np.maximum(k - 1.0, 1e-12)
-    b = 2.0 / (9.0 * km1)
-    n = km1 / (2.0 * err) * (1.0 - b + np.sqrt(b) * z) ** 3
-    return np.where(k <= 1, 0.0, np.ceil(n))
-
-
-def low_variance_resample(weights: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
-    """(n,) indices drawn by systematic resampling (one uniform offset, n evenly spaced pointers).
-
-    ``weights``: (M,) non-negative, summing to > 0. Each index ``i`` appears ``⌊n w_i⌋`` or
-    ``⌈n w_i⌉`` times (w normalised) — the property the tests check.
-    """
-    w = np.asarray(weights, dtype=np.float64)
-    c = np.cumsum(w / w.sum())
-    c[-1] = 1.0
-    pointers = (rng.random() + np.arange(n)) / n
-    return np.minimum(np.searchsorted(c, pointers, side="right"), len(w) - 1)
-
-
 def inverse(pose: np.ndarray) -> np.ndarray:
     """Inverse of a (3,) pose: ``compose(pose, inverse(pose)) = 0``."""
     c, s = math.cos(pose[2]), math.sin(pose[2])
     return np.array([-c * pose[0] - s * pose[1], s * pose[0] - c * pose[1], -pose[2]])
 
 
-class ParticleFilter:
+class ParticleFilter(MixturePhase):
     """AMCL-like localiser on one static map (see module doc).
 
     Args:
@@ -286,29 +257,6 @@ class ParticleFilter:
         self._global_phase = True
         self._seed_pending = self.config.global_init == "scan_match"
 
-    def _seed_from_scan(self, scan: ScanData, extra: np.ndarray | None = None) -> None:
-        """Replace the cloud by Gaussian clouds around scan-matched hypotheses (and the (3,) pose
-        ``extra`` if given) and enter the mixture phase; keeps the cloud when there is no hypothesis."""
-        g = self.config.global_loc
-        if self._candidates is None:
-            self._candidates = candidate_poses(self.grid, self.field.distance_m, g)
-            self._coarse_table = coarse_table(self.field, g)
-        h = scan_hypotheses(self.field, scan, np.asarray(self.config.sensor_offset_xy_yaw), g, self._candidates,
-                            self._coarse_table)
-        self.hypotheses = h
-        poses = h.poses_xy_yaw if extra is None else np.vstack([h.poses_xy_yaw, np.asarray(extra).reshape(1, 3)])
-        if len(poses) == 0:
-            return
-        k = g.particles_per_hypothesis
-        around = np.repeat(poses, k, axis=0)
-        around += self.rng.standard_normal(around.shape) * [g.spread_xy_m, g.spread_xy_m, g.spread_yaw_rad]
-        around[:, 2] = wrap(around[:, 2])
-        self.particles = around
-        self.weights = np.full(len(around), 1.0 / len(around))
-        self._mixture = Mixture(labels=np.repeat(np.arange(len(poses)), k))
-        self._anneal = 1.0  # the hypotheses are already matched: no annealing
-        self._global_phase = False
-
     # ------------------------------------------------------------------ update
     def update(self, odom_xy_yaw: np.ndarray, scan: ScanData) -> bool:
         """Feed one odometry pose (odom frame) and the scan taken there.
@@ -341,28 +289,6 @@ class ParticleFilter:
         if self._n_updates % self.config.resample_interval == 0:
             self._resample()
         return True
-
-    def _check_consistency(self, scan: ScanData) -> None:
-        """Wrong-convergence check (tracking only): the share of beams that pass through mapped walls
-        at the estimate (:func:`.global_loc.see_through`). Above ``wrong_fraction`` for
-        ``wrong_updates`` updates in a row, the next update re-seeds from its scan with the current
-        estimate kept as one more hypothesis (so a map change cannot throw a right pose away)."""
-        g = self.config.global_loc
-        if self._mixture is not None or self._estimate is None or g.wrong_fraction > 1.0:
-            return
-        through, checked = see_through(self.field, self._estimate.pose_xy_yaw, scan,
-                                       np.asarray(self.config.sensor_offset_xy_yaw), g)
-        if checked[0] < g.min_checked_beams:
-            self.see_through_fraction = float("nan")
-            return
-        self.see_through_fraction = float(through[0] / checked[0])
-        self._n_suspect = self._n_suspect + 1 if self.see_through_fraction > g.wrong_fraction else 0
-        if self._n_suspect >= g.wrong_updates and self.config.global_init == "scan_match":
-            self._n_suspect = 0
-            self.n_relocalisations += 1
-            self._seed_pending = True
-            self._reseed_extra = True
-            self._force = True  # re-seed at the next scan, whatever the motion
 
     def _sensor_update(self, scan: ScanData) -> None:
         allow_skip = self.random_fraction <= self.config.beam_skip_max_random_fraction
@@ -403,61 +329,6 @@ class ParticleFilter:
             self.w_slow += self.config.recovery_alpha_slow * (w_avg - self.w_slow)
             self.w_fast += self.config.recovery_alpha_fast * (w_avg - self.w_fast)
 
-    def _refined_hypotheses(self, scan: ScanData) -> tuple[np.ndarray, np.ndarray]:
-        """(L, 3) live hypotheses' mean poses polished by scan matching (:func:`.scan_match.refine_poses`)
-        and their (L,) labels."""
-        poses, mass = self.hypothesis_poses()
-        live = np.flatnonzero(mass > 0)
-        pts = scan_to_points(scan, np.zeros(3), np.asarray(self.config.sensor_offset_xy_yaw)).points_xy
-        if len(pts) == 0:
-            return poses[live], live
-        return refine_poses(self._dfield, pts, poses[live], self.config.global_loc.match).poses_xy_yaw, live
-
-    def _mixture_weights(self, logprior: np.ndarray, logw: np.ndarray, hyp_ll: np.ndarray, hyp_pose: np.ndarray,
-                         scan: ScanData) -> np.ndarray:
-        """(N,) log weights in the mixture phase. Within a hypothesis: the full likelihood, as in
-        MCL. Between hypotheses: the mass moves by ``mass_tempering`` × the *profile* likelihood
-        ``hyp_ll`` (the scan's log-likelihood at the hypothesis' scan-matched mean pose, relative to
-        the best) plus ``see_through_loglik`` per beam through a wall there. Why not the integrated
-        evidence ``log Σ_{i∈h} w̃_i p_i``: with a sharp 60-beam likelihood that sum is set by the
-        few best particles and is noisy — two identical look-alike rooms drifted 10–20 nats apart
-        in 4–8 updates (tests/nav/test_global_loc.py) — while the profile likelihood of identical
-        places is identical."""
-        g = self.config.global_loc
-        lab = self._mixture.labels
-        n_h = int(lab.max()) + 1
-        mass_before = group_logsumexp(logprior, lab, n_h)
-        after = group_logsumexp(logw, lab, n_h)
-        rel = np.where(np.isfinite(hyp_ll), hyp_ll - hyp_ll[np.isfinite(hyp_ll)].max(), -np.inf)
-        mass = mass_before + g.mass_tempering * rel + self._see_through_loglik(scan, hyp_pose)
-        return logw - after[lab] + mass[lab]
-
-    def hypothesis_poses(self) -> tuple[np.ndarray, np.ndarray]:
-        """Mixture phase: (H, 3) weighted mean pose and (H,) mass of every hypothesis label (mass 0:
-        dropped). Raises ConfigError outside the mixture phase."""
-        if self._mixture is None:
-            raise ConfigError("ParticleFilter.hypothesis_poses: not in the mixture phase")
-        lab = self._mixture.labels
-        n_h = int(lab.max()) + 1
-        mass = np.bincount(lab, weights=self.weights, minlength=n_h)
-        m = np.maximum(mass, 1e-300)
-        xy = np.column_stack([np.bincount(lab, weights=self.weights * self.particles[:, k], minlength=n_h) / m
-                              for k in (0, 1)])
-        yaw = np.arctan2(np.bincount(lab, weights=self.weights * np.sin(self.particles[:, 2]), minlength=n_h),
-                         np.bincount(lab, weights=self.weights * np.cos(self.particles[:, 2]), minlength=n_h))
-        return np.column_stack([xy, yaw]), mass
-
-    def _see_through_loglik(self, scan: ScanData, hyp_pose: np.ndarray) -> np.ndarray:
-        """(H,) ``see_through_loglik`` × beams through walls at each live hypothesis' (H, 3)
-        scan-matched pose (0 for dropped hypotheses, whose ``hyp_ll`` is ``-inf``)."""
-        g = self.config.global_loc
-        lab = self._mixture.labels
-        live = np.flatnonzero(np.bincount(lab, minlength=len(hyp_pose)) > 0)
-        out = np.zeros(len(hyp_pose))
-        through, _ = see_through(self.field, hyp_pose[live], scan, np.asarray(self.config.sensor_offset_xy_yaw), g)
-        out[live] = g.see_through_loglik * through
-        return out
-
     def _bin_keys(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N, 3) int64 histogram bin indices and (N,) int64 scalar keys."""
         cfg = self.config
@@ -472,28 +343,6 @@ class ParticleFilter:
     def _encode(ix: np.ndarray, iy: np.ndarray, it: np.ndarray) -> np.ndarray:
         off = 1 << 20
         return ((ix + off) << 27) | ((iy + off) << 6) | it
-
-    def _resample_mixture(self, mix: Mixture) -> None:
-        """Per-hypothesis low-variance resampling with :func:`.global_loc.mixture_allocation` counts."""
-        g = self.config.global_loc
-        mass, counts = mixture_allocation(self.weights, mix.labels, g)
-        mix.n_updates += 1
-        if mix.n_updates >= g.max_mixture_updates:
-            counts = np.where(np.arange(len(counts)) == int(np.argmax(mass)), counts, 0)
-        parts, labels, weights = [], [], []
-        for h in np.flatnonzero(counts):
-            idx = np.flatnonzero(mix.labels == h)
-            pick = idx[low_variance_resample(self.weights[idx], int(counts[h]), self.rng)]
-            parts.append(self.particles[pick])
-            labels.append(np.full(len(pick), h))
-            weights.append(np.full(len(pick), mass[h] / len(pick)))
-        self.particles = np.vstack(parts)
-        w = np.concatenate(weights)
-        self.weights = w / w.sum()
-        mix.labels = np.concatenate(labels)
-        if np.count_nonzero(counts) == 1:
-            self._mixture = None  # one hypothesis left: ordinary AMCL from the next update on
-            self.weights = np.full(len(self.particles), 1.0 / len(self.particles))
 
     def _resample(self) -> None:
         cfg = self.config

@@ -6,7 +6,9 @@ own implementation): candidate robot poses on a regular grid over the free space
 apart, ``candidate_yaw_n`` headings, at least ``min_clearance_m`` from the nearest obstacle) are
 scored with a *smoothed* likelihood field, ``Σ_i log(exp(-D(p_i)²/(2σ_c²)) + ε)`` over
 ``coarse_beams`` beams (``σ_c = coarse_sigma_m`` about the grid spacing so that a candidate next to
-the right pose scores well, ``ε = coarse_floor``); the best ``n_refine`` after non-maximum
+the right pose scores well, ``ε = coarse_floor``; an endpoint in unknown space farther than
+``coarse_unknown_m`` from a wall counts as unexplained — the beam went through a wall; all of it
+precomputed per cell, :func:`coarse_table`); the best ``n_refine`` after non-maximum
 suppression are polished by Gauss–Newton on the distance field (:func:`.scan_match.refine_poses`)
 and re-scored with the filter's own laser model over all beams plus ``see_through_loglik`` for every
 beam that passes through a wall (below); non-maximum suppression again
@@ -21,7 +23,7 @@ is immune to crowds, unlike the per-beam likelihood (which a person lowers as mu
 does). :func:`see_through_fraction` is the share of such beams among the beams with a map hit
 within range; at the true pose it is near 0 (map errors, glass), at a look-alike place facing a
 different layout it is large. It scores hypotheses during global localisation and flags wrong
-convergence afterwards (``ParticleFilter.consistency``).
+convergence afterwards (``ParticleFilter.see_through_fraction``, :mod:`.mixture`).
 """
 
 from __future__ import annotations
@@ -47,7 +49,7 @@ class GlobalLocConfig:
     min_clearance_m: float = 0.1  # candidates at least this far from an obstacle [m]
     coarse_beams: int = 36  # beams used for the coarse score [-]
     coarse_sigma_m: float = 0.25  # σ of the smoothed coarse likelihood [m]
-    coarse_unknown_m: float = 0.1  # coarse: endpoints in unknown/off-map cells farther than this from a wall count as unexplained (0 = off) [m]
+    coarse_unknown_m: float = 0.1  # coarse: an endpoint in unknown space this far from walls is unexplained (0 off) [m]
     coarse_floor: float = 0.05  # ε added to the coarse per-beam likelihood (robust to people) [-]
     n_refine: int = 150  # candidates polished by Gauss–Newton [-]
     nms_xy_m: float = 0.4  # non-maximum suppression radius (position) [m]
@@ -61,30 +63,35 @@ class GlobalLocConfig:
     spread_yaw_rad: float = 0.05  # seeding: std of those particles (yaw) [rad]
     min_particles_per_hypothesis: int = 100  # mixture phase: every live hypothesis keeps this many [-]
     mixture_budget: int = 2000  # mixture phase: further particles shared in proportion to the masses [-]
-    mass_tempering: float = 0.5  # mixture phase: weight of a hypothesis' profile log-likelihood (see amcl) [-]
+    mass_tempering: float = 0.5  # mixture phase: weight of a hypothesis' profile log-likelihood [-]
     kill_nats: float = 25.0  # mixture phase: a hypothesis this far below the best (log mass) is dropped [nat]
     max_mixture_updates: int = 40  # mixture phase ends after this many updates (best hypothesis kept) [-]
     see_through_margin_m: float = 0.3  # a beam longer than the map's ray by this went through a wall [m]
     see_through_beams: int = 90  # beams ray-cast for the check [-]
     see_through_loglik: float = -3.0  # log-likelihood of one beam through a wall (hypothesis evidence) [nat]
-    wrong_fraction: float = 0.08  # tracking: see-through share above this at the estimate is suspect (> 1 = off) [-]
+    wrong_fraction: float = 0.08  # tracking: see-through share above this at the estimate is suspect (> 1 off) [-]
     wrong_updates: int = 3  # ... for this many updates in a row → re-seed from the scan (relocalise) [-]
     min_checked_beams: int = 20  # fewer checkable beams: no verdict for that update [-]
 
     def __post_init__(self) -> None:
         for name in ("candidate_xy_m", "coarse_sigma_m", "coarse_floor", "nms_xy_m", "nms_yaw_rad",
-                     "keep_loglik_per_beam", "see_through_margin_m", "spread_xy_m", "spread_yaw_rad", "kill_nats", "wrong_fraction",
-                     "mass_tempering"):
+                     "keep_loglik_per_beam", "see_through_margin_m", "spread_xy_m", "spread_yaw_rad", "kill_nats",
+                     "wrong_fraction", "mass_tempering"):
             v = getattr(self, name)
             if not math.isfinite(v) or v <= 0:
                 raise ConfigError(f"GlobalLocConfig: field '{name}' must be finite and > 0, got {v!r}")
         if self.mixture_budget < 0:
             raise ConfigError(f"GlobalLocConfig: field 'mixture_budget' must be ≥ 0, got {self.mixture_budget!r}")
-        if not math.isfinite(self.min_clearance_m) or self.min_clearance_m < 0:
-            raise ConfigError(f"GlobalLocConfig: field 'min_clearance_m' must be finite and ≥ 0, got "
-                              f"{self.min_clearance_m!r}")
+        for name in ("min_clearance_m", "coarse_unknown_m", "min_checked_beams"):
+            v = getattr(self, name)
+            if not math.isfinite(v) or v < 0:
+                raise ConfigError(f"GlobalLocConfig: field '{name}' must be finite and ≥ 0, got {v!r}")
+        if not math.isfinite(self.see_through_loglik) or self.see_through_loglik > 0:
+            raise ConfigError(f"GlobalLocConfig: field 'see_through_loglik' must be finite and ≤ 0, got "
+                              f"{self.see_through_loglik!r}")
         for name in ("candidate_yaw_n", "coarse_beams", "n_refine", "max_hypotheses", "see_through_beams",
-                     "particles_per_hypothesis", "min_particles_per_hypothesis", "max_mixture_updates", "wrong_updates"):
+                     "particles_per_hypothesis", "min_particles_per_hypothesis", "max_mixture_updates",
+                     "wrong_updates"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"GlobalLocConfig: field '{name}' must be ≥ 1, got {getattr(self, name)!r}")
 
@@ -103,58 +110,6 @@ class Hypotheses:
     poses_xy_yaw: np.ndarray
     loglik: np.ndarray
     n_candidates: int
-
-
-@dataclass
-class Mixture:
-    """State of the mixture phase after a scan-matched seeding (mutable; owned by the filter).
-
-    Attributes:
-        labels: (N,) hypothesis index of each particle (inherited through resampling).
-        n_updates: filter updates since the seeding.
-    """
-
-    labels: np.ndarray
-    n_updates: int = 0
-
-
-def group_logsumexp(values: np.ndarray, labels: np.ndarray, n_groups: int) -> np.ndarray:
-    """(G,) ``log Σ_{i: labels_i = g} exp(values_i)`` (``-inf`` for an empty group or all ``-inf``)."""
-    mx = np.full(n_groups, -np.inf)
-    np.maximum.at(mx, labels, values)
-    safe = np.where(np.isfinite(mx), mx, 0.0)
-    with np.errstate(divide="ignore"):
-        return safe + np.log(np.bincount(labels, weights=np.exp(values - safe[labels]), minlength=n_groups))
-
-
-def mixture_allocation(weights: np.ndarray, labels: np.ndarray, config: GlobalLocConfig) -> tuple[np.ndarray,
-                                                                                                   np.ndarray]:
-    """Particle counts per hypothesis for the mixture-phase resampling.
-
-    The mass of hypothesis h is ``m_h = Σ_{i∈h} w_i`` (the exact posterior; the weights are never
-    floored, so masses stay Bayesian). Hypotheses with ``log m_h < log max m − kill_nats`` are
-    dropped; each survivor gets ``min_particles_per_hypothesis + round(mixture_budget · m_h / Σ m)``
-    particles, so a minority hypothesis keeps enough particles to be tracked until the evidence
-    decides — the "maintaining multimodality" idea of Vermaak, Doucet & Pérez 2003's mixture
-    particle filter (per-component resampling with component weights), own implementation.
-
-    Args:
-        weights: (N,) normalised particle weights.
-        labels: (N,) int hypothesis index of each particle (0 … H-1).
-        config: parameters.
-    Returns:
-        (H,) masses (normalised over all hypotheses) and (H,) int64 counts (0 for a dropped one).
-    """
-    n_h = int(labels.max()) + 1 if len(labels) else 0
-    mass = np.bincount(labels, weights=weights, minlength=n_h)
-    mass = mass / mass.sum()
-    with np.errstate(divide="ignore"):
-        logm = np.log(mass)
-    alive = logm >= logm.max() - config.kill_nats
-    share = np.where(alive, mass, 0.0)
-    counts = np.where(alive, config.min_particles_per_hypothesis
-                      + np.round(config.mixture_budget * share / share.sum()).astype(np.int64), 0)
-    return mass, counts.astype(np.int64)
 
 
 def candidate_poses(grid: OccupancyMap, distance_m: np.ndarray, config: GlobalLocConfig) -> np.ndarray:

@@ -17,7 +17,6 @@ from mesa_deploy.nav.amcl import AmclConfig, ParticleFilter
 from mesa_deploy.nav.global_loc import (
     GlobalLocConfig,
     cast_rays,
-    mixture_allocation,
     scan_hypotheses,
     see_through,
     see_through_fraction,
@@ -25,6 +24,7 @@ from mesa_deploy.nav.global_loc import (
 )
 from mesa_deploy.nav.laser_model import LaserModelConfig, LikelihoodField
 from mesa_deploy.nav.map_file import OccupancyMap
+from mesa_deploy.nav.mixture import mixture_allocation
 from mesa_deploy.nav.motion_model import wrap
 from mesa_deploy.nav.raycast import raycast, synthetic_scan
 from mesa_deploy.nav.scan import compose
@@ -212,5 +212,7 @@ def test_config_errors_name_the_field():
         GlobalLocConfig(candidate_xy_m=0.0)
     with pytest.raises(ConfigError, match="max_hypotheses"):
         GlobalLocConfig(max_hypotheses=0)
+    with pytest.raises(ConfigError, match="see_through_loglik"):
+        GlobalLocConfig(see_through_loglik=1.0)
     with pytest.raises(ConfigError, match="global_init"):
         AmclConfig(global_init="magic")  # type: ignore[arg-type]

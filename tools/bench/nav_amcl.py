@@ -43,24 +43,34 @@ def room() -> OccupancyMap:
     return OccupancyMap(data=d, resolution_m=0.05, source="bench-room")
 
 
-def time_update(grid: OccupancyMap, n: int, repeats: int = 200, check: bool = True) -> tuple[float, float]:
-    cfg = AmclConfig(min_particles=n, max_particles=max(n, 2000))
-    if not check:  # wrong-convergence check off (wrong_fraction > 1)
-        cfg = replace(cfg, global_loc=replace(cfg.global_loc, wrong_fraction=2.0))
-    pf = ParticleFilter(grid, cfg, seed=0)
+def time_update(grid: OccupancyMap, n: int, repeats: int = 200) -> dict[str, tuple[float, float]]:
+    """Median and p95 [ms] of one full update with n particles, with the wrong-convergence check
+    ("check") and without it ("no check", ``wrong_fraction`` > 1), interleaved call by call so that
+    both see the same machine load."""
     true = np.array([3.0, 2.0, 0.2])
-    pf.set_pose(true, np.diag([0.02, 0.02, 0.02]))
-    scan = synthetic_scan(grid, true, sensor_offset=OFFSET, noise_std_m=0.01, rng=np.random.default_rng(0))
-    times = []
-    odom = np.zeros(3)
+    # the robot alternates between two poses 0.26 m apart (every call passes the gate) and each
+    # scan is taken where the odometry says: a consistent tracking update (with one fixed scan the
+    # wrong-convergence check would rightly fire and re-seed)
+    scans = [synthetic_scan(grid, true + [0.26 * j, 0.0, 0.0], sensor_offset=OFFSET, noise_std_m=0.01,
+                            rng=np.random.default_rng(j)) for j in (0, 1)]
+    filters = {}
+    for name, frac in (("check", AmclConfig().global_loc.wrong_fraction), ("no check", 2.0)):
+        cfg = AmclConfig(min_particles=n, max_particles=max(n, 2000))
+        cfg = replace(cfg, global_loc=replace(cfg.global_loc, wrong_fraction=frac))
+        pf = ParticleFilter(grid, cfg, seed=0)
+        pf.set_pose(true, np.diag([0.02, 0.02, 0.02]))
+        filters[name] = pf
+    times: dict[str, list[float]] = {name: [] for name in filters}
     for k in range(repeats):
-        pf.particles = pf.particles[np.arange(n) % len(pf.particles)]
-        pf.weights = np.full(n, 1.0 / n)
-        odom = np.array([0.26 * (k % 2), 0.0, 0.0])  # alternate ±0.26 m: every call passes the gate
-        t0 = time.perf_counter()
-        pf.update(odom, scan)
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times) * 1e3), float(np.percentile(times, 95) * 1e3)
+        odom = np.array([0.26 * (k % 2), 0.0, 0.0])
+        for name, pf in filters.items():
+            pf.particles = pf.particles[np.arange(n) % len(pf.particles)]
+            pf.weights = np.full(n, 1.0 / n)
+            t0 = time.perf_counter()
+            pf.update(odom, scans[k % 2])
+            times[name].append(time.perf_counter() - t0)
+    assert filters["check"].n_relocalisations == 0, "the timing loop must stay a tracking update"
+    return {name: (float(np.median(t) * 1e3), float(np.percentile(t, 95) * 1e3)) for name, t in times.items()}
 
 
 def traverse(grid: OccupancyMap, seed: int, global_start: bool) -> tuple[float, float, float | None]:
@@ -127,10 +137,10 @@ def time_seeding(grid: OccupancyMap, repeats: int = 5) -> tuple[float, float]:
 def main() -> None:
     grid = room()
     for n in (500, 2000):
-        med, p95 = time_update(grid, n)
-        off, _ = time_update(grid, n, check=False)
-        print(f"update time, {n} particles x 60 beams: median {med:.2f} ms, p95 {p95:.2f} ms (target ≤ 10 ms @500); "
-              f"without the wrong-convergence check median {off:.2f} ms")
+        t = time_update(grid, n)
+        print(f"update time, {n} particles x 60 beams: median {t['check'][0]:.2f} ms, p95 {t['check'][1]:.2f} ms "
+              f"(target ≤ 10 ms @500); without the wrong-convergence check (interleaved) median "
+              f"{t['no check'][0]:.2f} ms, p95 {t['no check'][1]:.2f} ms")
     print(f"  the check alone (90-beam see-through at the estimate): median {time_check(grid):.2f} ms")
     seed_ms, mix_ms = time_seeding(grid)
     print(f"global localisation: first update (scan-matched seeding) median {seed_ms:.0f} ms, "
