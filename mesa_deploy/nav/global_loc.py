@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from ..errors import ConfigError
@@ -224,37 +225,44 @@ def scan_hypotheses(field_: LikelihoodField, scan: ScanData, sensor_offset: np.n
     return Hypotheses(refined[keep], ll[keep], len(candidates))
 
 
-def cast_rays(field_: LikelihoodField, sensor_xy_yaw: np.ndarray, angles_rad: np.ndarray, range_max_m: float,
-              max_steps: int = 64) -> np.ndarray:
-    """(P, B) ranges [m] to the first occupied cell along beams at ``angles_rad`` (B,) from each of
-    (P, 3) sensor poses, by *sphere tracing* the likelihood field's distance field: a ray advances
-    by ``max(D − 1.5·res, res/2)`` (``D`` is measured between cell centres, so the true clearance is
-    at least ``D − √2·res``; half a cell per step never jumps a wall ≥ 1 cell thick) and stops in a
-    cell with ``D = 0``. ``inf``: nothing within ``range_max_m``; ``nan``: not decided within
-    ``max_steps`` (a ray grazing along a wall) — callers treat it as unknown. Much cheaper than
-    :func:`.raycast.raycast` (fixed ``res/4`` steps), which the tests compare it with.
-    """
-    res = field_.grid.resolution_m
-    s = np.asarray(sensor_xy_yaw, dtype=np.float64).reshape(-1, 3)
-    a = s[:, 2:3] + np.asarray(angles_rad, dtype=np.float64)[None, :]
-    dx, dy = np.cos(a), np.sin(a)
-    t = np.zeros(a.shape)
-    out = np.full(a.shape, np.nan)
-    active = np.ones(a.shape, bool)
-    for _ in range(max_steps):
-        px = s[:, 0:1] + t * dx
-        py = s[:, 1:2] + t * dy
-        d = field_.distance_at(np.stack([px, py], axis=-1))
-        hit = active & (d <= 0.0)
-        out[hit] = t[hit]
-        active &= ~hit
-        t = np.where(active, t + np.maximum(d - 1.5 * res, 0.5 * res), t)
-        gone = active & (t > range_max_m)
-        out[gone] = np.inf
-        active &= ~gone
-        if not active.any():
-            break
+@numba.njit(cache=True)
+def _march(occ: np.ndarray, ox: float, oy: float, c: float, s: float, inv_res: float, sensors: np.ndarray,
+           angles: np.ndarray, range_max: float, step: float) -> np.ndarray:  # pragma: no cover (numba)
+    h, w = occ.shape
+    out = np.full((sensors.shape[0], angles.shape[0]), np.inf)
+    n_steps = int(math.ceil(range_max / step)) + 1  # as raycast's arange(step, range_max + step, step)
+    for p in range(sensors.shape[0]):
+        for b in range(angles.shape[0]):
+            a = sensors[p, 2] + angles[b]
+            dx, dy = math.cos(a), math.sin(a)
+            for k in range(1, n_steps + 1):
+                t = k * step
+                x = sensors[p, 0] + t * dx - ox
+                y = sensors[p, 1] + t * dy - oy
+                col = int(math.floor((c * x + s * y) * inv_res))
+                row = int(math.floor((-s * x + c * y) * inv_res))
+                if 0 <= row < h and 0 <= col < w and occ[row, col]:
+                    if t <= range_max:
+                        out[p, b] = t
+                    break
     return out
+
+
+def cast_rays(field_: LikelihoodField, sensor_xy_yaw: np.ndarray, angles_rad: np.ndarray,
+              range_max_m: float) -> np.ndarray:
+    """(P, B) ranges [m] to the first occupied cell along beams at ``angles_rad`` (B,) from each of
+    (P, 3) sensor poses (``inf``: nothing within ``range_max_m``).
+
+    The same marching as :func:`.raycast.raycast` (quarter-cell steps, the first sample inside an
+    occupied cell; the tests compare the two) in a numba loop that stops each ray at its hit — the
+    vectorised version marches every ray to the end, ~5 ms per pose here against tens of µs.
+    """
+    grid = field_.grid
+    ox, oy, yaw = grid.origin_xy_yaw
+    sensors = np.ascontiguousarray(np.asarray(sensor_xy_yaw, dtype=np.float64).reshape(-1, 3))
+    return _march(field_.occupied, float(ox), float(oy), math.cos(yaw), math.sin(yaw), 1.0 / grid.resolution_m,
+                  sensors, np.ascontiguousarray(np.asarray(angles_rad, dtype=np.float64)), float(range_max_m),
+                  grid.resolution_m / 4.0)
 
 
 def see_through(field_: LikelihoodField, poses_xy_yaw: np.ndarray, scan: ScanData, sensor_offset: np.ndarray,

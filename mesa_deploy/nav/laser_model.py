@@ -93,6 +93,7 @@ class LikelihoodField:
         self.config = config or LaserModelConfig()
         self.grid = grid
         occ = grid.data >= self.config.occupied_threshold
+        self.occupied = np.ascontiguousarray(occ)  # (H, W) bool obstacle cells (ray casting)
         if occ.any():
             dist = ndimage.distance_transform_edt(~occ) * grid.resolution_m
         else:

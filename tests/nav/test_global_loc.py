@@ -154,12 +154,14 @@ def test_cast_rays_agrees_with_the_reference_ray_caster(twins):
     xy = twins.cell_to_world(free[rng.integers(0, len(free), 40)].astype(np.float64))
     sensors = np.column_stack([xy, rng.uniform(-math.pi, math.pi, 40)])
     angles = np.linspace(-math.pi, math.pi, 60, endpoint=False)
-    fast = cast_rays(field, sensors, angles, RANGE)
-    ref = np.array([raycast(twins, p, angles, RANGE) for p in sensors])
-    decided = ~np.isnan(fast)
-    with np.errstate(invalid="ignore"):
-        agree = (np.isinf(fast) & np.isinf(ref)) | (np.abs(fast - ref) < 0.05)
-    assert decided.mean() > 0.97 and agree[decided].mean() > 0.99
+    fast = cast_rays(field, sensors, angles, RANGE)  # numba loop, stops at the hit
+    ref = np.array([raycast(twins, p, angles, RANGE) for p in sensors])  # vectorised numpy march
+    assert np.isfinite(ref).mean() > 0.5  # mostly walls within range: a real comparison
+    edge = (np.abs(fast - RANGE) < 0.02) | (np.abs(ref - RANGE) < 0.02)  # last step: float rounding of t
+    assert edge.mean() < 0.01
+    assert np.array_equal(np.isinf(fast[~edge]), np.isinf(ref[~edge]))
+    fin = ~edge & np.isfinite(ref)
+    assert np.allclose(fast[fin], ref[fin], atol=1e-9)
 
 
 def test_see_through_is_zero_at_the_truth_with_people_and_large_at_a_look_alike(twins):
