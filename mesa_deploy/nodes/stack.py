@@ -107,7 +107,9 @@ class StackRun:
         self.ready_dir.mkdir(parents=True, exist_ok=True)
 
         def spec(name: str, argv_fn: Any, final: bool = False) -> NodeSpec:
-            return NodeSpec(name, argv_fn, self.ready_dir / name, final=final, stop_last=name == "recorder")
+            # the policy stops after its inputs (no decision can follow its final stop), the recorder last
+            stage = {"policy": 1, "recorder": 2}.get(name, 0)
+            return NodeSpec(name, argv_fn, self.ready_dir / name, final=final, stop_stage=stage)
 
         if cfg.record is not None:
             names = list(PIPELINE) + (["sim"] if cfg.scenario is not None else [])

@@ -2,7 +2,9 @@
 
 * Every child runs in its own session (``start_new_session``) so a terminal's ctrl-C reaches only the
   supervisor, which then stops the children in reverse start order: SIGTERM, ``stop_timeout_s`` grace,
-  SIGKILL for what is left; ``stop_last`` nodes (the recorder) only after the others have exited. Nothing outlives the supervisor.
+  SIGKILL for what is left, in stages: ``stop_stage`` 0 first, then 1 (the policy: its final stop is
+  its last word once no inputs come), then 2 (the recorder: it sees everyone's last words). Nothing
+  outlives the supervisor.
 * A child that exits (non-zero, or killed by a signal) is restarted (except exit code 2, a
   configuration error, which fails the run at once) after ``restart_delay_s`` unless it
   was restarted ``max_restarts`` times already; then the run has failed. A child marked ``final``
@@ -40,9 +42,7 @@ class NodeSpec:
     ready_file: Path | None = None  # the child touches it when subscribed
     final: bool = False  # exit code 0 of this node ends the run
     restart: bool = True
-    stop_last: bool = (
-        False  # stopped after every other node has exited (the recorder: it sees their last words)
-    )
+    stop_stage: int = 0  # shutdown order: every node of a stage has exited before the next stage is stopped
 
 
 @dataclass
@@ -162,11 +162,11 @@ class Supervisor:
                 self.on_restart(st.spec.name)
 
     def shutdown(self) -> dict[str, int | None]:
-        """SIGTERM every running child (reverse start order; ``stop_last`` ones after the others have
-        exited), wait, SIGKILL stragglers; return codes."""
+        """SIGTERM every running child (by ``stop_stage``, reverse start order within a stage; a stage
+        only after the previous one has exited), wait, SIGKILL stragglers; return codes."""
         nodes = list(reversed(list(self.nodes.values())))
-        self._stop([st for st in nodes if not st.spec.stop_last])
-        self._stop([st for st in nodes if st.spec.stop_last])
+        for stage in sorted({st.spec.stop_stage for st in nodes}):
+            self._stop([st for st in nodes if st.spec.stop_stage == stage])
         return {n: (st.proc.returncode if st.proc is not None else None) for n, st in self.nodes.items()}
 
     def _stop(self, states: list[NodeState]) -> None:
