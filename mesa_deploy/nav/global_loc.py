@@ -228,9 +228,10 @@ def scan_hypotheses(field_: LikelihoodField, scan: ScanData, sensor_offset: np.n
 @numba.njit(cache=True)
 def _march(occ: np.ndarray, ox: float, oy: float, c: float, s: float, inv_res: float, sensors: np.ndarray,
            angles: np.ndarray, range_max: float, step: float) -> np.ndarray:  # pragma: no cover (numba)
+    # int(...) around math.floor/ceil on purpose: numba's nopython typing of them is not relied on
     h, w = occ.shape
     out = np.full((sensors.shape[0], angles.shape[0]), np.inf)
-    n_steps = int(math.ceil(range_max / step)) + 1  # as raycast's arange(step, range_max + step, step)
+    n_steps = int(math.ceil(range_max / step)) + 1  # noqa: RUF046  (as raycast's arange(step, range_max + step, step))
     for p in range(sensors.shape[0]):
         for b in range(angles.shape[0]):
             a = sensors[p, 2] + angles[b]
@@ -239,8 +240,8 @@ def _march(occ: np.ndarray, ox: float, oy: float, c: float, s: float, inv_res: f
                 t = k * step
                 x = sensors[p, 0] + t * dx - ox
                 y = sensors[p, 1] + t * dy - oy
-                col = int(math.floor((c * x + s * y) * inv_res))
-                row = int(math.floor((-s * x + c * y) * inv_res))
+                col = int(math.floor((c * x + s * y) * inv_res))  # noqa: RUF046
+                row = int(math.floor((-s * x + c * y) * inv_res))  # noqa: RUF046
                 if 0 <= row < h and 0 <= col < w and occ[row, col]:
                     if t <= range_max:
                         out[p, b] = t

@@ -50,8 +50,8 @@ def mixture_allocation(weights: np.ndarray, labels: np.ndarray, config: GlobalLo
                                                                                                    np.ndarray]:
     """Particle counts per hypothesis for the mixture-phase resampling.
 
-    The mass of hypothesis h is ``m_h = Σ_{i∈h} w_i`` (the exact posterior; the weights are never
-    floored, so masses stay Bayesian). Hypotheses with ``log m_h < log max m − kill_nats`` are
+    The mass of hypothesis h is ``m_h = Σ_{i∈h} w_i`` (the floor below is on particle *counts*,
+    never on the masses, so a weak hypothesis stays weak in the estimate). Hypotheses with ``log m_h < log max m − kill_nats`` are
     dropped; each survivor gets ``min_particles_per_hypothesis + round(mixture_budget · m_h / Σ m)``
     particles, so a minority hypothesis keeps enough particles to be tracked until the evidence
     decides — the "maintaining multimodality" idea of Vermaak, Doucet & Pérez 2003's mixture
