@@ -187,11 +187,15 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def _run_localizer(guard: OdomGuard | None) -> list[float]:
     """Localizer on the office map, driving 0.5 m/s in 0.1 s steps, the odometry jumping 5 m at step 8.
+    ``guard``: an OdomGuard applied to the records before the node (the node's own built-in guard sees
+    no jump then), or None: the node's built-in guard is bypassed too (raw odometry into the filter).
     Returns the position error [m] of amcl_pose at every step."""
     grid = load_map(ROOT / "maps" / "office.yaml")
     loc = Localizer(ParticleFilter(grid, AmclConfig(min_particles=300, max_particles=600), seed=3))
     start = _free_start(grid)
     loc.set_pose(start, np.diag([0.05**2, 0.05**2, 0.03**2]))
+    if guard is None:
+        loc.odom_guard.check = lambda stamp_ns, xy_yaw: np.asarray(xy_yaw, dtype=np.float64)  # no guard at all
     errs = []
     for k in range(16):
         truth = start + np.array([0.05 * k, 0.0, 0.0])
