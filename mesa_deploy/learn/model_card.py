@@ -1,7 +1,7 @@
 """Ship a trained model: copy ``best.pt`` + learning curves into ``mesa_deploy/models/<name>/`` and write a
 model card (config, seed, command, wall time, validation figures) next to them.
 
-``python -m mesa_deploy.learn.model_card RUN_DIR NAME [--note TEXT]``
+``python -m mesa_deploy.learn.model_card RUN_DIR NAME [--note TEXT] [--checkpoint FILE] [--chosen-by TEXT]``
 """
 
 from __future__ import annotations
@@ -22,12 +22,15 @@ def _val_rows(log: Path) -> list[dict[str, str]]:
     return [r for r in csv.DictReader(open(log)) if r.get("val_sr")]
 
 
-def write_card(run_dir: str | Path, name: str, note: str = "", models_dir: Path = MODELS_DIR) -> Path:
+def write_card(run_dir: str | Path, name: str, note: str = "", models_dir: Path = MODELS_DIR, *,
+               checkpoint: str | Path | None = None, chosen_by: str = "(val SR, −val CR, −val time)") -> Path:
+    """``checkpoint``: the file to ship (default ``RUN_DIR/best.pt``); ``chosen_by``: how it was chosen."""
     run = Path(run_dir)
     dst = models_dir / name
     dst.mkdir(parents=True, exist_ok=True)
-    net, meta = load_checkpoint(run / "best.pt")
-    shutil.copy2(run / "best.pt", dst / "best.pt")
+    src = Path(checkpoint) if checkpoint is not None else run / "best.pt"
+    net, meta = load_checkpoint(src)
+    shutil.copy2(src, dst / "best.pt")
     if (run / "curves.png").exists():
         shutil.copy2(run / "curves.png", dst / "curves.png")
     if (run / "log.csv").exists():
@@ -44,7 +47,7 @@ def write_card(run_dir: str | Path, name: str, note: str = "", models_dir: Path 
         f"{train.get('world', {}).get('robot', {})}",
         f"- seed: {train.get('seed')}",
         f"- command: `{meta.config.get('command', '')}`",
-        f"- best checkpoint chosen at RL episode {meta.config.get('rl_episode')} by (val SR, −val CR, −val time)",
+        f"- shipped checkpoint: RL episode {meta.config.get('rl_episode')}, chosen by {chosen_by}",
         f"- wall time until this checkpoint: {total_wall / 60:.1f} min on this project's 2-core CPU machine (shared with other "
         "jobs while it ran)" if total_wall else "- wall time: unknown",
         "",
@@ -79,8 +82,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("run_dir")
     p.add_argument("name")
     p.add_argument("--note", default="")
+    p.add_argument("--checkpoint", default=None, help="file to ship (default RUN_DIR/best.pt)")
+    p.add_argument("--chosen-by", default="(val SR, −val CR, −val time)", help="how the shipped file was chosen")
     a = p.parse_args(argv)
-    print(write_card(a.run_dir, a.name, a.note))
+    print(write_card(a.run_dir, a.name, a.note, checkpoint=a.checkpoint, chosen_by=a.chosen_by))
     return 0
 
 
