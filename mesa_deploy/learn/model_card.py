@@ -65,7 +65,8 @@ def write_card(run_dir: str | Path, name: str, note: str = "", models_dir: Path 
     lines += [
         "",
         "Selected checkpoint's validation: "
-        + ", ".join(f"{k} = {v:.3f}" for k, v in meta.config.items() if k.startswith(("val_", "head"))),
+        + ", ".join(f"{k} = {v:.3f}" for k, v in meta.config.items()
+                    if k.startswith(("val_", "head")) and isinstance(v, (int, float))),
         "",
         "![learning curves](curves.png)",
         "",
