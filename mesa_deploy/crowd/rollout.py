@@ -8,8 +8,8 @@ increments). A robot policy is any callable ``policy(cfg, state) -> action (B, 2
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 

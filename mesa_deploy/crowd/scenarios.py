@@ -14,8 +14,8 @@ the goal too, so formations survive the crossing (the world adds a weak cohesion
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 

@@ -104,7 +104,7 @@ class CrowdState:
     def done(self) -> np.ndarray:
         return self.outcome != RUNNING
 
-    def take(self, idx: np.ndarray | list[int]) -> "CrowdState":
+    def take(self, idx: np.ndarray | list[int]) -> CrowdState:
         """Sub-batch of episodes ``idx`` (copies)."""
         idx = np.asarray(idx)
         return CrowdState(**{k: np.array(v[idx]) for k, v in self.__dict__.items()})

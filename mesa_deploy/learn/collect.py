@@ -3,12 +3,13 @@ the joint-state transitions (s, r, s', terminal, action label) of every live ste
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 
 from ..crowd.scenarios import ScenarioConfig, make_episode
-from ..crowd.world import RUNNING, SUCCESS, COLLISION, TIMEOUT, CrowdState, WorldConfig, reset, step
+from ..crowd.world import COLLISION, RUNNING, SUCCESS, TIMEOUT, CrowdState, WorldConfig, reset, step
 from ..policy.joint_state import JointState
 from ..policy.lookahead import current_joint_state
 

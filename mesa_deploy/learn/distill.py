@@ -21,7 +21,7 @@ from tqdm import tqdm
 from ..crowd.scenarios import ScenarioConfig
 from ..crowd.world import WorldConfig
 from ..policy.checkpoint import load_checkpoint, save_checkpoint
-from ..policy.value_policy import ValuePolicy, action_space_for, to_tensors
+from ..policy.value_policy import ValuePolicy, action_space_for
 from .collect import collect
 from .config import TrainConfig
 

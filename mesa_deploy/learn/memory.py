@@ -29,7 +29,7 @@ class Batch(NamedTuple):
 
 def concat_batches(a: Batch, b: Batch) -> Batch:
     """Rows of ``a`` then ``b`` (same human padding)."""
-    js = lambda x, y: JointState(*(np.concatenate([getattr(x, f), getattr(y, f)]) for f in JointState._fields))  # noqa: E731
+    js = lambda x, y: JointState(*(np.concatenate([getattr(x, f), getattr(y, f)]) for f in JointState._fields))
     return Batch(js(a.state, b.state), np.concatenate([a.reward, b.reward]), js(a.next_state, b.next_state),
                  np.concatenate([a.terminal, b.terminal]), np.concatenate([a.action, b.action]))
 

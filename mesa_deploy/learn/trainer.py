@@ -37,8 +37,8 @@ from tqdm import tqdm
 from ..config import to_dict
 from ..crowd.world import WorldConfig
 from ..policy.baselines import OrcaRobot
-from ..policy.joint_state import HUMAN_DIM, JointState, robot_dim
-from ..policy.lookahead import current_joint_state, lookahead
+from ..policy.joint_state import HUMAN_DIM, robot_dim
+from ..policy.lookahead import current_joint_state
 from ..policy.networks import make_network
 from ..policy.value_policy import ValuePolicy, action_space_for, to_tensors
 from .collect import collect, monte_carlo_returns, n_step_transitions, outcome_rates
@@ -171,7 +171,7 @@ class Trainer:
         bar = tqdm(total=cfg.il_episodes, desc="demonstrations", unit="ep", leave=False)
         for start in range(0, cfg.il_episodes, chunk):
             seeds = [cfg.il_seed(i) for i in range(start, min(cfg.il_episodes, start + chunk))]
-            label = lambda w, s, a: self.space.nearest(a, s.robot_pos, s.robot_goal)  # noqa: E731
+            label = lambda w, s, a: self.space.nearest(a, s.robot_pos, s.robot_goal)
             parts.append(collect(self.world, cfg.scenario, seeds, orca, label))
             bar.update(len(seeds))
         bar.close()
@@ -306,7 +306,7 @@ class Trainer:
         cfg = self.cfg
         rounds = 0
         policy = ValuePolicy(self.net, self.space, rng=self.rng, explore_top_k=cfg.explore_top_k)
-        label = lambda w, s, a: policy.last.best  # noqa: E731  greedy lookahead choice before exploration
+        label = lambda w, s, a: policy.last.best
         bar = tqdm(total=cfg.rl_episodes, initial=self.rl_episode, desc="RL", unit="ep")
         next_val = (self.rl_episode // cfg.val_interval_episodes + 1) * cfg.val_interval_episodes
         next_ckpt = (self.rl_episode // cfg.checkpoint_interval_episodes + 1) * cfg.checkpoint_interval_episodes

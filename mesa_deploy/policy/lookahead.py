@@ -10,7 +10,8 @@ on collisions, goal and warning zones. Terminal candidates (collision, goal) are
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 

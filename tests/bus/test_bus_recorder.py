@@ -297,7 +297,7 @@ def test_sigterm_closes_the_recording_cleanly(tmp_path):
 
 
 def test_mesa_deploy_main_reports_bad_files_without_traceback(tmp_path, capsys, monkeypatch):
-    import mesa_deploy.cli as cli
+    from mesa_deploy import cli
 
     monkeypatch.setattr(cli, "COMMANDS", [r for r in cli.COMMANDS if r[0] in ("inspect", "recover")])
     bad = tmp_path / "x.mcap"

@@ -131,10 +131,10 @@ def test_killed_run_resumes_to_the_same_weights(tmp_path, extra):
 
 def test_head_distillation_keeps_the_value_and_learns_the_lookahead(tmp_path):
     from mesa_deploy.crowd.scenarios import ScenarioConfig
+    from mesa_deploy.learn.collect import collect
     from mesa_deploy.learn.distill import distill_head
     from mesa_deploy.policy.networks import make_network
     from mesa_deploy.policy.value_policy import ValuePolicy, action_space_for, to_tensors
-    from mesa_deploy.learn.collect import collect
 
     torch.manual_seed(0)
     world = TrainConfig().world

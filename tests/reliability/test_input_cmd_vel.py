@@ -18,8 +18,13 @@ from hypothesis import strategies as st
 from mesa_deploy.learn.config import tb3_world
 from mesa_deploy.nav.safety import SafetyFilter
 from mesa_deploy.nav.scan import ScanData
-from mesa_deploy.nodes.policy_core import PolicyCore, StraightLineValue, crowd_state, default_checkpoint
-from mesa_deploy.nodes.policy_core import load_policy_network
+from mesa_deploy.nodes.policy_core import (
+    PolicyCore,
+    StraightLineValue,
+    crowd_state,
+    default_checkpoint,
+    load_policy_network,
+)
 
 V_MAX_MPS, W_MAX_RADPS = 0.22, 2.84  # TurtleBot3 burger limits (ROBOTIS e-Manual)
 NOW_NS = 1_000_000_000_000
