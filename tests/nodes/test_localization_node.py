@@ -40,15 +40,9 @@ def test_particles_become_unit_quaternion_rows():
 
 # ------------------------------------------------------------------ bad input through the node logic
 def _room():
-    d = np.zeros((80, 200), np.int8)  # 4 m x 10 m room at 5 cm, asymmetric features (as tests/nav)
-    d[:2, :] = d[-2:, :] = 100
-    d[:, :2] = d[:, -2:] = 100
-    d[0:20, 60:64] = 100
-    d[50:80, 120:124] = 100
-    d[30:36, 150:160] = 100
-    from mesa_deploy.nav.map_file import OccupancyMap
+    from nav_maps import make_room  # tests/nav/nav_maps.py (on the pythonpath)
 
-    return OccupancyMap(data=d, resolution_m=0.05, source="room")
+    return make_room()
 
 
 def _scan_record(grid, pose, stamp):
