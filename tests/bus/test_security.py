@@ -23,17 +23,16 @@ import time
 from pathlib import Path
 
 import pytest
+import zenoh
+from cryptography import x509  # dev extra (pyproject.toml): the test must run, never skip
+from cryptography.hazmat.primitives import hashes, serialization
+from cryptography.hazmat.primitives.asymmetric import ec
+from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 from mesa_deploy.bus import Bus, ZenohSettings, free_loopback_port, hub_settings, node_settings
 from mesa_deploy.bus.config import load_zenoh_file, stack_key_exprs
 from mesa_deploy.bus.messages import CmdVel, LaserScan, encode
 from mesa_deploy.errors import ConfigError
-
-zenoh = pytest.importorskip("zenoh")
-x509 = pytest.importorskip("cryptography.x509")
-from cryptography.hazmat.primitives import hashes, serialization
-from cryptography.hazmat.primitives.asymmetric import ec
-from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 ROOT = Path(__file__).resolve().parents[2]
 LAPTOP_PROFILE = ROOT / "configs" / "zenoh-robot.json5"
