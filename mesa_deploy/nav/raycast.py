@@ -74,3 +74,15 @@ def synthetic_scan(grid: OccupancyMap | None, robot_xy_yaw: np.ndarray, *, n_bea
         r[fin] += rng.normal(0.0, noise_std_m, fin.sum())
     return ScanData(angle_min_rad=0.0, angle_increment_rad=inc, range_min_m=range_min_m, range_max_m=range_max_m,
                     ranges=r.astype(np.float32), stamp_ns=stamp_ns)
+
+
+def synthetic_room(source: str = "synthetic-room") -> OccupancyMap:
+    """4 m x 10 m room at 5 cm with a few asymmetric features (walls 10 cm thick): the map the nav tests
+    and benchmarks localise and detect in."""
+    d = np.zeros((80, 200), np.int8)
+    d[:2, :] = d[-2:, :] = 100
+    d[:, :2] = d[:, -2:] = 100
+    d[0:20, 60:64] = 100
+    d[50:80, 120:124] = 100
+    d[30:36, 150:160] = 100
+    return OccupancyMap(data=d, resolution_m=0.05, source=source)

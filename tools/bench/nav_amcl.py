@@ -27,20 +27,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from mesa_deploy.nav.amcl import AmclConfig, ParticleFilter
 from mesa_deploy.nav.map_file import OccupancyMap
 from mesa_deploy.nav.motion_model import wrap
-from mesa_deploy.nav.raycast import synthetic_scan
+from mesa_deploy.nav.raycast import synthetic_room, synthetic_scan
 from mesa_deploy.nav.scan import compose
 
 OFFSET = (-0.032, 0.0, 0.0)
 
 
 def room() -> OccupancyMap:
-    d = np.zeros((80, 200), np.int8)
-    d[:2, :] = d[-2:, :] = 100
-    d[:, :2] = d[:, -2:] = 100
-    d[0:20, 60:64] = 100
-    d[50:80, 120:124] = 100
-    d[30:36, 150:160] = 100
-    return OccupancyMap(data=d, resolution_m=0.05, source="bench-room")
+    return synthetic_room("bench-room")
 
 
 def time_update(grid: OccupancyMap, n: int, repeats: int = 200) -> dict[str, tuple[float, float]]:
