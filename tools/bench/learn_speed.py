@@ -26,9 +26,8 @@ from mesa_deploy.learn.collect import collect
 from mesa_deploy.learn.memory import ReplayMemory
 from mesa_deploy.learn.trainer import train_step
 from mesa_deploy.policy.baselines import OrcaRobot
-from mesa_deploy.policy.lookahead import current_joint_state
 from mesa_deploy.policy.networks import make_network
-from mesa_deploy.policy.value_policy import ValuePolicy, action_space_for, to_tensors
+from mesa_deploy.policy.value_policy import ValuePolicy, action_space_for
 
 
 def decision_latency(net, world: WorldConfig, repeats: int = 200) -> tuple[np.ndarray, np.ndarray]:
@@ -37,15 +36,15 @@ def decision_latency(net, world: WorldConfig, repeats: int = 200) -> tuple[np.nd
     state = reset(world, [make_episode("grouped-15", 0)])
     for _ in range(12):  # walk into the crowd a little so the state is typical
         state, _ = step(world, state, pol(world, state))
+    head_pol = ValuePolicy(net, space, mode="head")  # joint state + MeSA's head (traced) + argmax
+    head_pol.select(world, state)  # builds the trace for this shape once
     look, head = [], []
     for _ in range(repeats):
         t = time.perf_counter()
         pol.select(world, state)
         look.append(time.perf_counter() - t)
         t = time.perf_counter()
-        js = current_joint_state(world, state)
-        with torch.inference_mode():
-            net.forward_with_policy(*to_tensors(js))
+        head_pol.select(world, state)
         head.append(time.perf_counter() - t)
     return np.array(look) * 1e3, np.array(head) * 1e3
 
@@ -63,7 +62,7 @@ def main() -> None:
     print(f"decision latency, grouped-15, {args.threads} thread(s):")
     print(f"  lookahead (81 x 15, incl. env pricing): median {np.median(look):.2f} ms, p90 {np.percentile(look, 90):.2f} ms"
           "   [target <= 3 ms; CrowdNav SARL 237 ms]")
-    print(f"  policy head (1 x 15):                   median {np.median(head):.3f} ms, p90 {np.percentile(head, 90):.3f} ms"
+    print(f"  policy head decision (1 x 15, traced): median {np.median(head):.3f} ms, p90 {np.percentile(head, 90):.3f} ms"
           "   [target <= 0.5 ms]")
 
     scen = ScenarioConfig(name="grouped-10")
