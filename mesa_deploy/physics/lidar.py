@@ -28,9 +28,9 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-import pybullet as p
 
 from ..errors import ConfigError
+from .bullet import p
 from .robot import HUMAN_GROUP, WORLD_GROUP
 from .types import LaserScan
 

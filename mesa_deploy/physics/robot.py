@@ -19,9 +19,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pybullet as p
 
 from ..errors import ConfigError
+from .bullet import p
 
 URDF_DIR = Path(__file__).resolve().parents[2] / "robots" / "turtlebot3_urdf"
 

@@ -19,9 +19,9 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-import pybullet as p
 
 from ..nav.map_file import OccupancyMap, load_map
+from .bullet import p
 from .humans import HumanCrowd
 from .lidar import Lidar, lidar_profile
 from .odometry import WheelOdometry
