@@ -24,6 +24,12 @@ def run_until_done(sup: Supervisor, timeout_s: float = 20.0, beat: tuple[str, ..
         time.sleep(0.02)
 
 
+def one_node(tmp_path, name: str, code: str, **options) -> Supervisor:
+    """A supervisor of one scripted node, quiet and with fast restarts (``options`` override)."""
+    options = {"restart_delay_s": 0.01, "log": lambda s: None, **options}
+    return Supervisor([NodeSpec(name, lambda: script(code))], tmp_path / "logs", **options)
+
+
 def test_a_crashing_node_is_restarted_and_the_final_node_ends_the_run(tmp_path):
     marker = tmp_path / "crashed"
     # crashes on its first run (no marker yet), then stays up
@@ -47,13 +53,7 @@ def test_a_crashing_node_is_restarted_and_the_final_node_ends_the_run(tmp_path):
 
 
 def test_restarts_are_bounded(tmp_path):
-    sup = Supervisor(
-        [NodeSpec("bad", lambda: script("import sys; sys.exit(5)"))],
-        tmp_path / "logs",
-        max_restarts=2,
-        restart_delay_s=0.01,
-        log=lambda s: None,
-    )
+    sup = one_node(tmp_path, "bad", "import sys; sys.exit(5)", max_restarts=2)
     sup.start()
     run_until_done(sup)
     sup.shutdown()
@@ -62,27 +62,15 @@ def test_restarts_are_bounded(tmp_path):
 
 
 def test_configuration_error_is_not_retried(tmp_path):
-    sup = Supervisor(
-        [NodeSpec("cfg", lambda: script("import sys; sys.exit(2)"))],
-        tmp_path / "logs",
-        restart_delay_s=0.01,
-        log=lambda s: None,
-    )
+    sup = one_node(tmp_path, "cfg", "import sys; sys.exit(2)")
     sup.start()
     run_until_done(sup)
     assert "configuration error" in sup.failed and sup.nodes["cfg"].restarts == 0
 
 
 def test_a_silent_node_is_killed_and_restarted(tmp_path):
-    sup = Supervisor(
-        [NodeSpec("hung", lambda: script("import time; time.sleep(60)"))],
-        tmp_path / "logs",
-        health_timeout_s=0.3,
-        startup_grace_s=0.0,
-        restart_delay_s=0.01,
-        max_restarts=1,
-        log=lambda s: None,
-    )
+    sup = one_node(tmp_path, "hung", "import time; time.sleep(60)", health_timeout_s=0.3, startup_grace_s=0.0,
+                   max_restarts=1)
     sup.start()
     run_until_done(sup, timeout_s=10)
     sup.shutdown()
