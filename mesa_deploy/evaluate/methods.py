@@ -31,6 +31,7 @@ from ..errors import CheckpointError, ConfigError
 from ..policy.actions import ActionSpace
 from ..policy.joint_state import JointState, robot_dim
 from ..policy.lookahead import current_joint_state, lookahead
+from ..policy.traced import TracedCall, TracedHead
 from ..policy.value_policy import action_space_for, to_tensors
 
 LEARNED = ("mesa", "sarl", "lstm_rl", "cadrl", "cam_rl")
@@ -97,6 +98,9 @@ class EpisodewiseValuePolicy:
         if mode == "head" and not hasattr(network, "forward_with_policy"):
             raise ConfigError(f"{type(network).__name__} has no policy head (mode 'head' needs MeSA)")
         self.network, self.space, self.mode = network.eval(), space, mode
+        # frozen traces: bit-identical to the eager network (tests/policy/test_traced.py), less overhead
+        self._value = TracedCall(self.network, "forward")
+        self._head = TracedHead(self.network) if mode == "head" else None
 
     def _blockwise_value(self, js: JointState) -> np.ndarray:
         A = self.space.n
@@ -104,7 +108,7 @@ class EpisodewiseValuePolicy:
         with torch.inference_mode():
             for i in range(0, js.robot.shape[0], A):
                 block = JointState(js.robot[i : i + A], js.humans[i : i + A], js.mask[i : i + A])
-                out[i : i + A] = self.network(*to_tensors(block)).double().numpy()
+                out[i : i + A] = self._value(*to_tensors(block)).double().numpy()
         return out
 
     def select(self, cfg: WorldConfig, state: CrowdState) -> np.ndarray:
@@ -116,7 +120,7 @@ class EpisodewiseValuePolicy:
         with torch.inference_mode():
             for b in range(state.batch_size):
                 one = JointState(js.robot[b : b + 1], js.humans[b : b + 1], js.mask[b : b + 1])
-                idx[b] = int(self.network.forward_with_policy(*to_tensors(one))[1].argmax(dim=-1)[0])
+                idx[b] = int(self._head(*to_tensors(one))[1].argmax(dim=-1)[0])
         return idx
 
     def __call__(self, cfg: WorldConfig, state: CrowdState) -> np.ndarray:

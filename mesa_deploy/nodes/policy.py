@@ -43,6 +43,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--watchdog-period", type=float, default=0.1, help="stop-command period when inputs are stale [s]"
     )
+    p.add_argument("--warm-humans", type=int, default=12,
+                   help="trace the network for 1..N tracked humans at start-up (no first-trace delay later)")  # fmt: skip
     p.add_argument("--input-timeout", type=float, default=SafetyConfig.input_timeout_s,
                    help="inputs older than this stop the robot [s]")  # fmt: skip
 
@@ -56,6 +58,9 @@ def setup(ctx: NodeContext) -> None:
         mode="head" if a.head else "lookahead",
         safety=SafetyConfig(input_timeout_s=a.input_timeout, scan_timeout_s=a.input_timeout),
     )
+    t0 = time.perf_counter()
+    core.warm(range(1, a.warm_humans + 1))
+    ctx.health.values["warm_ms"] = round((time.perf_counter() - t0) * 1e3)
     pub = ctx.bus.publisher("cmd_vel")
     join = StampJoin(("amcl_pose", "humans", "subgoal", "scan"))
     cache = AnswerCache()

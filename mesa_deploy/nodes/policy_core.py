@@ -118,20 +118,25 @@ class PolicyCore:
     """
 
     def __init__(self, network: torch.nn.Module, world: WorldConfig | None = None, mode: str = "lookahead",
-                 safety: SafetyConfig | None = None) -> None:  # fmt: skip
+                 safety: SafetyConfig | None = None, traced: bool = True) -> None:  # fmt: skip
         self.world = world or tb3_world()
         if self.world.robot.kinematics != "unicycle":
             raise CheckpointError(
                 f"policy world must be unicycle for a TurtleBot3, got {self.world.robot.kinematics!r}"
             )
         self.space = action_space_for(self.world)
-        self.policy = ValuePolicy(network, self.space, mode=mode)
+        self.policy = ValuePolicy(network, self.space, mode=mode, traced=traced)
         self.safety = SafetyFilter(
             safety
             or SafetyConfig(
                 max_linear_mps=self.world.robot.v_pref_mps, max_angular_radps=self.world.robot.w_max_radps
             )
         )
+
+    def warm(self, n_humans: range) -> None:
+        """Trace the network now for every crowd size in ``n_humans`` (20-120 ms each, :mod:`mesa_deploy.policy.traced`),
+        so that no decision pays for a first trace."""
+        self.policy.warm(6, n_humans)  # unicycle robot state: 6 features
 
     def act(self, state: CrowdState) -> tuple[int, float, float]:
         """(action index, v [m/s], ω [rad/s]) before the safety filter."""

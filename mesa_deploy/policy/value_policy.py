@@ -2,7 +2,9 @@
 
 ``ValuePolicy(network, space)`` is a robot policy (``policy(cfg, state) -> action (B, 2)``) for the crowd
 world. ``mode="lookahead"`` picks ``argmax_a R + γ̄ V(s'_a)`` (paper eq. 4); ``mode="head"`` runs MeSA's
-softmax policy head once on the current joint state (the cheap one-pass mode).
+softmax policy head once on the current joint state (the cheap one-pass mode). ``traced=True`` runs the
+lookahead's value batches through frozen TorchScript traces (:mod:`.traced`: same numbers, less overhead;
+for evaluation and deployment, where the weights stay fixed). The head mode is always traced.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from ..crowd.world import CrowdState, WorldConfig
 from .actions import ActionSpace
 from .joint_state import JointState
 from .lookahead import Lookahead, current_joint_state, lookahead
-from .traced_head import TracedHead
+from .traced import TracedCall, TracedHead
 
 
 def to_tensors(js: JointState) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -38,6 +40,7 @@ class ValuePolicy:
     explore_top_k: int = 0  # 0: the random action is uniform over all; k > 0: uniform over the k best by R + γ̄V
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
     name: str = "value"
+    traced: bool = False  # value batches through frozen traces (fixed weights: evaluation, deployment)
     last: Lookahead | None = None
 
     def __post_init__(self) -> None:
@@ -46,10 +49,18 @@ class ValuePolicy:
         if self.mode == "head" and not hasattr(self.network, "forward_with_policy"):
             raise ValueError(f"{type(self.network).__name__} has no policy head")
         self._head = TracedHead(self.network) if self.mode == "head" else None
+        self._value = TracedCall(self.network, "forward") if self.traced else self.network
+
+    def warm(self, robot_dim: int, n_humans: range) -> None:
+        """Build the traces a one-episode decision with ``n`` humans, ``n`` in ``n_humans``, will use."""
+        if self.mode == "head":
+            self._head.warm(robot_dim, 1, n_humans)
+        elif isinstance(self._value, TracedCall):
+            self._value.warm(robot_dim, self.space.n, n_humans)
 
     def value_fn(self, js: JointState) -> np.ndarray:
         with torch.inference_mode():
-            return self.network(*to_tensors(js)).double().numpy()
+            return self._value(*to_tensors(js)).double().numpy()
 
     def select(self, cfg: WorldConfig, state: CrowdState) -> np.ndarray:
         """Action indices (B,)."""

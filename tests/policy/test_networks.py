@@ -404,28 +404,3 @@ def test_sarl_attention_follows_a_permutation_of_humans() -> None:
         w = net.attention_weights(robot, humans, mask)
         w_perm = net.attention_weights(robot, humans[:, perm], mask[:, perm])
     torch.testing.assert_close(w_perm, w[:, perm], rtol=0, atol=1e-6)
-
-
-def test_traced_head_equals_the_eager_head_and_follows_weight_changes():
-    from mesa_deploy.policy.traced_head import TracedHead
-
-    torch.manual_seed(3)
-    net = make_network("mesa").eval()
-    head = TracedHead(net)
-    with torch.inference_mode():
-        for b, n in ((1, 1), (1, 15), (3, 7), (1, 20)):
-            r, h = torch.rand(b, 5), torch.randn(b, n, 7)
-            m = torch.ones(b, n, dtype=torch.bool)
-            for got, want in zip(head(r, h, m), net.forward_with_policy(r, h, m)):
-                assert torch.equal(got, want), (b, n)
-        m = torch.tensor([[True, True, False, True]])  # padding: the eager path, same answer
-        r, h = torch.rand(1, 5), torch.randn(1, 4, 7)
-        assert torch.equal(head(r, h, m)[1], net.forward_with_policy(r, h, m)[1])
-        r, h, m = torch.rand(1, 5), torch.randn(1, 6, 7), torch.ones(1, 6, dtype=torch.bool)
-        before = head(r, h, m)[1].clone()
-    with torch.no_grad():
-        net.policy_head.bias.add_(1.0)  # in-place change: the frozen trace must not be reused
-    with torch.inference_mode():
-        after = head(r, h, m)[1]
-        assert torch.equal(after, net.forward_with_policy(r, h, m)[1])
-        assert torch.allclose(after, before + 1.0, atol=1e-5)

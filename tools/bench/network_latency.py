@@ -22,7 +22,7 @@ from collections.abc import Callable
 import torch
 
 from mesa_deploy.policy.networks import NETWORKS, MesaNetwork, make_network
-from mesa_deploy.policy.traced_head import TracedHead
+from mesa_deploy.policy.traced import TracedHead
 
 
 def _time_ms(fn: Callable[[], object], repeats: int, warmup: int) -> tuple[float, float, float]:
@@ -83,7 +83,7 @@ def main() -> None:
             )
         head = _time_ms(lambda: mesa.forward_with_policy(*one), args.repeats, args.warmup)
         rows.append(("mesa policy head", "1 x 15", *head))
-        traced = TracedHead(mesa)  # what ValuePolicy(mode="head") runs (mesa_deploy/policy/traced_head.py)
+        traced = TracedHead(mesa)  # what ValuePolicy(mode="head") runs (mesa_deploy/policy/traced.py)
         rows.append(("mesa head (traced)", "1 x 15", *_time_ms(lambda: traced(*one), args.repeats, args.warmup)))
         print(f"traced/eager head cpu-time ratio: {rows[-1][4] / head[2]:.2f}")
     print(f"{'network':<20} {'batch':<12} {'median ms':>10} {'p90 ms':>10} {'cpu ms':>10}")
