@@ -20,8 +20,8 @@ human (the crowd world's definition, where a collision ends the episode).
 
 from __future__ import annotations
 
+import itertools
 import math
-from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -75,81 +75,88 @@ class EpisodeResult:
 
 
 class EpisodeMeter:
-    """Accumulates one episode's metrics (see module doc). Feed messages in arrival order."""
+    """Stores an episode's truth and estimates by stamp and scores them in :meth:`finish` (see module doc).
 
-    def __init__(self, config: MetricsConfig | None = None, depth: int = 64) -> None:
+    Messages may arrive in any order and from any thread's interleaving (the launcher receives the sim's
+    truth and the pipeline's estimates over different links): nothing is scored on arrival, so an
+    estimate that overtakes its truth still counts, and the same messages always give the same result
+    (tested with shuffled feeds). ``finish(..., window=(first_ns, last_ns))`` scores only the stamps in
+    that closed range; :meth:`discard_through` frees what an episode no longer needs.
+    """
+
+    def __init__(self, config: MetricsConfig | None = None) -> None:
         self.config = config or MetricsConfig()
-        self.depth = depth
-        self._pose: OrderedDict[int, np.ndarray] = OrderedDict()
-        self._truth_humans: OrderedDict[int, np.ndarray] = OrderedDict()  # stamp -> (N, 2) positions
-        self._last_xy: np.ndarray | None = None
-        self.path_length_m = 0.0
-        self.loc_err: list[float] = []
-        self.yaw_err: list[float] = []
-        self.tp = self.fp = self.fn = 0
-        self.wz_steps = self.wz_events = self.steps = 0
-        self._in_zone = False
-        self.min_gap_m = math.inf
-
-    @staticmethod
-    def _keep(d: OrderedDict, stamp: int, value: object, depth: int) -> None:
-        d[stamp] = value
-        while len(d) > depth:
-            d.popitem(last=False)
+        self._pose: dict[int, np.ndarray] = {}  # stamp -> truth (x, y, yaw)
+        self._humans: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}  # stamp -> truth (pos, vel, r)
+        self._estimate: dict[int, np.ndarray] = {}  # stamp -> amcl (x, y, yaw)
+        self._tracks: dict[int, np.ndarray] = {}  # stamp -> tracked positions (T, 2)
 
     def truth_pose(self, stamp_ns: int, xy_yaw: np.ndarray) -> None:
-        p = np.asarray(xy_yaw, dtype=np.float64).reshape(3)
-        if self._last_xy is not None:
-            self.path_length_m += float(np.hypot(*(p[:2] - self._last_xy)))
-        self._last_xy = p[:2].copy()
-        self._keep(self._pose, int(stamp_ns), p, self.depth)
+        self._pose[int(stamp_ns)] = np.asarray(xy_yaw, dtype=np.float64).reshape(3).copy()
 
     def truth_humans(self, stamp_ns: int, pos: np.ndarray, vel: np.ndarray, radius: np.ndarray) -> None:
-        pos = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
-        self._keep(self._truth_humans, int(stamp_ns), pos, self.depth)
-        robot = self._pose.get(int(stamp_ns))
-        if robot is None:
-            return
-        self.steps += 1
-        inside = False
-        if len(pos):
-            cfg = self.config
-            gap = warning_zone_gap(robot[:2], cfg.robot_radius_m, pos, np.asarray(vel, np.float64).reshape(-1, 2),
-                                   np.asarray(radius, np.float64).reshape(-1), cfg.warning_zone)  # fmt: skip
-            inside = bool((gap <= 0).any())
-            surface = np.hypot(*(pos - robot[:2]).T) - np.asarray(radius).reshape(-1) - cfg.robot_radius_m
-            self.min_gap_m = min(self.min_gap_m, float(surface.min()))
-        self.wz_steps += int(inside)
-        self.wz_events += int(inside and not self._in_zone)
-        self._in_zone = inside
+        self._humans[int(stamp_ns)] = (
+            np.asarray(pos, dtype=np.float64).reshape(-1, 2).copy(),
+            np.asarray(vel, dtype=np.float64).reshape(-1, 2).copy(),
+            np.asarray(radius, dtype=np.float64).reshape(-1).copy(),
+        )
 
     def estimate_pose(self, stamp_ns: int, xy_yaw: np.ndarray) -> None:
-        truth = self._pose.get(int(stamp_ns))
-        if truth is None:
-            return
-        est = np.asarray(xy_yaw, dtype=np.float64).reshape(3)
-        self.loc_err.append(float(np.hypot(*(est[:2] - truth[:2]))))
-        self.yaw_err.append(abs(math.remainder(float(est[2] - truth[2]), 2 * math.pi)))
+        self._estimate[int(stamp_ns)] = np.asarray(xy_yaw, dtype=np.float64).reshape(3).copy()
 
     def tracked_humans(self, stamp_ns: int, pos: np.ndarray) -> None:
-        truth = self._truth_humans.get(int(stamp_ns))
-        robot = self._pose.get(int(stamp_ns))
-        if truth is None or robot is None:
-            return
-        tp, fp, fn = match_detections(np.asarray(pos, np.float64).reshape(-1, 2), truth, robot[:2],
-                                      self.config.eval_range_m, self.config.match_distance_m)  # fmt: skip
-        self.tp, self.fp, self.fn = self.tp + tp, self.fp + fp, self.fn + fn
+        self._tracks[int(stamp_ns)] = np.asarray(pos, np.float64).reshape(-1, 2).copy()
+
+    def has_estimates(self, stamp_ns: int) -> bool:
+        """True once both the pose estimate and the tracks stamped ``stamp_ns`` (or later) have arrived."""
+        return any(s >= stamp_ns for s in self._estimate) and any(s >= stamp_ns for s in self._tracks)
+
+    def discard_through(self, stamp_ns: int) -> None:
+        """Forget every sample stamped at or before ``stamp_ns``."""
+        for d in (self._pose, self._humans, self._estimate, self._tracks):
+            for s in [s for s in d if s <= stamp_ns]:
+                del d[s]
 
     def finish(self, episode: int, seed: int, sim_outcome: str, time_s: float, collisions: int,
-               wall_contact_steps: int) -> EpisodeResult:  # fmt: skip
+               wall_contact_steps: int, window: tuple[int, int] | None = None) -> EpisodeResult:  # fmt: skip
+        cfg = self.config
+        lo, hi = window if window is not None else (-math.inf, math.inf)
+        stamps = sorted(s for s in self._pose if lo <= s <= hi)
+        poses = [self._pose[s] for s in stamps]
+        path = float(sum(np.hypot(*(b[:2] - a[:2])) for a, b in itertools.pairwise(poses)))
+        loc_err, yaw_err = [], []
+        tp = fp = fn = wz_steps = wz_events = steps = 0
+        in_zone, min_gap = False, math.inf
+        for s, robot in zip(stamps, poses):
+            est = self._estimate.get(s)
+            if est is not None:
+                loc_err.append(float(np.hypot(*(est[:2] - robot[:2]))))
+                yaw_err.append(abs(math.remainder(float(est[2] - robot[2]), 2 * math.pi)))
+            truth = self._humans.get(s)
+            if truth is None:
+                continue
+            pos, vel, rad = truth
+            steps += 1
+            inside = False
+            if len(pos):
+                gap = warning_zone_gap(robot[:2], cfg.robot_radius_m, pos, vel, rad, cfg.warning_zone)
+                inside = bool((gap <= 0).any())
+                surface = np.hypot(*(pos - robot[:2]).T) - rad - cfg.robot_radius_m
+                min_gap = min(min_gap, float(surface.min()))
+            wz_steps += int(inside)
+            wz_events += int(inside and not in_zone)
+            in_zone = inside
+            tracks = self._tracks.get(s)
+            if tracks is not None:
+                t, f, n = match_detections(tracks, pos, robot[:2], cfg.eval_range_m, cfg.match_distance_m)
+                tp, fp, fn = tp + t, fp + f, fn + n
         reached = sim_outcome == "success"
         outcome = "collision" if reached and collisions else sim_outcome
-        le = np.asarray(self.loc_err) if self.loc_err else np.full(1, math.nan)
-        ye = np.asarray(self.yaw_err) if self.yaw_err else np.full(1, math.nan)
+        le = np.asarray(loc_err) if loc_err else np.full(1, math.nan)
+        ye = np.asarray(yaw_err) if yaw_err else np.full(1, math.nan)
         return EpisodeResult(
-            episode, seed, outcome, reached, time_s, collisions, wall_contact_steps, self.path_length_m,
-            float(le.mean()), float(le.max()), float(ye.mean()), self.tp, self.fp, self.fn, self.wz_steps,
-            self.wz_events, self.steps, self.min_gap_m,
+            episode, seed, outcome, reached, time_s, collisions, wall_contact_steps, path,
+            float(le.mean()), float(le.max()), float(ye.mean()), tp, fp, fn, wz_steps, wz_events, steps, min_gap,
         )  # fmt: skip
 
 

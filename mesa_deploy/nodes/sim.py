@@ -119,6 +119,7 @@ class EpisodeStats:
         self.latency_s: list[float] = []  # lockstep: scan published → its cmd_vel received [s wall]
         self.cmd_timeout_steps = 0  # realtime: steps run with (0, 0) because cmd_vel was older than the timeout
         self.cmd_age_max_s = 0.0  # realtime: oldest moving command applied, at the end of its step [s sim]
+        self.last_scan_ns = 0  # stamp of the episode's last scan: the last stamp the pipeline answers
 
     def add(self, res: StepResult) -> None:
         self.steps += 1
@@ -137,7 +138,8 @@ class EpisodeStats:
                   ("time_s", f"{self.time_s:.3f}"), ("collisions", str(len(self.collided_ids))),
                   ("contact_steps", str(self.contact_steps)), ("wall_contact_steps", str(self.wall_contact_steps)),
                   ("steps", str(self.steps)), ("resends", str(self.resends)),
-                  ("cmd_timeout_steps", str(self.cmd_timeout_steps)), ("cmd_age_max_s", f"{self.cmd_age_max_s:.3f}"))  # fmt: skip
+                  ("cmd_timeout_steps", str(self.cmd_timeout_steps)), ("cmd_age_max_s", f"{self.cmd_age_max_s:.3f}"),
+                  ("last_scan_ns", str(self.last_scan_ns)))  # fmt: skip
         if self.latency_s:
             p50, p99 = np.percentile(np.asarray(self.latency_s) * 1e3, [50, 99])
             values += (("latency_p50_ms", f"{p50:.2f}"), ("latency_p99_ms", f"{p99:.2f}"),
@@ -193,6 +195,7 @@ class SimPublisher:
             "scan", "odom", "tf", "tf_static", "clock", "ground_truth/pose", "ground_truth/humans", "initialpose",
             "goal_pose", "diagnostics")}  # fmt: skip
         self.inputs: list[tuple[str, bytes]] = []
+        self.last_scan_ns = 0  # stamp of the newest scan published (the end status reports it)
 
     def publish(self, name: str, rec: Any) -> bytes:
         return self.pubs[name].publish(rec)  # type: ignore[no-any-return]
@@ -221,6 +224,7 @@ class SimPublisher:
         self.inputs = [("odom", self.publish("odom", _restamp(odom_record(res.odom), stamp)))]
         if res.scan is not None:
             self.inputs.append(("scan", self.publish("scan", _restamp(scan_record(res.scan), stamp))))
+            self.last_scan_ns = stamp
         tr = odom_transform(res.odom)
         tr = TransformStamped(stamp, tr.frame_id, tr.child_frame_id, tr.translation_m, tr.rotation)
         self.publish("clock", Clock(stamp))
@@ -319,6 +323,7 @@ def setup(ctx: NodeContext) -> Any:
             if lag is not None:  # wait for the answer to the episode's last scan: it belongs to this episode
                 cmds.wait_for(len(pub_times), a.cmd_timeout)
                 stats.latency_s = cmds.latencies(pub_times, first_scan)
+            stats.last_scan_ns = out.last_scan_ns
             out.publish("diagnostics", DiagnosticArray(offset + res.stamp_ns, (stats.status("end"),)))
             offset += res.stamp_ns + EPISODE_GAP_NS
         ctx.health.ok("all episodes done")

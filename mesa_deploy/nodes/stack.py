@@ -59,6 +59,7 @@ class StackConfig:
     max_restarts: int = 3
     ready_timeout_s: float = 180.0
     settle_s: float = 1.0
+    score_wait_s: float = 2.0  # longest wait for an ended episode's last estimates before it is scored [s wall]
     extra_args: dict[str, list[str]] = field(default_factory=dict)  # per-node extra flags (tests, tuning)
 
 
@@ -76,7 +77,11 @@ class StackRun:
         self.recordings: list[Path] = []
         self.stop = threading.Event()
         self._lock = threading.Lock()
-        self._meter: EpisodeMeter | None = None
+        # every truth/estimate sample by stamp (the meter scores in any arrival order); an episode is
+        # the stamp window from its 'start' to its 'end' status, scored once its last estimates are in
+        self._meter = EpisodeMeter(MetricsConfig())
+        self._episode_start_ns: int | None = None
+        self._pending: list[tuple[dict[str, str], int, int, float]] = []  # (end status, first, last ns, deadline)
         self._episodes_done = 0
         self._time_offset_ns = 0
         self._last_pose: PoseWithCovarianceStamped | None = None
@@ -160,31 +165,52 @@ class StackRun:
     def _on_diag(self, d: DiagnosticArray) -> None:
         for st in d.statuses:
             if st.name == "sim/episode":
-                self._episode_event(dict(st.values))
+                self._episode_event(dict(st.values), d.stamp_ns)
                 self.sup.heartbeat("sim")
             else:
                 self.sup.heartbeat(st.name)
                 self.node_status[st.name] = st.message
 
-    def _episode_event(self, v: dict[str, str]) -> None:
+    def _episode_event(self, v: dict[str, str], stamp_ns: int) -> None:
         with self._lock:
             self.episode_events.append(v)
             if v["event"] == "start":
-                self._meter = EpisodeMeter(MetricsConfig())
+                self._episode_start_ns = stamp_ns
                 return
-            meter = self._meter or EpisodeMeter(MetricsConfig())
-            res = meter.finish(len(self.results), int(v["seed"]), v["outcome"], float(v["time_s"]),
-                               int(v["collisions"]), int(v["wall_contact_steps"]))  # fmt: skip
-            self.results.append(res)
+            if self._episode_start_ns is not None:  # else its start was lost with a restarted sim
+                deadline = time.monotonic() + self.cfg.score_wait_s
+                self._pending.append((v, self._episode_start_ns, stamp_ns, deadline))
+            self._episode_start_ns = None
             self._episodes_done += 1
             self._time_offset_ns = self._last_stamp + 2 * NS_PER_S
-            self._meter = None
-        self.log(format_row(res))
+
+    def _score_pending(self, flush: bool = False) -> None:
+        """Score ended episodes whose last scan's estimates have arrived (or whose wait ran out).
+
+        In lockstep the sim ends an episode only after the answer to its last scan, which needs that scan's
+        pose estimate and tracks, so they are on their way; scoring waits for them (at most
+        ``score_wait_s``) instead of racing them, and a run always prints the same numbers.
+        """
+        while True:
+            with self._lock:
+                if not self._pending:
+                    return
+                v, first, last, deadline = self._pending[0]
+                last_scan = int(v.get("last_scan_ns", "0"))
+                if not (flush or self._meter.has_estimates(last_scan) or time.monotonic() > deadline):
+                    return
+                self._pending.pop(0)
+                res = self._meter.finish(len(self.results), int(v["seed"]), v["outcome"], float(v["time_s"]),
+                                         int(v["collisions"]), int(v["wall_contact_steps"]), window=(first, last))  # fmt: skip
+                self._meter.discard_through(last)
+                self.results.append(res)
+            self.log(format_row(res))
 
     def _with_meter(self, fn: Any) -> None:
+        if self.cfg.scenario is None:  # robot mode: no truth, nothing to score
+            return
         with self._lock:
-            if self._meter is not None:
-                fn(self._meter)
+            fn(self._meter)
 
     def _on_truth_pose(self, o: Any) -> None:
         self._last_stamp = max(self._last_stamp, o.stamp_ns)
@@ -209,8 +235,8 @@ class StackRun:
     def _on_restart(self, name: str) -> None:
         if name == "sim":
             with self._lock:
-                aborted = self._meter is not None
-                self._meter = None
+                aborted = self._episode_start_ns is not None
+                self._episode_start_ns = None
             if aborted:
                 self.log("supervisor: the sim's episode in progress is lost; it is run again")
         if name in ("localization", "planner"):
@@ -288,14 +314,19 @@ class StackRun:
         self.t_run0 = time.monotonic()
         while not self.stop.is_set() and not sup.done:
             sup.poll()
+            self._score_pending()
             self.stop.wait(0.05)
         self.run_wall_s = time.monotonic() - self.t_run0
+        deadline = time.monotonic() + self.cfg.score_wait_s
+        while self._pending and time.monotonic() < deadline and not self.stop.is_set():
+            self._score_pending()
+            time.sleep(0.02)
+        self._score_pending(flush=True)
         if self.stop.is_set() and not sup.done:
             return EXIT_INTERRUPTED
         if sup.failed:
             return EXIT_STACK_FAILED
         if cfg.scenario is not None:
-            time.sleep(0.2)
             self.log(format_total(self.results))
             ok = len(self.results) == cfg.episodes and all(r.success for r in self.results)
             return EXIT_OK if ok else EXIT_EPISODE_FAILED

@@ -76,3 +76,53 @@ def test_summary_formatting_mentions_every_metric():
     ):
         assert word in text
     assert format_total([]) == "no episode finished"
+
+
+def _episode_feed(seed: int) -> list[tuple[str, int, tuple]]:
+    """A random episode's messages as (kind, stamp, args): truth at every stamp, estimates at most."""
+    rng = np.random.default_rng(seed)
+    feed = []
+    for k in range(40):
+        s = 1_000 + 100 * k
+        robot = np.array([0.1 * k, 0.02 * k, 0.01 * k])
+        humans = rng.uniform(-2, 4, (3, 2))
+        feed.append(("truth_pose", s, (robot,)))
+        feed.append(("truth_humans", s, (humans, rng.normal(0, 0.5, (3, 2)), np.full(3, 0.25))))
+        if rng.random() < 0.9:
+            feed.append(("estimate_pose", s, (robot + rng.normal(0, 0.05, 3),)))
+        if rng.random() < 0.9:
+            feed.append(("tracked_humans", s, (humans[rng.random(3) < 0.8] + rng.normal(0, 0.1, (1, 2)),)))
+    return feed
+
+
+def test_the_score_does_not_depend_on_the_arrival_order():
+    """The launcher gets truth (from the sim) and estimates (from other nodes) over different links, so
+    an estimate may arrive before its truth: any order of the same messages gives the same result."""
+    feed = _episode_feed(3)
+    results = []
+    for order in range(4):
+        m = EpisodeMeter()
+        items = list(feed)
+        if order:
+            np.random.default_rng(order).shuffle(items)
+        for kind, stamp, args in items:
+            getattr(m, kind)(stamp, *args)
+        results.append(m.finish(0, 0, "success", 4.0, 0, 0))
+    assert all(r == results[0] for r in results[1:])
+    r = results[0]
+    assert r.steps == 40 and r.det_tp > 0 and r.loc_error_mean_m > 0 and r.path_length_m > 0
+
+
+def test_a_window_scores_only_its_stamps_and_discard_frees_them():
+    m = EpisodeMeter()
+    for kind, stamp, args in _episode_feed(4):
+        getattr(m, kind)(stamp, *args)
+        getattr(m, kind)(stamp + 100_000, *args)  # a second episode later on the same stamps + offset
+    first = m.finish(0, 0, "success", 4.0, 0, 0, window=(1_000, 4_900))
+    second = m.finish(1, 0, "success", 4.0, 0, 0, window=(101_000, 104_900))
+    assert first.steps == second.steps == 40
+    assert first.det_tp == second.det_tp and math.isclose(first.path_length_m, second.path_length_m)
+    assert m.has_estimates(104_800) and not m.has_estimates(104_901)
+    m.discard_through(4_900)
+    assert m.finish(0, 0, "success", 4.0, 0, 0, window=(1_000, 4_900)).steps == 0
+    assert m.finish(1, 0, "success", 4.0, 0, 0, window=(101_000, 104_900)) == second

@@ -115,7 +115,8 @@ def test_same_seed_gives_the_same_messages(two_runs):
         assert pa[topic] == pb[topic], (
             f"{topic}: {len(pa[topic])} vs {len(pb[topic])} messages, {common} alike"
         )
-    assert a.results[0].time_s == b.results[0].time_s
+    # the printed metrics too: scored by stamp once the last estimates are in, not in arrival order
+    assert a.results == b.results
 
 
 def test_sigkilled_nodes_recorder_and_sim_do_not_stop_the_run(tmp_path):
