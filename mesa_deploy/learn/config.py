@@ -45,6 +45,7 @@ class TrainConfig:
     parallel_episodes: int = 32  # episodes collected at once (batched env + batched lookahead)
     val_episodes: int = 100
     val_interval_episodes: int = 1000
+    keep_validated: bool = False  # also save every validated RL state as val_<episode>.pt (for a later pick)
     checkpoint_interval_episodes: int = 500  # full resumable state (incl. replay memory)
     threads: int = 2  # torch intra-op threads
 

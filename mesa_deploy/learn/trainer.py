@@ -15,7 +15,7 @@ Algorithm
 Logging and persistence
 -----------------------
 ``out_dir/log.csv`` (one row per RL round / IL epoch), ``curves.png``, ``best.pt`` / ``last.pt`` (model
-checkpoints with the full config), ``train_state.pt`` (everything needed to resume: networks, optimiser,
+checkpoints with the full config; with ``keep_validated`` also ``val_<episode>.pt`` per validation), ``train_state.pt`` (everything needed to resume: networks, optimiser,
 replay memory, RNG states, counters; written atomically every ``checkpoint_interval_episodes``).
 """
 
@@ -346,6 +346,8 @@ class Trainer:
                 row.update(v)
                 self._maybe_best(v)
                 self.save_model("last.pt", v)
+                if cfg.keep_validated:
+                    self.save_model(f"val_{self.rl_episode:05d}.pt", v)
                 next_val += cfg.val_interval_episodes
                 bar.set_postfix(val_sr=f"{v['val_sr']:.2f}", val_cr=f"{v['val_cr']:.2f}")
             self.log(row)

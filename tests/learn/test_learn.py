@@ -104,6 +104,18 @@ def test_imitation_lowers_the_value_loss(tmp_path):
     assert il[-1] < 0.5 * il[0]
 
 
+def test_keep_validated_saves_every_validated_state(tmp_path):
+    cfg = TrainConfig(scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3),
+                      **{**TINY, "keep_validated": True})
+    out = Trainer(cfg, tmp_path).run()
+    saved = sorted(p.name for p in out.glob("val_*.pt"))
+    assert saved == ["val_00004.pt", "val_00008.pt"]
+    last, _ = load_checkpoint(out / "last.pt", expected_policy="mesa")
+    final, meta = load_checkpoint(out / "val_00008.pt", expected_policy="mesa")
+    assert all(torch.equal(a, b) for a, b in zip(last.state_dict().values(), final.state_dict().values()))
+    assert meta.config["rl_episode"] == 8
+
+
 def test_tb3_preset_trains(tmp_path):
     cfg = TrainConfig(world=tb3_world(), scenario=tb3_scenario(), **{**TINY, "rl_episodes": 4})
     out = Trainer(cfg, tmp_path).run()
