@@ -1,6 +1,7 @@
 """Learning: replay memory, Monte-Carlo returns, tiny-budget smoke runs of every policy, resume equality."""
 
 import csv
+import dataclasses
 
 import numpy as np
 import pytest
@@ -9,7 +10,7 @@ import torch
 from mesa_deploy.learn.collect import Collected, monte_carlo_returns
 from mesa_deploy.learn.config import TrainConfig, tb3_scenario, tb3_world
 from mesa_deploy.learn.memory import ReplayMemory
-from mesa_deploy.learn.trainer import Trainer
+from mesa_deploy.learn.trainer import Trainer, validate
 from mesa_deploy.policy.checkpoint import load_checkpoint
 from mesa_deploy.policy.joint_state import JointState
 
@@ -114,6 +115,25 @@ def test_keep_validated_saves_every_validated_state(tmp_path):
     final, meta = load_checkpoint(out / "val_00008.pt", expected_policy="mesa")
     assert all(torch.equal(a, b) for a, b in zip(last.state_dict().values(), final.state_dict().values()))
     assert meta.config["rl_episode"] == 8
+
+
+def test_select_scores_checkpoints_with_the_paper_reward(tmp_path, capsys):
+    from mesa_deploy.learn.select import main as select_main, score
+
+    world = TrainConfig().world
+    cfg = TrainConfig(scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3),
+                      world=dataclasses.replace(world, reward=dataclasses.replace(world.reward, route_gain=1.0)),
+                      **{**TINY, "rl_episodes": 4})
+    out = Trainer(cfg, tmp_path).run()
+    row = score(str(out / "last.pt"), 3)
+    paper = validate(world, dataclasses.replace(cfg, world=world), load_checkpoint(out / "last.pt")[0], n=3)
+    assert {k: row[k] for k in paper} == pytest.approx(paper, nan_ok=True)  # scored with the paper's reward
+    trained = validate(cfg.world, cfg, load_checkpoint(out / "last.pt")[0], n=3)
+    assert trained["val_return"] != pytest.approx(row["val_return"])  # ... not with the run's own
+    assert select_main([str(out / "last.pt"), "--episodes", "3", "--workers", "1", "--json", str(tmp_path / "s.json")]) == 0
+    assert "last.pt" in capsys.readouterr().out and (tmp_path / "s.json").exists()
+    with pytest.raises(SystemExit):
+        select_main([str(tmp_path / "missing.pt")])
 
 
 def test_tb3_preset_trains(tmp_path):
