@@ -43,7 +43,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--watchdog-period", type=float, default=0.1, help="stop-command period when inputs are stale [s]"
     )
-    p.add_argument("--warm-humans", type=int, default=12,
+    p.add_argument("--warm-humans", type=int, default=20,
                    help="trace the network for 1..N tracked humans at start-up (no first-trace delay later)")  # fmt: skip
     p.add_argument("--input-timeout", type=float, default=SafetyConfig.input_timeout_s,
                    help="inputs older than this stop the robot [s]")  # fmt: skip

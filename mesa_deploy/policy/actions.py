@@ -13,6 +13,7 @@ crowd world's ``(B, 2)`` action (holonomic: world-frame velocity; unicycle: (v, 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -34,9 +35,9 @@ class ActionSpace:
     def n(self) -> int:
         return 1 + self.n_speeds * self.n_headings
 
-    @property
+    @cached_property
     def table(self) -> np.ndarray:
-        """(A, 2): action 0 is stop; then speed-major (speed k, angle j)."""
+        """(A, 2): action 0 is stop; then speed-major (speed k, angle j). Built once, read-only."""
         k = np.arange(1, self.n_speeds + 1)
         speeds = (np.exp(k / self.n_speeds) - 1.0) / (np.e - 1.0) * self.v_pref_mps
         if self.kinematics == "holonomic":
@@ -45,7 +46,9 @@ class ActionSpace:
             dmax = self.w_max_radps * self.dt_s
             angles = np.linspace(-dmax, dmax, self.n_headings)
         grid = np.stack(np.meshgrid(speeds, angles, indexing="ij"), axis=-1).reshape(-1, 2)
-        return np.vstack([[0.0, 0.0], grid])
+        table = np.vstack([[0.0, 0.0], grid])
+        table.flags.writeable = False
+        return table
 
     def to_env(self, idx: np.ndarray, robot_pos: np.ndarray, robot_goal: np.ndarray) -> np.ndarray:
         """Action indices (B,) → crowd-world actions (B, 2)."""

@@ -50,11 +50,12 @@ class TracedCall:
         self.network = network
         self.method = method
         self._bound = getattr(network, method)
+        self._params = list(network.parameters())  # the same objects for the module's life (updates are in place)
         self._traces: dict[tuple, Any] = {}
-        self._versions: tuple[int, ...] = ()
+        self._versions: tuple[tuple[int, int], ...] = ()
 
-    def _weights_version(self) -> tuple[int, ...]:
-        return tuple(p._version for p in self.network.parameters())
+    def _weights_version(self) -> tuple[tuple[int, int], ...]:
+        return tuple((p._version, p.data_ptr()) for p in self._params)  # in-place updates and .data swaps
 
     @property
     def n_traces(self) -> int:

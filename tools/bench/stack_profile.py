@@ -127,6 +127,7 @@ def main() -> int:
     nav = Navigator(inflate(grid, InflationConfig()), SubgoalConfig(lookahead_m=1.5))
     net, desc = load_policy_network(args.checkpoint)
     core = PolicyCore(net, mode="head" if args.head else "lookahead")
+    core.warm(range(1, 21))  # as the policy node does at start-up (--warm-humans 20)
 
     res = world.reset(args.seed)
     sx, sy, syaw = sim.robot.start
