@@ -109,14 +109,21 @@ def fit_circle(points: np.ndarray, sensor_xy: np.ndarray, min_radius_m: float,
     """
     mean = points.mean(axis=0)
     if len(points) >= 3:
-        a = np.column_stack([points, np.ones(len(points))])
-        b = -(points**2).sum(axis=1)
-        sol, *_ = np.linalg.lstsq(a, b, rcond=None)
-        c = -0.5 * sol[:2]
-        r2 = c @ c - sol[2]
-        if r2 > 0:
+        # Kåsa's least squares in coordinates centred on the mean: there Σu = Σv = 0, so the normal
+        # equations of x² + y² + D x + E y + F = 0 split into a 2 x 2 system for (D, E) and F = -mean(z)
+        # (the same solution as lstsq on [x y 1] for a full-rank fit, without an SVD per cluster)
+        u, v = (points - mean).T
+        z = u * u + v * v
+        suu, suv, svv = float(u @ u), float(u @ v), float(v @ v)
+        suz, svz = float(u @ z), float(v @ z)
+        det = suu * svv - suv * suv
+        if det > 1e-12 * max(suu * svv, 1e-300):  # else collinear (a wall, a straight edge): no circle
+            d = -(suz * svv - svz * suv) / det
+            e = -(svz * suu - suz * suv) / det
+            c = mean - 0.5 * np.array([d, e])
+            r2 = 0.25 * (d * d + e * e) + float(z.mean())
             r = math.sqrt(r2)
-            behind = np.linalg.norm(c - sensor_xy) > np.linalg.norm(mean - sensor_xy)
+            behind = math.dist(c, sensor_xy) > math.dist(mean, sensor_xy)
             if behind and min_radius_m <= r <= max_radius_m:
                 return c, r, True
     chord = float(np.linalg.norm(points[-1] - points[0]))
