@@ -24,7 +24,7 @@ from mcap.writer import CompressionType, Writer
 
 from ..errors import MesaError
 from .codec import Codec, get_codec
-from .topics import Topic, topic_for_key, topic_table
+from .topics import Topic, key_for, topic_for_key, topic_table
 
 LIBRARY = "mesa-deploy"
 
@@ -216,3 +216,14 @@ class BusRecorder:
             self.skipped[key] = self.skipped.get(key, 0) + 1
             return
         self.recorder.write(topic_name, msgtype, payload)
+
+
+def fetch_latched(bus: Any, topics: list[Any], feed: BusRecorder, timeout_s: float = 0.2) -> None:
+    """Ask for the stored value of each latched topic in ``topics`` (a zenoh query: the publisher's
+    queryable answers) and feed the replies to ``feed`` as if they had been published now. Lets a sink
+    that joins after a latched topic's one publication (or restarts) still get it."""
+    for t in topics:
+        key = key_for(t, bus.settings.namespace)
+        for reply in bus.session.get(key, timeout=timeout_s):
+            if reply.ok is not None:
+                feed._on_sample(str(reply.ok.key_expr), reply.ok.payload.to_bytes(), str(reply.ok.encoding))

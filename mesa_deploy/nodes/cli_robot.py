@@ -16,6 +16,7 @@ from pathlib import Path
 
 from ..bus import ZenohSettings
 from ..errors import ConfigError
+from ..bus.live_view import check_available
 from .stack import StackConfig, StackRun
 
 
@@ -47,6 +48,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--head", action="store_true", help="MeSA's one-pass policy head (cheaper)")
     p.add_argument("--record", default=None, help="also record every topic to this MCAP file")
+    p.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None, metavar="PORT",
+                   help="live view: a Foxglove WebSocket server on 127.0.0.1:PORT (default 8765; needs foxglove-sdk)")  # fmt: skip
     p.add_argument("--run-dir", default=None, help="logs and bookkeeping (default runs/robot-<time>)")  # fmt: skip
 
 
@@ -58,11 +61,14 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
     if args.start is None and args.goal is not None:
         raise ConfigError("--goal given without --start: localisation needs an initial pose first")
     stamp = time.strftime("%Y%m%d-%H%M%S")
+    if args.foxglove is not None:
+        check_available(args.foxglove)
     return StackConfig(
         map=args.map, scenario=None, mode="realtime", record=Path(args.record) if args.record else None,
         checkpoint=args.checkpoint, head=args.head, run_dir=Path(args.run_dir or f"runs/robot-{stamp}"),
         zenoh=settings, start_pose=tuple(args.start) if args.start else None,
         goal=tuple(args.goal) if args.goal else None,
+        foxglove_port=args.foxglove,
     )  # fmt: skip
 
 

@@ -19,6 +19,7 @@ from pathlib import Path
 from ..bus import ZenohSettings
 from ..errors import ConfigError
 from ..physics.scenario import load_sim
+from ..bus.live_view import check_available
 from .runtime import add_fault_arguments, fault_argv, fault_config_from_args
 from .stack import PIPELINE, StackConfig, StackRun
 
@@ -64,6 +65,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--distro", choices=("humble", "jazzy"), default="humble", help="ROS 2 message definitions"
     )
     p.add_argument("--max-restarts", type=int, default=3, help="restarts allowed per node")
+    p.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None, metavar="PORT",
+                   help="live view: a Foxglove WebSocket server on 127.0.0.1:PORT (default 8765; needs foxglove-sdk)")  # fmt: skip
     p.add_argument("--run-dir", default=None, help="logs and bookkeeping (default runs/stack-<time>)")  # fmt: skip
     add_fault_arguments(p)  # passed on to every node (docs/reliability.md)
 
@@ -85,12 +88,15 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
     extra: dict[str, list[str]] = {n: fault_argv(faults) for n in (*PIPELINE, "sim")} if faults else {}
     if args.humans_see_robot:
         extra["sim"] = extra.get("sim", []) + ["--humans-see-robot"]
+    if args.foxglove is not None:
+        check_available(args.foxglove)
     return StackConfig(
         map=args.map, scenario=scenario, episodes=args.episodes, seed=args.seed,
         mode=("pipelined" if args.pipelined else "lockstep") if args.realtime_factor is None else "realtime", realtime_factor=args.realtime_factor or 1.0,
         gui=args.gui, record=record, checkpoint=args.checkpoint, head=args.head,
         run_dir=Path(args.run_dir or RUNS / f"stack-{stamp}"), zenoh=ZenohSettings(distro=args.distro),
         max_restarts=args.max_restarts, extra_args=extra,
+        foxglove_port=args.foxglove,
     )  # fmt: skip
 
 

@@ -21,8 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from ..bus.messages import DiagnosticArray, decode
-from ..bus.recorder import BusRecorder, McapRecorder, RecorderConfig
-from ..bus.topics import key_for, topic_for_key
+from ..bus.recorder import BusRecorder, McapRecorder, RecorderConfig, fetch_latched
+from ..bus.topics import topic_for_key
 from ..errors import CodecError, MesaError
 from .runtime import NodeContext, run_node
 
@@ -91,13 +91,7 @@ def setup(ctx: NodeContext) -> Any:
     def spin(ctx: NodeContext) -> None:
         try:
             while not ctx.stop.wait(0.2):
-                for t in [t for t in latched if t.name not in sink.seen]:
-                    key = key_for(t, ctx.bus.settings.namespace)
-                    for reply in ctx.bus.session.get(key, timeout=0.2):
-                        if reply.ok is not None:
-                            sink._on_sample(
-                                str(reply.ok.key_expr), reply.ok.payload.to_bytes(), str(reply.ok.encoding)
-                            )
+                fetch_latched(ctx.bus, [t for t in latched if t.name not in sink.seen], sink)
                 ctx.health.values.update(messages=rec.count, skipped=sum(sink.skipped.values()))
         finally:
             sink.subscription.undeclare()

@@ -61,6 +61,7 @@ class StackConfig:
     settle_s: float = 1.0
     score_wait_s: float = 2.0  # longest wait for an ended episode's last estimates before it is scored [s wall]
     extra_args: dict[str, list[str]] = field(default_factory=dict)  # per-node extra flags (tests, tuning)
+    foxglove_port: int | None = None  # live view: Foxglove WebSocket server on 127.0.0.1:PORT (None: off)
 
 
 def _module(name: str) -> list[str]:
@@ -113,7 +114,7 @@ class StackRun:
 
         def spec(name: str, argv_fn: Any, final: bool = False) -> NodeSpec:
             # the policy stops after its inputs (no decision can follow its final stop), the recorder last
-            stage = {"policy": 1, "recorder": 2}.get(name, 0)
+            stage = {"policy": 1, "recorder": 2, "live_view": 2}.get(name, 0)
             return NodeSpec(name, argv_fn, self.ready_dir / name, final=final, stop_stage=stage)
 
         if cfg.record is not None:
@@ -121,6 +122,9 @@ class StackRun:
             expect = [a for n in names for a in ("--expect", n)]
             specs.append(spec("recorder", lambda: _module("recorder") + ["--out", str(self._next_recording())]
                               + expect + ["--ready-file", str(self.ready_dir / "recorder")] + bus_argv))  # fmt: skip
+        if cfg.foxglove_port is not None:
+            specs.append(spec("live_view", lambda: _module("live_view") + ["--port", str(cfg.foxglove_port),
+                              "--ready-file", str(self.ready_dir / "live_view")] + bus_argv))  # fmt: skip
         for name in PIPELINE:
             argv = _module(name) + args[name] + lock + cfg.extra_args.get(name, [])
             specs.append(
