@@ -15,6 +15,7 @@ Usage: .venv/bin/python tools/bench/learn_speed.py [--threads 1] [--parallel 32]
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -30,23 +31,28 @@ from mesa_deploy.policy.networks import make_network
 from mesa_deploy.policy.value_policy import ValuePolicy, action_space_for
 
 
-def decision_latency(net, world: WorldConfig, repeats: int = 200) -> tuple[np.ndarray, np.ndarray]:
+def decision_latency(net, world: WorldConfig, repeats: int = 200) -> dict[str, np.ndarray]:
+    """Wall ms per decision on one grouped-15 state: lookahead eager (training collection), lookahead traced
+    (evaluation and deployment), head (traced). Interleaved, so machine load hits all three alike."""
     space = action_space_for(world)
-    pol = ValuePolicy(net, space)
+    pols = {
+        "lookahead": ValuePolicy(net, space),
+        "lookahead traced": ValuePolicy(net, space, traced=True),
+        "head": ValuePolicy(net, space, mode="head"),  # joint state + MeSA's head (traced) + argmax
+    }
     state = reset(world, [make_episode("grouped-15", 0)])
     for _ in range(12):  # walk into the crowd a little so the state is typical
-        state, _ = step(world, state, pol(world, state))
-    head_pol = ValuePolicy(net, space, mode="head")  # joint state + MeSA's head (traced) + argmax
-    head_pol.select(world, state)  # builds the trace for this shape once
-    look, head = [], []
+        state, _ = step(world, state, pols["lookahead"](world, state))
+    times: dict[str, list[float]] = {k: [] for k in pols}
+    for pol in pols.values():
+        for _ in range(10):  # builds the traces for this shape, warms caches
+            pol.select(world, state)
     for _ in range(repeats):
-        t = time.perf_counter()
-        pol.select(world, state)
-        look.append(time.perf_counter() - t)
-        t = time.perf_counter()
-        head_pol.select(world, state)
-        head.append(time.perf_counter() - t)
-    return np.array(look) * 1e3, np.array(head) * 1e3
+        for k, pol in pols.items():
+            t = time.perf_counter()
+            pol.select(world, state)
+            times[k].append(time.perf_counter() - t)
+    return {k: np.array(v) * 1e3 for k, v in times.items()}
 
 
 def main() -> None:
@@ -58,12 +64,12 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     world = WorldConfig()
     net = make_network("mesa")
-    look, head = decision_latency(net, world)
-    print(f"decision latency, grouped-15, {args.threads} thread(s):")
-    print(f"  lookahead (81 x 15, incl. env pricing): median {np.median(look):.2f} ms, p90 {np.percentile(look, 90):.2f} ms"
-          "   [target <= 3 ms; CrowdNav SARL 237 ms]")
-    print(f"  policy head decision (1 x 15, traced): median {np.median(head):.3f} ms, p90 {np.percentile(head, 90):.3f} ms"
-          "   [target <= 0.5 ms]")
+    lat = decision_latency(net, world)
+    print(f"decision latency, grouped-15, {args.threads} thread(s), load average {os.getloadavg()[0]:.2f}:")
+    for k, v in lat.items():
+        what = "1 x 15, traced" if k == "head" else "81 x 15, incl. env pricing"
+        target = "target <= 0.5 ms" if k == "head" else "target <= 3 ms; CrowdNav SARL 237 ms"
+        print(f"  {k:<17} ({what}): median {np.median(v):.2f} ms, p90 {np.percentile(v, 90):.2f} ms   [{target}]")
 
     scen = ScenarioConfig(name="grouped-10")
     space = action_space_for(world)
