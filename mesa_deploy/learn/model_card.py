@@ -1,13 +1,16 @@
 """Ship a trained model: copy ``best.pt`` + learning curves into ``mesa_deploy/models/<name>/`` and write a
 model card (config, seed, command, wall time, validation figures) next to them.
 
-``python -m mesa_deploy.learn.model_card RUN_DIR NAME [--note TEXT] [--checkpoint FILE] [--chosen-by TEXT]``
+``python -m mesa_deploy.learn.model_card RUN_DIR NAME [--note TEXT] [--checkpoint FILE] [--chosen-by TEXT]
+[--selection JSON]`` (``--selection``: the rows ``python -m mesa_deploy.learn.select --json`` wrote, shown as
+a table of the candidates' figures on more validation episodes)
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import shutil
 from pathlib import Path
 
@@ -23,8 +26,10 @@ def _val_rows(log: Path) -> list[dict[str, str]]:
 
 
 def write_card(run_dir: str | Path, name: str, note: str = "", models_dir: Path = MODELS_DIR, *,
-               checkpoint: str | Path | None = None, chosen_by: str = "(val SR, −val CR, −val time)") -> Path:
-    """``checkpoint``: the file to ship (default ``RUN_DIR/best.pt``); ``chosen_by``: how it was chosen."""
+               checkpoint: str | Path | None = None, chosen_by: str = "(val SR, −val CR, −val time)",
+               selection: str | Path | None = None) -> Path:
+    """``checkpoint``: the file to ship (default ``RUN_DIR/best.pt``); ``chosen_by``: how it was chosen;
+    ``selection``: JSON rows of :mod:`.select` (candidates scored on more validation episodes)."""
     run = Path(run_dir)
     dst = models_dir / name
     dst.mkdir(parents=True, exist_ok=True)
@@ -71,6 +76,20 @@ def write_card(run_dir: str | Path, name: str, note: str = "", models_dir: Path 
         "![learning curves](curves.png)",
         "",
     ]
+    if selection is not None:
+        sel = json.loads(Path(selection).read_text())
+        n = sorted({int(r["episodes"]) for r in sel})
+        lines += [
+            f"## Candidates on {', '.join(map(str, n))} validation episodes (seeds from 100000, paper reward; "
+            "`python -m mesa_deploy.learn.select`)",
+            "",
+            "| checkpoint | RL episode | SR | CR | TO | time of successes [s] | discounted return |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for r in sel:
+            lines.append(f"| `{r['checkpoint']}` | {r['rl_episode'] or 0} | {r['val_sr']:.3f} | {r['val_cr']:.3f} | "
+                         f"{r['val_to']:.3f} | {r['val_time_s']:.2f} | {r['val_return']:.3f} |")  # fmt: skip
+        lines.append("")
     if note:
         lines += ["## Notes", "", note, ""]
     lines += ["## Full training config", "", "```yaml", yaml.safe_dump(train, sort_keys=False).rstrip(), "```", ""]
@@ -85,8 +104,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--note", default="")
     p.add_argument("--checkpoint", default=None, help="file to ship (default RUN_DIR/best.pt)")
     p.add_argument("--chosen-by", default="(val SR, −val CR, −val time)", help="how the shipped file was chosen")
+    p.add_argument("--selection", default=None, help="JSON from python -m mesa_deploy.learn.select --json")
     a = p.parse_args(argv)
-    print(write_card(a.run_dir, a.name, a.note, checkpoint=a.checkpoint, chosen_by=a.chosen_by))
+    print(write_card(a.run_dir, a.name, a.note, checkpoint=a.checkpoint, chosen_by=a.chosen_by,
+                     selection=a.selection))
     return 0
 
 

@@ -136,6 +136,28 @@ def test_select_scores_checkpoints_with_the_paper_reward(tmp_path, capsys):
         select_main([str(tmp_path / "missing.pt")])
 
 
+def test_model_card_ships_the_chosen_file_with_its_figures(tmp_path):
+    import json
+
+    from mesa_deploy.learn.model_card import write_card
+
+    cfg = TrainConfig(scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3),
+                      **{**TINY, "keep_validated": True})
+    out = Trainer(cfg, tmp_path / "run").run()
+    sel = [{"checkpoint": "run/val_00004.pt", "rl_episode": 4, "episodes": 500, "val_sr": 0.987, "val_cr": 0.011,
+            "val_to": 0.002, "val_time_s": 19.5, "val_return": 1.4}]
+    (tmp_path / "sel.json").write_text(json.dumps(sel))
+    dst = write_card(out, "tiny", "a note", tmp_path / "models", checkpoint=out / "val_00004.pt",
+                     chosen_by="the highest SR on 500 episodes", selection=tmp_path / "sel.json")
+    card = (dst / "README.md").read_text()
+    _, shipped = load_checkpoint(dst / "best.pt")
+    _, chosen = load_checkpoint(out / "val_00004.pt")
+    assert shipped.weights_sha256 == chosen.weights_sha256 and shipped.weights_sha256[:16] in card
+    assert "RL episode 4, chosen by the highest SR on 500 episodes" in card
+    assert "| `run/val_00004.pt` | 4 | 0.987 | 0.011 | 0.002 | 19.50 | 1.400 |" in card
+    assert "Candidates on 500 validation episodes" in card and "a note" in card
+
+
 def test_tb3_preset_trains(tmp_path):
     cfg = TrainConfig(world=tb3_world(), scenario=tb3_scenario(), **{**TINY, "rl_episodes": 4})
     out = Trainer(cfg, tmp_path).run()
