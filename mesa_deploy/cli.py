@@ -11,6 +11,7 @@ import argparse
 import importlib
 import sys
 
+from . import malloc_tuning
 from .errors import MesaError
 
 # (command, module, one-line help). Add a row to expose a new subcommand.
@@ -46,6 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     command = next((a for a in argv if not a.startswith("-")), None)
     parser = build_parser(command if command in names else None)
     args = parser.parse_args(argv)
+    malloc_tuning.tune()  # per-decision tensors stay in the heap (mesa_deploy/malloc_tuning.py)
     try:
         return int(args._run(args) or 0)
     except MesaError as exc:

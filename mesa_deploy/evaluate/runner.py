@@ -116,6 +116,9 @@ def _policy(method: MethodSpec, world: WorldConfig):
 def _one_thread() -> None:
     import torch
 
+    from .. import malloc_tuning
+
+    malloc_tuning.tune()  # spawned workers start with glibc's defaults
     torch.set_num_threads(1)
 
 

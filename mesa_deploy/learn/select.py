@@ -31,6 +31,9 @@ def score(path: str, episodes: int) -> dict[str, Any]:
     from ..policy.checkpoint import load_checkpoint
     from .trainer import validate
 
+    from .. import malloc_tuning
+
+    malloc_tuning.tune()
     torch.set_num_threads(1)
     net, meta = load_checkpoint(path)
     train = from_mapping(TrainConfig, meta.config.get("train", {}), source=path)

@@ -33,6 +33,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from .. import malloc_tuning
 from ..bus import Bus, add_zenoh_arguments, settings_from_args
 from ..bus.faults import DEFAULT_FAULT_TOPICS, FaultConfig, parse_topics
 from ..bus.messages import DiagnosticArray, DiagnosticStatus, OccupancyGrid
@@ -171,6 +172,7 @@ def run_node(name: str, argv: list[str] | None, add_arguments: Callable[[argpars
     parser = base_parser(f"python -m mesa_deploy.nodes.{name}", f"mesa-deploy {name} node")
     add_arguments(parser)
     args = parser.parse_args(argv)
+    malloc_tuning.tune()
     try:
         settings = settings_from_args(args)
         faults = fault_config_from_args(args)

@@ -21,6 +21,7 @@ import time
 import numpy as np
 import torch
 
+from mesa_deploy import malloc_tuning
 from mesa_deploy.crowd.scenarios import ScenarioConfig, make_episode
 from mesa_deploy.crowd.world import WorldConfig, reset, step
 from mesa_deploy.learn.collect import collect
@@ -58,14 +59,18 @@ def decision_latency(net, world: WorldConfig, repeats: int = 200) -> dict[str, n
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--no-malloc-tuning", action="store_true", help="keep glibc's defaults (mesa_deploy/malloc_tuning.py)")
     ap.add_argument("--parallel", type=int, default=32)
     ap.add_argument("--updates", type=float, default=5.0, help="mini-batches per RL episode in the estimate")
     args = ap.parse_args()
+    if not args.no_malloc_tuning:
+        malloc_tuning.tune()
     torch.set_num_threads(args.threads)
     world = WorldConfig()
     net = make_network("mesa")
     lat = decision_latency(net, world)
-    print(f"decision latency, grouped-15, {args.threads} thread(s), load average {os.getloadavg()[0]:.2f}:")
+    print(f"decision latency, grouped-15, {args.threads} thread(s), malloc tuning {'off' if args.no_malloc_tuning else 'on'}, "
+          f"load average {os.getloadavg()[0]:.2f}:")
     for k, v in lat.items():
         what = "1 x 15, traced" if k == "head" else "81 x 15, incl. env pricing"
         target = "target <= 0.5 ms" if k == "head" else "target <= 3 ms; CrowdNav SARL 237 ms"

@@ -21,6 +21,7 @@ from collections.abc import Callable
 
 import torch
 
+from mesa_deploy import malloc_tuning
 from mesa_deploy.policy.networks import NETWORKS, MesaNetwork, make_network
 from mesa_deploy.policy.traced import TracedHead
 
@@ -57,6 +58,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=300)
     parser.add_argument("--warmup", type=int, default=30)
     args = parser.parse_args()
+    malloc_tuning.tune()
     torch.set_num_threads(1)
     torch.manual_seed(0)
     print(

@@ -31,6 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 import pybullet as p
 import torch
 
+from mesa_deploy import malloc_tuning
 from mesa_deploy.bus import messages as msg
 from mesa_deploy.bus.codec import get_codec
 from mesa_deploy.nav.amcl import AmclConfig, ParticleFilter
@@ -111,6 +112,7 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=100)
     ap.add_argument("--no-physics-split", action="store_true", help="time the physics step only as a whole")
     args = ap.parse_args()
+    malloc_tuning.tune()
     torch.set_num_threads(1)
     if not args.no_physics_split:
         instrument()
