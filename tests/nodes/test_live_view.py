@@ -101,3 +101,20 @@ def test_a_foxglove_client_gets_every_topic_and_the_latched_map(tmp_path):
         finally:
             node.terminate()
             assert node.wait(timeout=20) == 0
+
+
+def test_the_stack_starts_and_stops_the_live_view_with_foxglove(tmp_path):
+    from pathlib import Path
+
+    from mesa_deploy.bus import ZenohSettings
+    from mesa_deploy.nodes.stack import EXIT_OK, StackConfig, StackRun
+
+    port = free_loopback_port()
+    cfg = StackConfig(map="corridor", scenario=str(Path(__file__).with_name("short_corridor.yaml")), episodes=1,
+                      seed=3, record=None, checkpoint="straight-line", run_dir=tmp_path / "run",
+                      zenoh=ZenohSettings(), foxglove_port=port)  # fmt: skip
+    run = StackRun(cfg, log=lambda s: None)
+    assert run.run() == EXIT_OK, run.node_status
+    assert "live_view" in run.node_status and run.sup.nodes["live_view"].restarts == 0
+    log = (tmp_path / "run" / "logs" / "live_view.log").read_text()
+    assert f"ws://127.0.0.1:{port}" in log
