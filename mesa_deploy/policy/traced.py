@@ -26,6 +26,9 @@ import torch
 from torch import nn
 
 
+WARM_CALLS = 3  # calls per shape in warm(): the JIT's profiling runs + the optimised graph's first run
+
+
 class _Method(nn.Module):
     def __init__(self, network: nn.Module, method: str) -> None:
         super().__init__()
@@ -80,7 +83,9 @@ class TracedCall:
         with torch.inference_mode():
             for n in n_humans:
                 if n > 0:
-                    self(torch.zeros(batch, robot_dim), torch.zeros(batch, n, 7), torch.ones(batch, n, dtype=torch.bool))
+                    args = (torch.zeros(batch, robot_dim), torch.zeros(batch, n, 7), torch.ones(batch, n, dtype=torch.bool))
+                    for _ in range(WARM_CALLS):  # TorchScript profiles, then optimises, on its first calls
+                        self(*args)
 
     def _trace(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> Any:
         was_training = self.network.training
