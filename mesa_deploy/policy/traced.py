@@ -9,9 +9,10 @@ rounding of some networks (CAM-RL, ~1e-8), so it would break the bit-identity be
 
 A trace records one control-flow path, so traces are kept per input shape and used only for full masks
 (every slot a real human: how the lookahead and the deployment pack their states); any other mask runs the
-eager network. The outputs are bit-identical to the eager network's (tested for every network). The
-weights are frozen into each trace, so all traces are dropped as soon as any parameter changes (an
-optimiser step, ``load_state_dict``: their in-place version counters move). Tracing costs 20-120 ms per
+eager network. The outputs are bit-identical to the eager network's (tested for every network). All
+traces are dropped as soon as any parameter changes (an optimiser step, ``load_state_dict``: their
+in-place version counters move; ``.to()``: their storage moves), so a trace never runs on weights it was
+not checked against. Tracing costs 20-120 ms per
 shape, so it pays only where the same shape recurs with the same weights (evaluation, deployment), not in
 training collection, whose weights change every round: :class:`~.value_policy.ValuePolicy` traces only when
 asked to (``traced=True``).
@@ -24,7 +25,6 @@ from typing import Any
 
 import torch
 from torch import nn
-
 
 WARM_CALLS = 3  # calls per shape in warm(): the JIT's profiling runs + the optimised graph's first run
 
