@@ -199,6 +199,10 @@ class BusRecorder:
         self._namespace = ns
         self.subscription = bus.subscribe_raw(f"{ns}/**" if ns else "**", self._on_sample)
 
+    def feed(self, key: str, payload: bytes, encoding: str) -> None:
+        """Handle one sample as if the subscription had delivered it (e.g. a latched topic's query reply)."""
+        self._on_sample(key, payload, encoding)
+
     def _msgtype(self, topic_name: str, encoding: str) -> str | None:
         row = self.bus.topics.get(topic_name.lstrip("/"))
         if row is not None:
@@ -226,4 +230,4 @@ def fetch_latched(bus: Any, topics: list[Any], feed: BusRecorder, timeout_s: flo
         key = key_for(t, bus.settings.namespace)
         for reply in bus.session.get(key, timeout=timeout_s):
             if reply.ok is not None:
-                feed._on_sample(str(reply.ok.key_expr), reply.ok.payload.to_bytes(), str(reply.ok.encoding))
+                feed.feed(str(reply.ok.key_expr), reply.ok.payload.to_bytes(), str(reply.ok.encoding))
