@@ -47,11 +47,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="trace the network for 1..N tracked humans at start-up (no first-trace delay later)")  # fmt: skip
     p.add_argument("--input-timeout", type=float, default=SafetyConfig.input_timeout_s,
                    help="inputs older than this stop the robot [s]")  # fmt: skip
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch intra-op threads for the network (default 1: the nodes share the cores)")  # fmt: skip
 
 
 def setup(ctx: NodeContext) -> None:
     a = ctx.args
-    torch_threads()
+    torch_threads(a.threads)
     net, desc = load_policy_network(a.checkpoint)
     core = PolicyCore(
         net,
@@ -132,11 +134,15 @@ def setup(ctx: NodeContext) -> None:
         threading.Thread(target=watchdog, name="policy-watchdog", daemon=True).start()
 
 
-def torch_threads() -> None:
-    """One intra-op thread: seven processes share the machine's cores."""
+def torch_threads(n: int = 1) -> None:
+    """``n`` intra-op threads (default one: seven processes share the machine's cores)."""
     import torch
 
-    torch.set_num_threads(1)
+    if n < 1:
+        from ..errors import ConfigError
+
+        raise ConfigError(f"policy: --threads must be >= 1, got {n}")
+    torch.set_num_threads(n)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -299,6 +299,7 @@ def setup(ctx: NodeContext) -> Any:
                     pub_times.append(t_pub)
                 if stats.outcome != "running":
                     break
+                world.prepare_step()  # the crowd's ORCA update runs while the pipeline computes the command
                 if lag is not None:
                     need = len(pub_times) - lag  # answers needed before this step
                     if need > first_scan:  # else: no scan of this episode answered yet → keep (0, 0)

@@ -278,6 +278,21 @@ class PhysicsWorld:
                 bodies[slot], [xy[slot, 0], xy[slot, 1], z], [0, 0, 0, 1], physicsClientId=self.client
             )
 
+    def prepare_step(self) -> None:
+        """Do now the part of the next :meth:`step` that does not depend on its command: the crowd
+        update due at the current time (ORCA reads the robot's pose and velocity *before* the step,
+        ``crowd_dt_s`` equal to the control period puts one at every step's first sub-step).
+
+        Optional and exact: :meth:`step` runs whatever is still due, and nothing between the end of
+        one step and the start of the next changes what the crowd sees, so the results are the same
+        with or without this call. The sim node calls it after publishing a step's outputs and
+        before waiting for the command, so ORCA runs while the pipeline computes that command.
+        Call it only after the previous step's result has been used: it may spawn and remove humans.
+        """
+        if not self._started:
+            raise RuntimeError("PhysicsWorld.prepare_step before reset()")
+        self._crowd_update(self.time_s)
+
     def step(self, cmd: tuple[float, float]) -> StepResult:
         """Advance one control period with ``cmd = (v [m/s], ω [rad/s])`` (clamped to the model's limits).
 

@@ -82,11 +82,40 @@ def test_odometry_error_drifts_from_ground_truth(room) -> None:
         assert res.odom.x_m == pytest.approx(1.03 * moved, rel=0.01)
 
 
-def _run(world: PhysicsWorld, seed: int, steps: int) -> list:
+def _run(world: PhysicsWorld, seed: int, steps: int, prepare: bool = False) -> list:
     out = [world.reset(seed)]
     for k in range(steps):
+        if prepare:
+            world.prepare_step()
         out.append(world.step((0.2, 0.3 * math.sin(0.1 * k))))
     return out
+
+
+def _crowded(room):
+    sim = dataclasses.replace(with_flow(room_sim(start=(2.5, 2.0, 0.0)), initial_groups=2, groups_per_min=20.0),
+                              robot=dataclasses.replace(room_sim().robot, start=(2.5, 2.0, 0.0)))
+    return sim
+
+
+def test_prepare_step_changes_nothing(room) -> None:
+    """The sim node runs the crowd update ahead of the command (prepare_step): same run, bit for bit,
+    with humans spawning and walking around a robot they see."""
+    sim = _crowded(room)
+    with PhysicsWorld(sim, room) as a, PhysicsWorld(sim, room) as b:
+        ra, rb = _run(a, 3, 40), _run(b, 3, 40, prepare=True)
+        b.prepare_step()
+        b.prepare_step()  # repeated calls before one step run the due update once
+        rb_extra = b.step((0.1, 0.0))
+        ra_extra = a.step((0.1, 0.0))
+    assert max(len(r.humans.ids) for r in ra) > 0
+    for x, y in zip([*ra, ra_extra], [*rb, rb_extra]):
+        np.testing.assert_array_equal(x.scan.ranges, y.scan.ranges)
+        assert x.odom == y.odom and x.robot == y.robot and x.collisions == y.collisions
+        np.testing.assert_array_equal(x.humans.positions, y.humans.positions)
+        np.testing.assert_array_equal(x.humans.velocities, y.humans.velocities)
+        np.testing.assert_array_equal(x.humans.ids, y.humans.ids)
+    with pytest.raises(RuntimeError, match="before reset"):
+        PhysicsWorld(sim, room).prepare_step()
 
 
 def test_same_seed_same_run(room) -> None:

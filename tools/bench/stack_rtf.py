@@ -88,13 +88,15 @@ def main() -> int:
     p.add_argument("--record", action="store_true", help="also run the recorder")
     p.add_argument("--hops", action="store_true", help="record and print the per-stage breakdown (implies --record)")
     p.add_argument("--mode", choices=("lockstep", "pipelined"), default="lockstep")
+    p.add_argument("--policy-threads", type=int, default=1, help="the policy node's torch threads (--threads)")
     args = p.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         scen = Path(tmp) / "crowded.yaml"
         crowded_corridor(scen, args.humans)
         cfg = StackConfig(map="corridor", scenario=str(scen), episodes=args.episodes, seed=100, mode=args.mode,
                           checkpoint=args.checkpoint, head=args.head, run_dir=Path(tmp) / "run",
-                          record=Path(tmp) / "run.mcap" if args.record or args.hops else None)  # fmt: skip
+                          record=Path(tmp) / "run.mcap" if args.record or args.hops else None,
+                          extra_args={"policy": ["--threads", str(args.policy_threads)]})  # fmt: skip
         run = StackRun(cfg, log=print)
         code = run.run()
         hops = hop_breakdown(Path(tmp) / "run.mcap") if args.hops else None
@@ -103,7 +105,8 @@ def main() -> int:
     lat99 = [float(v["latency_p99_ms"]) for v in run.episode_events if "latency_p99_ms" in v]
     latmax = [float(v["latency_max_ms"]) for v in run.episode_events if "latency_max_ms" in v]
     print(
-        f"\nmode {args.mode}; exit code {code}; cpu count {os.cpu_count()}, load average {os.getloadavg()[0]:.2f}"
+        f"\nmode {args.mode}; policy threads {args.policy_threads}; exit code {code}; cpu count {os.cpu_count()}, "
+        f"load average {os.getloadavg()[0]:.2f}"
     )
     print(
         f"start-up {run.startup_s:.1f} s; run {run.run_wall_s:.1f} s wall for {sim_s:.1f} s simulated "
