@@ -7,6 +7,10 @@ encode/decode pair for every type is :func:`encode` / :func:`decode`::
     payload = encode(LaserScan(stamp_ns=..., ranges_m=ranges, ...))   # CDR bytes, Humble
     scan = decode(LaserScan, payload)                                 # raises CodecError
 
+A record may also have ``to_cdr(distro)`` / ``from_cdr(payload, distro)``: a fast serialiser with
+byte-identical output (:mod:`mesa_deploy.bus.fastcdr`) that encode/decode use first; where one
+returns None the rosbags path decides.
+
 Conventions: times are integer nanoseconds (``stamp_ns``: ROS ``builtin_interfaces/Time`` as
 ``sec * 1e9 + nanosec``); lengths in metres, angles in radians, speeds in m/s and rad/s; a pose is
 position + unit quaternion (x, y, z, w); pose lists are ``(N, 7)`` float64 arrays
@@ -286,11 +290,12 @@ class PoseArray:
         return cls(stamp_from_ros(msg.header.stamp), msg.header.frame_id, poses_from_ros(msg.poses))
 
     # Vectorised CDR (same bytes as rosbags, ~100x faster for particle clouds): see fastcdr.py.
-    def to_cdr(self) -> bytes:
+    # PoseArray is the same on every distro, so ``distro`` is unused.
+    def to_cdr(self, distro: Distro) -> bytes:
         return fastcdr.encode_pose_array(self.stamp_ns, self.frame_id, self.poses)
 
     @classmethod
-    def from_cdr(cls, payload: bytes) -> PoseArray:
+    def from_cdr(cls, payload: bytes, distro: Distro) -> PoseArray:
         return cls(*fastcdr.decode_pose_array(payload))
 
 
@@ -388,8 +393,10 @@ def msgtype_of(cls: type, codec: Codec) -> str:
 def encode(record: Any, codec: Codec | None = None) -> bytes:
     """Plain record → CDR payload (with header). Raises CodecError (bad shape, value out of range)."""
     codec = codec or get_codec()
-    if hasattr(record, "to_cdr"):  # a vectorised serialiser with identical output
-        return record.to_cdr()  # type: ignore[no-any-return]
+    if hasattr(record, "to_cdr"):  # a fast serialiser with identical output; None: not decided there
+        payload = record.to_cdr(codec.distro)
+        if payload is not None:
+            return payload  # type: ignore[no-any-return]
     try:
         msg = record.to_ros(codec)
     except CodecError:
@@ -404,8 +411,10 @@ def encode(record: Any, codec: Codec | None = None) -> bytes:
 def decode(cls: type[R], payload: bytes | memoryview, codec: Codec | None = None) -> R:
     """CDR payload → record of class ``cls``. Raises CodecError for any malformed payload."""
     codec = codec or get_codec()
-    if hasattr(cls, "from_cdr") and bytes(payload[:2]) == b"\x00\x01":  # little endian: vectorised path
-        return cls.from_cdr(bytes(payload))  # type: ignore[attr-defined,no-any-return]
+    if hasattr(cls, "from_cdr") and bytes(payload[:2]) == b"\x00\x01":  # little endian: fast path
+        rec = cls.from_cdr(bytes(payload), codec.distro)  # type: ignore[attr-defined]
+        if rec is not None:  # None: a payload the fast path does not handle (rosbags decides)
+            return rec  # type: ignore[no-any-return]
     msg = codec.decode(msgtype_of(cls, codec), payload)
     try:
         return cls.from_ros(msg)  # type: ignore[attr-defined,no-any-return]

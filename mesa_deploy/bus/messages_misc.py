@@ -7,7 +7,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .codec import Codec
+from . import fastcdr
+from .codec import Codec, Distro
 from .geometry import (
     Pose,
     Vec3,
@@ -130,6 +131,21 @@ class MarkerArray:
             )
             for m in ms
         ))  # fmt: skip
+
+    # Struct-packed CDR with the same bytes as to_ros + rosbags (fastcdr.py): ~20x faster to encode,
+    # ~4x to decode (building the records is most of what is left). None means "not decided here"
+    # (a value struct cannot pack as given; a payload with points, meshes or textures from another
+    # node): encode()/decode() then take the rosbags path.
+    def to_cdr(self, distro: Distro) -> bytes | None:
+        return fastcdr.encode_marker_array(self.stamp_ns, self.frame_id, self.markers, distro)
+
+    @classmethod
+    def from_cdr(cls, payload: bytes, distro: Distro) -> MarkerArray | None:
+        got = fastcdr.decode_marker_array(payload, distro)
+        if got is None:
+            return None
+        stamp_ns, frame_id, fields = got
+        return cls(stamp_ns, frame_id, tuple([Marker(*f) for f in fields]))
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,7 @@ frame, confirmed tracks only) and ``humans/markers`` (a disc and a velocity arro
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 import numpy as np
@@ -19,6 +20,7 @@ from ..bus.messages import (
     MarkerArray,
     Pose,
     PoseWithCovarianceStamped,
+    Quat,
     TrackedHumans,
     Vec3,
 )
@@ -51,30 +53,30 @@ def humans_record(stamp_ns: int, tracks: list[TrackedHuman]) -> TrackedHumans:
 def markers_record(stamp_ns: int, tracks: list[TrackedHuman]) -> MarkerArray:
     """One DELETEALL, then per human a cylinder (radius) and an arrow (velocity, 1 s long)."""
     ms = [Marker(ns="humans", id=0, action=Marker.DELETEALL)]
-    for t in tracks:
-        x, y = (float(v) for v in t.position_xy)
-        vx, vy = (float(v) for v in t.velocity_xy)
-        d = 2 * t.radius_m
-        ms.append(
-            Marker(
-                ns="humans",
-                id=2 * t.id,
-                type=Marker.CYLINDER,
-                pose=Pose.from_xy_yaw(x, y, 0.0),
-                scale_m=Vec3(d, d, 1.7),
-                color_rgba=(0.9, 0.5, 0.2, 0.6),
-            )
-        )
-        ms.append(
-            Marker(
-                ns="humans",
-                id=2 * t.id + 1,
-                type=Marker.ARROW,
-                pose=Pose.from_xy_yaw(x, y, float(np.arctan2(vy, vx))),
-                scale_m=Vec3(max(float(np.hypot(vx, vy)), 0.01), 0.05, 0.05),
-                color_rgba=(1, 0, 0, 1),
-            )
-        )
+    n = len(tracks)
+    if n:
+        # Runs at 10 Hz for ~15 humans, so: one numpy call per quantity for all humans (elementwise
+        # the same values as per-human scalar calls), plain floats from tolist(), the yaw quaternion
+        # with Quat.from_yaw's formula inline, and the immutable position / identity rotation shared
+        # by a human's two markers.
+        vel = np.array([t.velocity_xy for t in tracks], np.float64).reshape(n, 2)
+        yaws = np.arctan2(vel[:, 1], vel[:, 0]).tolist()
+        speeds = np.hypot(vel[:, 0], vel[:, 1]).tolist()
+        xys = np.array([t.position_xy for t in tracks], np.float64).reshape(n, 2).tolist()
+        upright = Quat(0.0, 0.0, 0.0, 1.0)  # Quat.from_yaw(0.0)
+        for t, (x, y), yaw, speed in zip(tracks, xys, yaws, speeds):
+            at = Vec3(x, y, 0.0)
+            d = 2 * t.radius_m
+            ms.append(
+                Marker(ns="humans", id=2 * t.id, type=Marker.CYLINDER, pose=Pose(at, upright),
+                       scale_m=Vec3(d, d, 1.7), color_rgba=(0.9, 0.5, 0.2, 0.6))
+            )  # fmt: skip
+            half = 0.5 * yaw
+            ms.append(
+                Marker(ns="humans", id=2 * t.id + 1, type=Marker.ARROW,
+                       pose=Pose(at, Quat(0.0, 0.0, math.sin(half), math.cos(half))),
+                       scale_m=Vec3(max(speed, 0.01), 0.05, 0.05), color_rgba=(1, 0, 0, 1))
+            )  # fmt: skip
     return MarkerArray(stamp_ns=stamp_ns, frame_id="map", markers=tuple(ms))
 
 
