@@ -53,7 +53,28 @@ def decision_latency(net, world: WorldConfig, repeats: int = 200) -> dict[str, n
             t = time.perf_counter()
             pol.select(world, state)
             times[k].append(time.perf_counter() - t)
+    # the head as a robot in head mode runs it: decision after decision, no lookahead batch in between to
+    # evict the caches (blocks of 20, alternating with a lookahead call so load still hits both alike)
+    times["head, back to back"] = []
+    for _ in range(repeats // 20):
+        pols["lookahead traced"].select(world, state)
+        for _ in range(20):
+            t = time.perf_counter()
+            pols["head"].select(world, state)
+            times["head, back to back"].append(time.perf_counter() - t)
     return {k: np.array(v) * 1e3 for k, v in times.items()}
+
+
+def matmul_share(net, target, opt, mem, rng, world, steps: int = 20) -> float:
+    """Seconds per update (TD with ``target``, imitation without) spent in matrix products (profiler self
+    time of aten::mm/addmm/bmm)."""
+    from torch.profiler import ProfilerActivity, profile
+
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        for _ in range(steps):
+            train_step(net, target, opt, mem.sample(rng, 100), world.step_discount, 1.0)
+    us = sum(e.self_cpu_time_total for e in prof.key_averages() if e.key in ("aten::mm", "aten::addmm", "aten::bmm"))
+    return us * 1e-6 / steps
 
 
 def main() -> None:
@@ -72,9 +93,10 @@ def main() -> None:
     print(f"decision latency, grouped-15, {args.threads} thread(s), malloc tuning {'off' if args.no_malloc_tuning else 'on'}, "
           f"load average {os.getloadavg()[0]:.2f}:")
     for k, v in lat.items():
-        what = "1 x 15, traced" if k == "head" else "81 x 15, incl. env pricing"
-        target = "target <= 0.5 ms" if k == "head" else "target <= 3 ms; CrowdNav SARL 237 ms"
-        print(f"  {k:<17} ({what}): median {np.median(v):.2f} ms, p90 {np.percentile(v, 90):.2f} ms   [{target}]")
+        head = k.startswith("head")
+        what = "1 x 15, traced" if head else "81 x 15, incl. env pricing"
+        target = "target <= 0.5 ms" if head else "target <= 3 ms; CrowdNav SARL 237 ms"
+        print(f"  {k:<18} ({what}): median {np.median(v):.2f} ms, p90 {np.percentile(v, 90):.2f} ms   [{target}]")
 
     scen = ScenarioConfig(name="grouped-10")
     space = action_space_for(world)
@@ -94,6 +116,8 @@ def main() -> None:
     for _ in range(50):
         train_step(net, target, opt, mem.sample(rng, 100), world.step_discount, 1.0)
     upd_s = (time.perf_counter() - t) / 50
+    mm_s = matmul_share(net, target, opt, mem, rng, world)
+    mm_il_s = matmul_share(net, None, opt, mem, rng, world)  # imitation: no target network
     # RL collection
     pol = ValuePolicy(net, space, epsilon=0.3, rng=rng)
     t = time.perf_counter()
@@ -104,7 +128,8 @@ def main() -> None:
     print(f"  ORCA demonstrations: {1 / demo_s_per_ep:.1f} episodes/s ({rows_per_ep:.0f} steps/episode)")
     print(f"  RL collection (B={args.parallel}, lookahead): {1 / rl_s_per_ep:.2f} episodes/s, "
           f"{len(c.reward) / rl_s:.0f} decisions/s   [CrowdNav SARL: 0.31 episodes/s at 5 humans]")
-    print(f"  value update (batch 100, TD target): {upd_s * 1e3:.1f} ms")
+    print(f"  value update (batch 100, TD target): {upd_s * 1e3:.1f} ms, of which matrix products "
+          f"(aten::mm/addmm/bmm, profiler) {mm_s * 1e3:.1f} ms")
     il_rows = 3000 * rows_per_ep
     est = {
         "IL demos (3000)": 3000 * demo_s_per_ep,
@@ -116,6 +141,10 @@ def main() -> None:
     for k, v in est.items():
         print(f"  {k:<36} {v / 60:7.1f} min")
     print(f"  {'total':<36} {sum(est.values()) / 60:7.1f} min   [target <= 30 min; CrowdNav SARL ~10.4 h]")
+    # a floor no overhead removal can beat: the matrix products of the 400 imitation epochs alone, split
+    # perfectly over both cores
+    floor = 400 * il_rows / 100 * mm_il_s / 2
+    print(f"  floor: matrix products of the 400 IL epochs alone on 2 cores ~ {floor / 60:.1f} min")
 
 
 if __name__ == "__main__":
