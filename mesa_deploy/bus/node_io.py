@@ -48,16 +48,24 @@ class BusError(MesaError):
 
 
 class Publisher:
-    """Publishes one topic; :meth:`publish` takes a record or ready CDR bytes."""
+    """Publishes one topic; :meth:`publish` takes a record or ready CDR bytes.
 
-    def __init__(self, bus: Bus, topic: Topic) -> None:
+    ``lossless``: reliable and blocking even where the topic's QoS is best effort. A best-effort
+    sample that finds zenoh's transmit queue full waits ``wait_before_drop`` (1 ms by default) and is
+    dropped, which happens whenever the process's zenoh threads are starved for a millisecond on a busy
+    machine. The lockstep sim waits for the answer to every scan, so a dropped scan stalls the run
+    for the resend timeout: its ``scan`` publisher is lossless (a ROS best-effort reader accepts a
+    reliable writer).
+    """
+
+    def __init__(self, bus: Bus, topic: Topic, lossless: bool = False) -> None:
         import zenoh
 
         self.topic = topic
         self.key = key_for(topic, bus.settings.namespace)
         self._codec = bus.codec
         self._encoding = zenoh.Encoding.APPLICATION_CDR.with_schema(topic.msgtype)
-        best_effort = topic.qos.reliability == "best_effort"
+        best_effort = topic.qos.reliability == "best_effort" and not lossless
         self._pub = bus.session.declare_publisher(
             self.key,
             encoding=self._encoding,
@@ -168,9 +176,10 @@ class Bus:
         return name if isinstance(name, Topic) else get_topic(name, self.codec.distro)
 
     # -- data ----------------------------------------------------------------------------------
-    def publisher(self, topic: str | Topic) -> Publisher:
-        """A publisher for a topic-table name (ConfigError for an unknown name)."""
-        pub = Publisher(self, self.topic(topic))
+    def publisher(self, topic: str | Topic, *, lossless: bool = False) -> Publisher:
+        """A publisher for a topic-table name (ConfigError for an unknown name); ``lossless``: see
+        :class:`Publisher`."""
+        pub = Publisher(self, self.topic(topic), lossless)
         self._publishers.append(pub)
         return pub
 

@@ -188,12 +188,18 @@ class CommandLog:
 
 
 class SimPublisher:
-    """Publishes one StepResult; keeps the pipeline inputs (scan, odom) of the last step for resends."""
+    """Publishes one StepResult; keeps the pipeline inputs (scan, odom) of the last step for resends.
 
-    def __init__(self, ctx: NodeContext) -> None:
+    ``lossless_scan``: the lockstep and pipelined modes wait for the answer to every scan, so their
+    scans are published reliably (:class:`~mesa_deploy.bus.node_io.Publisher`); realtime mode keeps the
+    topic's best effort, as a real LiDAR driver's scans are.
+    """
+
+    def __init__(self, ctx: NodeContext, lossless_scan: bool = False) -> None:
         self.pubs = {n: ctx.bus.publisher(n) for n in (
-            "scan", "odom", "tf", "tf_static", "clock", "ground_truth/pose", "ground_truth/humans", "initialpose",
+            "odom", "tf", "tf_static", "clock", "ground_truth/pose", "ground_truth/humans", "initialpose",
             "goal_pose", "diagnostics")}  # fmt: skip
+        self.pubs["scan"] = ctx.bus.publisher("scan", lossless=lossless_scan)
         self.inputs: list[tuple[str, bytes]] = []
         self.last_scan_ns = 0  # stamp of the newest scan published (the end status reports it)
 
@@ -265,7 +271,7 @@ def setup(ctx: NodeContext) -> Any:
     if a.humans_see_robot:
         sim_cfg = dataclasses.replace(sim_cfg, humans=dataclasses.replace(sim_cfg.humans, robot_visible=True))
     world = PhysicsWorld(sim_cfg, gui=a.gui)
-    out = SimPublisher(ctx)
+    out = SimPublisher(ctx, lossless_scan=a.sim_mode in ("lockstep", "pipelined"))
     cmds = CommandLog()
     ctx.bus.subscribe("cmd_vel", lambda c: cmds.add(float(c.v_mps), float(c.w_radps)))  # not under ctx.lock
     ctx.health.values.update(scenario=sim_cfg.source, mode=a.sim_mode, episodes=a.episodes)

@@ -163,3 +163,34 @@ def test_laser_scan_between_two_processes():
     assert len(got) >= 18 and stamps == sorted(stamps)  # a scan is best effort: allow a rare loss
     for m in got:
         assert m.ranges_m.shape == (360,) and np.all(m.ranges_m == m.stamp_ns)
+
+
+def test_lossless_publisher_blocks_instead_of_dropping(pair):
+    """The lockstep sim's scans must all arrive: a lossless publisher is reliable and blocking even on a
+    best-effort topic, and a burst far larger than zenoh's transmit queue arrives whole to a slow reader
+    (the same burst through the plain best-effort publisher loses samples)."""
+    import zenoh
+
+    a, b, _ = pair
+    plain, lossless = a.publisher("scan"), a.publisher("scan", lossless=True)
+    assert plain._pub.congestion_control == zenoh.CongestionControl.DROP
+    assert plain._pub.reliability == zenoh.Reliability.BEST_EFFORT
+    assert lossless._pub.congestion_control == zenoh.CongestionControl.BLOCK
+    assert lossless._pub.reliability == zenoh.Reliability.RELIABLE
+    inbox = Inbox()
+
+    def slow_reader(scan: LaserScan) -> None:  # a busy node: the samples back up to the sender's queue
+        time.sleep(0.0005)
+        inbox(scan.stamp_ns)
+
+    b.subscribe("scan", slow_reader)
+    ranges = np.linspace(0.1, 3.5, 3600, dtype=np.float32)
+    publish_until(lossless, LaserScan(stamp_ns=0, ranges_m=ranges), inbox)  # the subscription is known
+    time.sleep(0.2)
+    inbox.items.clear()
+    n = 2000
+    payloads = [encode(LaserScan(stamp_ns=k + 1, ranges_m=ranges)) for k in range(n)]
+    for p in payloads:  # as fast as the sender can: the queue fills, the publisher must wait, not drop
+        lossless.publish(p)
+    got = inbox.wait(n, timeout_s=30)
+    assert got == list(range(1, n + 1))
