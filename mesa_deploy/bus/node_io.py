@@ -124,8 +124,20 @@ class Bus:
     """One zenoh session plus the topic table. Use as a context manager (or :meth:`open`/:meth:`close`)."""
 
     def __init__(self, settings: ZenohSettings | None = None, faults: FaultConfig | None = None,
-                 fault_scope: str = "") -> None:  # fmt: skip
+                 fault_scope: str = "", ordered: bool = False) -> None:  # fmt: skip
+        """``ordered``: run every subscription's callback on the session's receiving thread, in the
+        order the samples arrived, instead of zenoh-python's default of one Python thread per
+        subscription (which delivers samples of different topics in any order, and costs a thread
+        hand-off per sample). A node needs this: the sim's ``initialpose`` for a new episode reaches
+        the hub before that episode's first scan, and the scan before any answer derived from it, so
+        on a node's one link to the hub they arrive in that order; with a thread per topic the
+        detector could handle the first scan's pose before the episode's ``initialpose`` (tracks of the
+        last episode in the first decision, or a join reset under a half-complete scan: a lockstep
+        stall). A callback then holds up the session's reception while it runs: fine for a node,
+        whose callbacks are serialised under one lock anyway; the hub, which forwards for everyone,
+        keeps the default."""
         self.settings = settings or ZenohSettings()
+        self.ordered = ordered
         # None unless faults are asked for: the normal path has no extra hop
         self.faults = FaultInjector(faults, fault_scope) if faults is not None and faults.enabled else None
         self.codec: Codec = get_codec(self.settings.distro)
@@ -210,7 +222,7 @@ class Bus:
                 log.exception("callback for %s failed", key)
 
         deliver = handle if self.faults is None else self.faults.wrap(t.name, handle)
-        sub._sub = self.session.declare_subscriber(key, lambda sample: deliver(sample.payload.to_bytes()))
+        sub._sub = self.session.declare_subscriber(key, self._handler(lambda sample: deliver(sample.payload.to_bytes())))
         self._subscriptions.append(sub)
         if t.qos.latched and fetch_latched:
             self.session.get(key, lambda reply: handle(reply.ok.payload.to_bytes()) if reply.ok else None)
@@ -229,9 +241,17 @@ class Bus:
                 sub.last_error = f"{type(exc).__name__}: {exc}"
                 log.exception("raw callback for %s failed", key_expr)
 
-        sub._sub = self.session.declare_subscriber(key_expr, handle)
+        sub._sub = self.session.declare_subscriber(key_expr, self._handler(handle))
         self._subscriptions.append(sub)
         return sub
+
+    def _handler(self, fn: Callable[[Any], None]) -> Any:
+        """The zenoh handler for a subscription callback (see ``ordered`` in :meth:`__init__`)."""
+        if not self.ordered:
+            return fn
+        import zenoh
+
+        return zenoh.handlers.Callback(fn, indirect=False)
 
     def get(self, topic: str | Topic, timeout_s: float = 2.0) -> Any | None:
         """The latched value of ``topic`` from whoever serves it, decoded; None if nobody answers.
