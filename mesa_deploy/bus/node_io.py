@@ -16,7 +16,9 @@ know. Latched topics (``map``, ``tf_static``): the publisher keeps its last payl
 zenoh queries with it, and :meth:`Bus.subscribe` on such a topic also asks for that value once, so
 a late joiner gets the map without waiting for the next publication.
 
-Callbacks run on zenoh's threads. An undecodable payload is dropped and counted in
+Callbacks run on zenoh's threads: by default one Python thread per subscription (zenoh-python's
+``indirect`` callbacks), with ``Bus(..., ordered=True)`` (every node) on the session's receiving thread
+in arrival order. An undecodable payload is dropped and counted in
 :attr:`Subscription.dropped`; an exception raised by the callback is logged and counted in
 :attr:`Subscription.callback_errors` — neither ever stops the process.
 

@@ -194,3 +194,47 @@ def test_lossless_publisher_blocks_instead_of_dropping(pair):
         lossless.publish(p)
     got = inbox.wait(n, timeout_s=30)
     assert got == list(range(1, n + 1))
+
+
+@pytest.mark.parametrize("ordered", [True, False])
+def test_ordered_bus_delivers_topics_in_arrival_order(ordered):
+    """A node's Bus (ordered=True) hands samples of different topics to its callbacks in the order they
+    came over its link; zenoh-python's default (a thread per subscription) does not promise that."""
+    from mesa_deploy.bus.messages import PointStamped, PoseWithCovarianceStamped
+
+    port = free_loopback_port()
+    with Bus(hub_settings(port)) as hub, Bus(node_settings(port), ordered=ordered) as node:
+        seen: list[tuple[str, int]] = []
+        lock = threading.Lock()
+
+        def on(topic):
+            def cb(rec):
+                if topic == "amcl_pose":
+                    time.sleep(0.0002)  # a slower handler for one topic
+                with lock:
+                    seen.append((topic, rec.stamp_ns))
+            return cb
+
+        node.subscribe("amcl_pose", on("amcl_pose"))
+        node.subscribe("subgoal", on("subgoal"))
+        pose, sub = hub.publisher("amcl_pose"), hub.publisher("subgoal")
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and not seen:  # declarations propagate asynchronously
+            sub.publish(PointStamped(stamp_ns=0))
+            time.sleep(0.05)
+        time.sleep(0.2)
+        with lock:
+            seen.clear()
+        n = 300
+        for k in range(1, n + 1):
+            pose.publish(PoseWithCovarianceStamped(stamp_ns=k))
+            sub.publish(PointStamped(stamp_ns=k))
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and len(seen) < 2 * n:
+            time.sleep(0.05)
+    expected = [(t, k) for k in range(1, n + 1) for t in ("amcl_pose", "subgoal")]
+    assert sorted(seen) == sorted(expected)  # nothing lost either way
+    if ordered:
+        assert seen == expected
+    else:  # the default interleaves the two topics' threads: shown here so the test above can fail
+        assert seen != expected
