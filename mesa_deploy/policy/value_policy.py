@@ -48,7 +48,10 @@ class ValuePolicy:
             raise ValueError(f"mode must be 'lookahead' or 'head', got {self.mode!r}")
         if self.mode == "head" and not hasattr(self.network, "forward_with_policy"):
             raise ValueError(f"{type(self.network).__name__} has no policy head")
-        self._head = TracedHead(self.network) if self.mode == "head" else None
+        self._head: TracedCall | None = None
+        if self.mode == "head":  # logits alone where the network has the method (MeSA): no value to compute
+            has_logits = callable(getattr(self.network, "policy_logits", None))
+            self._head = TracedCall(self.network, "policy_logits") if has_logits else TracedHead(self.network)
         self._value = TracedCall(self.network, "forward") if self.traced else self.network
 
     def warm(self, robot_dim: int, n_humans: range) -> None:
@@ -67,7 +70,8 @@ class ValuePolicy:
         if self.mode == "head":
             js = current_joint_state(cfg, state)
             with torch.inference_mode():
-                _, logits = self._head(*to_tensors(js))
+                out = self._head(*to_tensors(js))
+            logits = out[1] if isinstance(out, tuple) else out
             idx = logits.argmax(dim=-1).numpy()
         else:
             self.last = lookahead(cfg, self.space, state, self.value_fn)

@@ -114,6 +114,7 @@ def test_mesa_policy_head_shapes_and_value_consistency() -> None:
         assert value.shape == (7,) and logits.shape == (7, 33)
         assert torch.equal(value, net(robot, humans, mask))
         assert torch.isfinite(logits).all()
+        assert torch.equal(net.policy_logits(robot, humans, mask), logits)  # the head mode's logits-only call
 
 
 @pytest.mark.parametrize("name", NAMES)

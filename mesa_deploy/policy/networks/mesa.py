@@ -143,6 +143,11 @@ class MesaNetwork(CrowdValueNetwork):
         q, _, _ = self._trunk(robot, humans, mask)
         return self.value_head(q).squeeze(-1), self.policy_head(q)
 
+    def policy_logits(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """Policy logits ``(B, n_actions)`` alone (the one-pass mode needs no value)."""
+        q, _, _ = self._trunk(robot, humans, mask)
+        return self.policy_head(q)
+
     def attention_weights(
         self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor
     ) -> torch.Tensor:
