@@ -8,6 +8,7 @@ import struct
 
 import numpy as np
 import pytest
+from corrupt import corrupted
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -206,18 +207,7 @@ VALID[M.MarkerArray] = M.encode(M.MarkerArray(markers=(M.Marker(ns="h", text="x"
 @given(data=st.data())
 def test_malformed_payloads_raise_only_codec_error(cls, data):
     good = VALID[cls]
-    kind = data.draw(st.sampled_from(["random", "truncate", "flip", "extend"]))
-    if kind == "random":
-        bad = data.draw(st.binary(max_size=64))
-    elif kind == "truncate":
-        bad = good[: data.draw(st.integers(0, len(good) - 1))]
-    elif kind == "flip":
-        b = bytearray(good)
-        for _ in range(data.draw(st.integers(1, 4))):
-            b[data.draw(st.integers(0, len(b) - 1))] = data.draw(st.integers(0, 255))
-        bad = bytes(b)
-    else:
-        bad = good + data.draw(st.binary(min_size=8, max_size=32))
+    bad = corrupted(data, good, ("random", "truncate", "flip", "extend"))
     try:
         M.decode(cls, bad)  # a corrupted payload may still be a valid message...
     except CodecError:

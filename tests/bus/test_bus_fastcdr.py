@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from corrupt import corrupted
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -172,16 +173,7 @@ def test_truncated_and_extended_marker_arrays_raise_codec_error(distro):
 def test_fast_marker_decoder_rejects_exactly_like_rosbags(data):
     codec = get_codec()
     good = M.encode(two_markers())
-    kind = data.draw(st.sampled_from(["truncate", "flip", "extend"]))
-    if kind == "truncate":
-        bad = good[: data.draw(st.integers(0, len(good) - 1))]
-    elif kind == "flip":
-        b = bytearray(good)
-        for _ in range(data.draw(st.integers(1, 3))):
-            b[data.draw(st.integers(2, len(b) - 1))] = data.draw(st.integers(0, 255))
-        bad = bytes(b)
-    else:
-        bad = good + data.draw(st.binary(min_size=1, max_size=16))
+    bad = corrupted(data, good, ("truncate", "flip", "extend"), flips=(1, 3), first_flip_byte=2, extend=(1, 16))
     try:
         ref = rosbags_record(bad, codec)
     except CodecError:
