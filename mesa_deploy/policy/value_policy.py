@@ -18,7 +18,7 @@ from ..crowd.world import CrowdState, WorldConfig
 from .actions import ActionSpace
 from .joint_state import JointState
 from .lookahead import Lookahead, current_joint_state, lookahead
-from .traced import TracedCall, TracedHead
+from .traced import TracedCall
 
 
 def to_tensors(js: JointState) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -46,12 +46,10 @@ class ValuePolicy:
     def __post_init__(self) -> None:
         if self.mode not in ("lookahead", "head"):
             raise ValueError(f"mode must be 'lookahead' or 'head', got {self.mode!r}")
-        if self.mode == "head" and not hasattr(self.network, "forward_with_policy"):
+        if self.mode == "head" and not hasattr(self.network, "policy_logits"):
             raise ValueError(f"{type(self.network).__name__} has no policy head")
-        self._head: TracedCall | None = None
-        if self.mode == "head":  # logits alone where the network has the method (MeSA): no value to compute
-            has_logits = callable(getattr(self.network, "policy_logits", None))
-            self._head = TracedCall(self.network, "policy_logits") if has_logits else TracedHead(self.network)
+        # head mode: the logits alone (no value to compute), traced
+        self._head = TracedCall(self.network, "policy_logits") if self.mode == "head" else None
         self._value = TracedCall(self.network, "forward") if self.traced else self.network
 
     def warm(self, robot_dim: int, n_humans: range) -> None:
@@ -70,8 +68,7 @@ class ValuePolicy:
         if self.mode == "head":
             js = current_joint_state(cfg, state)
             with torch.inference_mode():
-                out = self._head(*to_tensors(js))
-            logits = out[1] if isinstance(out, tuple) else out
+                logits = self._head(*to_tensors(js))
             idx = logits.argmax(dim=-1).numpy()
         else:
             self.last = lookahead(cfg, self.space, state, self.value_fn)
