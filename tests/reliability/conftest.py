@@ -90,7 +90,11 @@ class Listener:
     def __init__(self, port: int) -> None:
         self.samples: dict[str, list[Sample]] = defaultdict(list)
         self._lock = threading.Lock()
-        self.bus = Bus(node_settings(port, ZenohSettings()))
+        # ordered, as every node's session: receive times then follow the order samples came over this
+        # session's one link to the hub, so a command computed from a sample is never stamped before that
+        # sample (with a Python thread per topic, a late `humans` thread made a fresh decision look like
+        # one taken while the input was still stale)
+        self.bus = Bus(node_settings(port, ZenohSettings()), ordered=True)
         self.ready = threading.Event()  # subscribed (the hub exists only once the run has started)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._connect, daemon=True)
