@@ -43,7 +43,7 @@ class _HeadDriver:
         from ..policy.value_policy import to_tensors
 
         with torch.inference_mode():
-            _, logits = self.net.forward_with_policy(*to_tensors(current_joint_state(cfg, state)))
+            logits = self.net.policy_logits(*to_tensors(current_joint_state(cfg, state)))
         return self.space.to_env(logits.argmax(-1).numpy(), state.robot_pos, state.robot_goal)
 
 
@@ -58,10 +58,10 @@ def _labelled(world: WorldConfig, scenario: ScenarioConfig, seeds: list[int], dr
     for k in tqdm(range(0, len(seeds), chunk), desc=desc, unit="chunk", leave=False):
         parts.append(collect(world, scenario, seeds[k : k + chunk], driver, label))
     n = max(p.state.humans.shape[1] for p in parts)  # chunks may differ in their largest crowd: pad
-    pad = lambda a, axis_n: np.pad(a, [(0, 0), (0, n - axis_n)] + [(0, 0)] * (a.ndim - 2))
+    pad = lambda a: np.pad(a, [(0, 0), (0, n - a.shape[1])] + [(0, 0)] * (a.ndim - 2))
     robot = np.concatenate([p.state.robot for p in parts])
-    humans = np.concatenate([pad(p.state.humans, p.state.humans.shape[1]) for p in parts])
-    mask = np.concatenate([pad(p.state.mask, p.state.mask.shape[1]) for p in parts])
+    humans = np.concatenate([pad(p.state.humans) for p in parts])
+    mask = np.concatenate([pad(p.state.mask) for p in parts])
     labels = np.concatenate([p.action for p in parts])
     return (torch.from_numpy(robot), torch.from_numpy(humans), torch.from_numpy(mask)), torch.from_numpy(labels)
 
