@@ -162,6 +162,11 @@ class PoseEstimate:
     odom_xy_yaw: np.ndarray
 
 
+# (26, 3) offsets (dx, dy, dyaw) of a histogram bin's neighbours (faces, edges and corners)
+_NEIGHBOUR_OFFSETS = np.array([(dx, dy, dt) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dt in (-1, 0, 1)
+                               if (dx, dy, dt) != (0, 0, 0)], dtype=np.int64)
+
+
 def inverse(pose: np.ndarray) -> np.ndarray:
     """Inverse of a (3,) pose: ``compose(pose, inverse(pose)) = 0``."""
     c, s = math.cos(pose[2]), math.sin(pose[2])
@@ -384,20 +389,14 @@ class ParticleFilter(MixturePhase):
         bins, keys = self._bin_keys(self.particles)
         ukeys, first, inv = np.unique(keys, return_index=True, return_inverse=True)
         ub = bins[first]
-        rows, cols = [], []
-        for dx in (-1, 0, 1):
-            for dy in (-1, 0, 1):
-                for dt in (-1, 0, 1):
-                    if dx == dy == dt == 0:
-                        continue
-                    nk = self._encode(ub[:, 0] + dx, ub[:, 1] + dy, (ub[:, 2] + dt) % n_yaw)
-                    j = np.searchsorted(ukeys, nk)
-                    j = np.minimum(j, len(ukeys) - 1)
-                    hit = ukeys[j] == nk
-                    rows.append(np.flatnonzero(hit))
-                    cols.append(j[hit])
-        r = np.concatenate(rows)
-        c = np.concatenate(cols)
+        # the 26 neighbour bins of every occupied bin, all at once: (26, U) keys looked up in one call
+        d = _NEIGHBOUR_OFFSETS
+        nk = self._encode(ub[None, :, 0] + d[:, 0, None], ub[None, :, 1] + d[:, 1, None],
+                          (ub[None, :, 2] + d[:, 2, None]) % n_yaw)
+        j = np.minimum(np.searchsorted(ukeys, nk), len(ukeys) - 1)
+        hit = ukeys[j] == nk
+        r = np.broadcast_to(np.arange(len(ukeys)), nk.shape)[hit]
+        c = j[hit]
         adj = coo_matrix((np.ones(len(r)), (r, c)), shape=(len(ukeys), len(ukeys)))
         n_comp, label = connected_components(adj, directed=False)
         return label[inv.ravel()], int(n_comp)

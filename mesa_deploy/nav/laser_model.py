@@ -104,6 +104,9 @@ class LikelihoodField:
         self._origin = (ox, oy)
         self._cs = (math.cos(yaw), math.sin(yaw))
         self._inv_res = 1.0 / grid.resolution_m
+        # per-cell tables (+ an off-map entry at index H·W): beam near the map, p_z and log p_z by range_max
+        self._near_cell = np.append(self._flat, self.config.likelihood_max_dist_m) < self.config.beam_skip_distance_m
+        self._tables: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
     def distance_at(self, xy: np.ndarray) -> np.ndarray:
         """(...,) clipped distance [m] to the nearest obstacle for map-frame points (..., 2)."""
@@ -119,6 +122,51 @@ class LikelihoodField:
         inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
         flat = np.where(inside, row * w + col, 0)
         return np.where(inside, self._flat[flat], self.config.likelihood_max_dist_m)
+
+    def _endpoint_cells(self, particles: np.ndarray, angles: np.ndarray, ranges: np.ndarray,
+                        sensor_offset: np.ndarray) -> np.ndarray:
+        """(N, B) flat cell index of every beam endpoint for every particle; off the map: ``H·W``.
+
+        The endpoint of beam j from particle i, ``t_i + R(θ_i) (o + r_j u(β_j + o_yaw))``, is affine
+        in the beam's robot-frame endpoint ``b_j``; the map's grid coordinates are affine in it too,
+        so per particle three numbers (offset and the two columns of the rotation, scaled by the
+        resolution) and per beam the two components of ``b_j`` give both grid coordinates with two
+        multiply-adds per element: no sine or cosine per (particle, beam) pair (the angle-addition
+        form of the same rotation; equal to the direct form to ~1e-15 m).
+        """
+        ox, oy, oyaw = (float(v) for v in sensor_offset)
+        cp, sp = np.cos(particles[:, 2]), np.sin(particles[:, 2])
+        bx = ox + ranges * np.cos(angles + oyaw)  # (B,) robot-frame endpoints
+        by = oy + ranges * np.sin(angles + oyaw)
+        c, s = self._cs
+        k = self._inv_res
+        dx = particles[:, 0] - self._origin[0]
+        dy = particles[:, 1] - self._origin[1]
+        # grid column/row = inv_res · R(-map yaw) (t + R(θ) b - origin)
+        cc, cs_ = (c * cp + s * sp) * k, (s * cp - c * sp) * k  # column: coefficients of bx, by
+        rc, rs = (c * sp - s * cp) * k, (c * cp + s * sp) * k  # row
+        gx = ((c * dx + s * dy) * k)[:, None] + cc[:, None] * bx + cs_[:, None] * by
+        gy = ((c * dy - s * dx) * k)[:, None] + rc[:, None] * bx + rs[:, None] * by
+        col = np.floor(gx).astype(np.int64)
+        row = np.floor(gy).astype(np.int64)
+        h, w = self.distance_m.shape
+        inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
+        return np.where(inside, row * w + col, h * w)
+
+    def _cell_tables(self, range_max_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Per cell (+ one off-map entry) ``p_z`` and ``log p_z`` for scans of ``range_max_m``.
+
+        ``d`` is a cell's value, so ``p_z(d)`` is too: computed once per map and range instead of
+        once per (particle, beam) (the same expression on the same values: bit-identical).
+        """
+        key = float(range_max_m)
+        tables = self._tables.get(key)
+        if tables is None:
+            cfg = self.config
+            d = np.append(self._flat, cfg.likelihood_max_dist_m)
+            pz = cfg.z_hit * np.exp(-(d * d) / (2.0 * cfg.sigma_hit_m**2)) + cfg.z_rand / key
+            tables = self._tables[key] = (pz, np.log(np.maximum(pz, 1e-300)))
+        return tables
 
     def select_beams(self, scan: ScanData) -> tuple[np.ndarray, np.ndarray]:
         """(B,) angles [rad, sensor frame] and (B,) ranges [m] of the beams used (B ≤ max_beams)."""
@@ -156,18 +204,11 @@ class LikelihoodField:
         n = len(particles)
         if len(ranges) == 0:
             return BeamScore(np.zeros(n), 0, np.zeros(n), 0)
-        ox, oy, oyaw = (float(v) for v in sensor_offset)
-        cp, sp = np.cos(particles[:, 2]), np.sin(particles[:, 2])
-        sx = particles[:, 0] + cp * ox - sp * oy
-        sy = particles[:, 1] + sp * ox + cp * oy
-        heading = particles[:, 2:3] + oyaw + angles[None, :]  # (N, B)
-        ex = sx[:, None] + ranges[None, :] * np.cos(heading)
-        ey = sy[:, None] + ranges[None, :] * np.sin(heading)
-        d = self._lookup(ex, ey)
-        pz = cfg.z_hit * np.exp(-(d * d) / (2.0 * cfg.sigma_hit_m**2)) + cfg.z_rand / scan.range_max_m
+        idx = self._endpoint_cells(particles, angles, ranges, sensor_offset)  # (N, B)
+        pz_cell, logpz_cell = self._cell_tables(scan.range_max_m)
         keep = np.ones(len(ranges), bool)
         if cfg.beam_skip and allow_skip and n > 0:
-            near = d < cfg.beam_skip_distance_m
+            near = self._near_cell[idx]
             if groups is None:
                 explained = near.mean(axis=0) >= cfg.beam_skip_threshold
             else:
@@ -179,10 +220,11 @@ class LikelihoodField:
             if explained.mean() >= 1.0 - cfg.beam_skip_error_threshold:
                 keep = explained
         if cfg.combine == "amcl":
+            pz = pz_cell[idx]
             cube = pz * pz * pz
             return BeamScore(np.log1p(cube[:, keep].sum(axis=1)), int(keep.sum()), np.log1p(cube.sum(axis=1)),
                              len(ranges))
-        logpz = np.log(np.maximum(pz, 1e-300))
+        logpz = logpz_cell[idx]
         return BeamScore(cfg.beam_exponent * logpz[:, keep].sum(axis=1), int(keep.sum()), logpz.sum(axis=1),
                          len(ranges))
 

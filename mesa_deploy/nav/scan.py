@@ -115,7 +115,7 @@ def implied_beams(scan: ScanData) -> int | None:
     k = (amax - amin) / inc
     if not math.isfinite(k) or abs(k) > 1e6:
         return -1
-    return int(round(k)) + 1
+    return round(k) + 1
 
 
 def _full_circle(scan: ScanData) -> bool:

@@ -10,6 +10,7 @@ import pytest
 from mesa_deploy.errors import ConfigError
 from mesa_deploy.nav.amcl import AmclConfig, ParticleFilter, inverse, kld_bound, low_variance_resample
 from mesa_deploy.nav.laser_model import LaserModelConfig, LikelihoodField
+from mesa_deploy.nav.map_file import OccupancyMap
 from mesa_deploy.nav.motion_model import MotionModelConfig, decompose, sample, wrap
 from mesa_deploy.nav.raycast import synthetic_scan
 from mesa_deploy.nav.scan import compose
@@ -72,6 +73,51 @@ def test_particle_at_true_pose_scores_highest(room):
     assert ll[0] >= expected - 1e-9
     amcl = LikelihoodField(room, LaserModelConfig(combine="amcl"))
     assert int(np.argmax(amcl.log_likelihood(np.vstack([true, others]), s, OFFSET))) == 0
+
+
+def _direct_score(field: LikelihoodField, particles: np.ndarray, s, offset) -> tuple[np.ndarray, np.ndarray]:
+    """The likelihood field written out per (particle, beam): endpoint by the beam's own heading,
+    distance looked up where it lands, p_z by the formula (Probabilistic Robotics, Table 6.3).
+    Returns (N, B) log p_z and (N, B) distances [m]."""
+    cfg = field.config
+    angles, ranges = field.select_beams(s)
+    ox, oy, oyaw = offset
+    ll = np.zeros((len(particles), len(ranges)))
+    dist = np.zeros_like(ll)
+    for i, (x, y, th) in enumerate(particles):
+        sx, sy = x + math.cos(th) * ox - math.sin(th) * oy, y + math.sin(th) * ox + math.cos(th) * oy
+        for j, (a, r) in enumerate(zip(angles, ranges)):
+            e = np.array([[sx + r * math.cos(th + oyaw + a), sy + r * math.sin(th + oyaw + a)]])
+            d = dist[i, j] = float(field.distance_at(e)[0])
+            ll[i, j] = math.log(cfg.z_hit * math.exp(-d * d / (2 * cfg.sigma_hit_m**2)) + cfg.z_rand / s.range_max_m)
+    return ll, dist
+
+
+@pytest.mark.parametrize(("yaw_offset", "map_origin"), [(0.0, (0.0, 0.0, 0.0)), (0.4, (0.5, -0.3, 0.6))])
+def test_vectorised_score_equals_the_per_beam_formula(room, yaw_offset, map_origin):
+    """The fast path (endpoints affine in the beam, p_z per cell) against the direct form, with
+    particles partly off the map (those endpoints get the clip distance), a rotated sensor and a
+    rotated map origin."""
+    grid = OccupancyMap(room.data, room.resolution_m, map_origin)
+    field = LikelihoodField(grid, LaserModelConfig(max_beams=24))
+    true = compose(np.array(map_origin), np.array([3.0, 2.0, 0.3]))
+    offset = (-0.032, 0.01, yaw_offset)
+    s = synthetic_scan(grid, true, sensor_offset=offset)
+    rng = np.random.default_rng(8)
+    parts = np.vstack([true + rng.normal(0.0, [0.5, 0.5, 1.0], size=(40, 3)),
+                       [[-3.0, -3.0, 1.0], [0.2, 0.2, -2.5]]])  # fmt: skip
+    ref, dist = _direct_score(field, parts, s, offset)
+    got = field.score(parts, s, offset, allow_skip=False)
+    assert got.n_used == got.n_all == ref.shape[1]
+    np.testing.assert_allclose(got.loglik, ref.sum(axis=1), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got.loglik_all, ref.sum(axis=1), rtol=0, atol=1e-9)
+    # beam skipping keeps the beams most particles explain: same decision from the direct distances
+    cfg = field.config
+    explained = (dist < cfg.beam_skip_distance_m).mean(axis=0) >= cfg.beam_skip_threshold
+    skip = field.score(parts, s, offset, allow_skip=True)
+    kept = explained if explained.mean() >= 1.0 - cfg.beam_skip_error_threshold else np.ones_like(explained)
+    assert skip.n_used == int(kept.sum())
+    np.testing.assert_allclose(skip.loglik, ref[:, kept].sum(axis=1), rtol=0, atol=1e-9)
 
 
 def test_beam_selection_uses_at_most_max_beams_valid_returns(room):
@@ -163,6 +209,47 @@ def test_two_hypotheses_give_two_clusters_and_the_heavier_wins(room):
     est = pf._compute_estimate(np.zeros(3))
     assert np.allclose(est.pose_xy_yaw, [7.0, 2.0, 1.0], atol=0.02)
     assert np.allclose(np.diag(est.covariance), 0.03**2, rtol=0.35)
+
+
+def _bfs_clusters(bins: np.ndarray, n_yaw: int) -> list[set[int]]:
+    """Connected groups of particles whose bins touch (26-neighbourhood, yaw cyclic), by breadth-first search."""
+    occupied: dict[tuple[int, int, int], list[int]] = {}
+    for i, b in enumerate(map(tuple, bins.tolist())):
+        occupied.setdefault(b, []).append(i)
+    seen: set[tuple[int, int, int]] = set()
+    groups = []
+    for start in occupied:
+        if start in seen:
+            continue
+        seen.add(start)
+        todo, members = [start], set()
+        while todo:
+            x, y, t = todo.pop()
+            members.update(occupied[(x, y, t)])
+            for dx in (-1, 0, 1):
+                for dy in (-1, 0, 1):
+                    for dt in (-1, 0, 1):
+                        nb = (x + dx, y + dy, (t + dt) % n_yaw)
+                        if nb in occupied and nb not in seen:
+                            seen.add(nb)
+                            todo.append(nb)
+        groups.append(members)
+    return groups
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_clusters_equal_a_breadth_first_search_over_bins(room, seed):
+    rng = np.random.default_rng(seed)
+    pf = ParticleFilter(room, AmclConfig(), seed=0)
+    centres = rng.uniform([1.0, 1.0, -math.pi], [8.0, 3.0, math.pi], size=(6, 3))
+    pf.particles = np.vstack([c + rng.normal(0.0, [0.15, 0.15, 0.3], size=(80, 3)) for c in centres])
+    label, n = pf.clusters()
+    cfg = pf.config
+    n_yaw = max(1, round(2 * math.pi / cfg.bin_yaw_rad))
+    bins, _ = pf._bin_keys(pf.particles)
+    ref = _bfs_clusters(bins, n_yaw)
+    assert n == len(ref) > 1
+    assert sorted(map(sorted, ref)) == sorted(sorted(np.flatnonzero(label == k).tolist()) for k in range(n))
 
 
 def test_yaw_wraps_in_clusters_and_mean(room):
