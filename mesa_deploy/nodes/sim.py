@@ -116,7 +116,8 @@ class EpisodeStats:
         self.resends = 0
         self.time_s = 0.0
         self.outcome = "running"
-        self.latency_s: list[float] = []  # lockstep: scan published → its cmd_vel received [s wall]
+        self.latency_s: list[float] = []  # scan published → its cmd_vel received [s wall]
+        self.unanswered_scans = 0  # realtime: scans with no cmd_vel before the next scan
         self.cmd_timeout_steps = 0  # realtime: steps run with (0, 0) because cmd_vel was older than the timeout
         self.cmd_age_max_s = 0.0  # realtime: oldest moving command applied, at the end of its step [s sim]
         self.last_scan_ns = 0  # stamp of the episode's last scan: the last stamp the pipeline answers
@@ -143,7 +144,8 @@ class EpisodeStats:
         if self.latency_s:
             p50, p99 = np.percentile(np.asarray(self.latency_s) * 1e3, [50, 99])
             values += (("latency_p50_ms", f"{p50:.2f}"), ("latency_p99_ms", f"{p99:.2f}"),
-                       ("latency_max_ms", f"{max(self.latency_s) * 1e3:.2f}"))  # fmt: skip
+                       ("latency_max_ms", f"{max(self.latency_s) * 1e3:.2f}"),
+                       ("unanswered_scans", str(self.unanswered_scans)))  # fmt: skip
         return DiagnosticStatus(DiagnosticStatus.OK, "sim/episode", event, "mesa-deploy", values)
 
 
@@ -185,6 +187,25 @@ class CommandLog:
         with self._cond:
             n = min(len(pub_times), len(self._arrival))
             return [self._arrival[i] - pub_times[i] for i in range(first, n)]
+
+    def window_latencies(self, pub_times: list[float], first: int) -> tuple[list[float], int]:
+        """Realtime mode: scan i published → the first command that arrived before scan i + 1 [s].
+
+        Commands are not counted against scans here: a best-effort scan may be lost, and the policy
+        may skip a step, which would shift a count. Matching by window is exact while the pipeline
+        answers within one scan period (at 10 Hz and factor F, 100 ms / F); a later answer falls in the
+        next window and is taken for that scan's, so this is a measurement for the paced modes, far
+        from that limit. Returns the latencies and the number of scans that got no command in
+        their window (the last scan's window ends now).
+        """
+        with self._cond:
+            arrival = np.asarray(self._arrival, dtype=np.float64)
+        pubs = np.asarray(pub_times[first:], dtype=np.float64)
+        ends = np.append(pubs[1:], np.inf)
+        j = np.searchsorted(arrival, pubs, side="right")  # first command after each publication
+        got = (j < len(arrival)) & (arrival[np.minimum(j, len(arrival) - 1)] < ends) if len(arrival) else j < 0
+        lat = arrival[j[got]] - pubs[got]
+        return lat.tolist(), int((~got).sum())
 
 
 class SimPublisher:
@@ -330,6 +351,9 @@ def setup(ctx: NodeContext) -> Any:
             if lag is not None:  # wait for the answer to the episode's last scan: it belongs to this episode
                 cmds.wait_for(len(pub_times), a.cmd_timeout)
                 stats.latency_s = cmds.latencies(pub_times, first_scan)
+            else:  # realtime: the last scan's answer is due within one period
+                ctx.stop.wait(dt / a.realtime_factor)
+                stats.latency_s, stats.unanswered_scans = cmds.window_latencies(pub_times, first_scan)
             stats.last_scan_ns = out.last_scan_ns
             out.publish("diagnostics", DiagnosticArray(offset + res.stamp_ns, (stats.status("end"),)))
             offset += res.stamp_ns + EPISODE_GAP_NS

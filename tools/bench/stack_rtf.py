@@ -14,6 +14,10 @@ itself costs CPU, so the RTF of a ``--hops`` run is lower.
 
     .venv/bin/python tools/bench/stack_rtf.py [--episodes 2] [--humans 15] [--mode lockstep|pipelined]
         [--checkpoint straight-line] [--head] [--hops]
+    .venv/bin/python tools/bench/stack_rtf.py --mode realtime --realtime-factor 1 --episodes 1
+
+In realtime mode the sim paces the steps by wall time (as on the robot: the machine idles between
+scans) and matches each scan with the first command that arrives before the next scan.
 """
 
 from __future__ import annotations
@@ -46,7 +50,7 @@ def crowded_corridor(path: Path, humans: int) -> None:
     path.write_text(yaml.safe_dump(data))
 
 
-def hop_breakdown(mcap_path: Path) -> dict[str, np.ndarray]:
+def hop_breakdown(mcap_path: Path, by_window: bool = False) -> dict[str, np.ndarray]:
     """Per-scan stage times [ms] from a recording (see module doc): scan→amcl_pose, amcl_pose→subgoal,
     amcl_pose→humans, last input→cmd_vel, scan→cmd_vel, and cmd_vel→next scan (the sim's step)."""
     from mcap.reader import make_reader
@@ -62,6 +66,14 @@ def hop_breakdown(mcap_path: Path) -> dict[str, np.ndarray]:
                 sec, nsec = struct.unpack_from("<iI", message.data, 4)  # std_msgs/Header stamp after the CDR header
                 recv[topic].setdefault(sec * 1_000_000_000 + nsec, message.log_time)
     scans = sorted(recv["scan"].items())
+    if by_window:  # realtime: scan i's command is the first one received before scan i + 1 (see the sim's CommandLog)
+        times = np.asarray(cmd, dtype=np.int64)
+        t_scans = np.asarray([t for _, t in scans], dtype=np.int64)
+        j = np.searchsorted(times, t_scans, side="right")
+        ends = np.append(t_scans[1:], np.iinfo(np.int64).max)
+        ok = (j < len(times)) & (times[np.minimum(j, len(times) - 1)] < ends)
+        scans = [sc for sc, keep in zip(scans, ok) if keep]
+        cmd = times[j[ok]].tolist()
     rows = []
     for i, (stamp, t_scan) in enumerate(scans[: len(cmd)]):
         t = [recv[k].get(stamp) for k in ("amcl_pose", "subgoal", "humans")]
@@ -87,23 +99,27 @@ def main() -> int:
     p.add_argument("--head", action="store_true")
     p.add_argument("--record", action="store_true", help="also run the recorder")
     p.add_argument("--hops", action="store_true", help="record and print the per-stage breakdown (implies --record)")
-    p.add_argument("--mode", choices=("lockstep", "pipelined"), default="lockstep")
+    p.add_argument("--mode", choices=("lockstep", "pipelined", "realtime"), default="lockstep")
+    p.add_argument("--realtime-factor", type=float, default=1.0,
+                   help="realtime mode: sim seconds per wall second (latency then measured per scan window)")
     p.add_argument("--policy-threads", type=int, default=1, help="the policy node's torch threads (--threads)")
     args = p.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         scen = Path(tmp) / "crowded.yaml"
         crowded_corridor(scen, args.humans)
         cfg = StackConfig(map="corridor", scenario=str(scen), episodes=args.episodes, seed=100, mode=args.mode,
+                          realtime_factor=args.realtime_factor,
                           checkpoint=args.checkpoint, head=args.head, run_dir=Path(tmp) / "run",
                           record=Path(tmp) / "run.mcap" if args.record or args.hops else None,
                           extra_args={"policy": ["--threads", str(args.policy_threads)]})  # fmt: skip
         run = StackRun(cfg, log=print)
         code = run.run()
-        hops = hop_breakdown(Path(tmp) / "run.mcap") if args.hops else None
+        hops = hop_breakdown(Path(tmp) / "run.mcap", args.mode == "realtime") if args.hops else None
     sim_s = sum(float(v["time_s"]) for v in run.episode_events if v.get("event") == "end")
     lat50 = [float(v["latency_p50_ms"]) for v in run.episode_events if "latency_p50_ms" in v]
     lat99 = [float(v["latency_p99_ms"]) for v in run.episode_events if "latency_p99_ms" in v]
     latmax = [float(v["latency_max_ms"]) for v in run.episode_events if "latency_max_ms" in v]
+    unanswered = [int(v["unanswered_scans"]) for v in run.episode_events if "unanswered_scans" in v]
     print(
         f"\nmode {args.mode}; policy threads {args.policy_threads}; exit code {code}; cpu count {os.cpu_count()}, "
         f"load average {os.getloadavg()[0]:.2f}"
@@ -116,12 +132,19 @@ def main() -> int:
         print(
             f"scan -> cmd_vel latency per episode: p50 {np.round(lat50, 2).tolist()} ms, "
             f"p99 {np.round(lat99, 2).tolist()} ms, max {np.round(latmax, 2).tolist()} ms"
+            + (f"; scans unanswered within their period {unanswered}" if args.mode == "realtime" else "")
         )
     if hops:
         print(f"per stage over {len(next(iter(hops.values())))} scans (recorder receive times) [ms]: p50 / p99")
         for name, v in hops.items():
             v = v[np.isfinite(v)]
             print(f"  {name:36s} {np.percentile(v, 50):7.2f} {np.percentile(v, 99):7.2f}")
+        total = hops["scan -> cmd_vel (total)"]
+        order = np.argsort(-total)[:12]
+        short = ("loc", "plan", "det", "policy", "total", "sim")
+        print("the 12 slowest scans (index in the run) [ms]: " + " ".join(f"{n:>7s}" for n in short))
+        for i in order:
+            print(f"  scan {i:4d}                                  " + " ".join(f"{hops[n][i]:7.2f}" for n in hops))
     return code
 
 
