@@ -25,6 +25,9 @@ in arrival order. An undecodable payload is dropped and counted in
 Fault injection (tests, ``--fault-*`` node flags): ``Bus(settings, faults=FaultConfig(drop_prob=0.2,
 delay_s=0.05))`` drops and delays the samples of matching subscriptions before they are decoded
 (:mod:`mesa_deploy.bus.faults`); :attr:`Bus.faults` holds the counters.
+
+Tracing (``MESA_BUS_TRACE=DIR``): publish and receive times of every sample, per process
+(:mod:`mesa_deploy.bus.trace`, ``tools/bench/stack_trace.py``).
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ from .config import ZenohSettings
 from .faults import FaultConfig, FaultInjector
 from .messages import decode, encode
 from .topics import Topic, get_topic, key_for, topic_table
+from .trace import get_trace, now_ns
 
 log = logging.getLogger(__name__)
 
@@ -79,16 +83,23 @@ class Publisher:
         self.sent = 0
         self._last: bytes | None = None
         self._lock = threading.Lock()
+        self._trace = get_trace()
         self._queryable = None
         if topic.qos.latched:
             self._queryable = bus.session.declare_queryable(self.key, self._answer)
 
     def publish(self, msg: Any) -> bytes:
         """Encode (unless ``msg`` is bytes) and send; returns the payload. Raises CodecError."""
+        t0 = now_ns() if self._trace is not None else 0
         payload = bytes(msg) if isinstance(msg, (bytes, bytearray, memoryview)) else encode(msg, self._codec)
         with self._lock:
             self._last = payload
-        self._pub.put(payload)
+        if self._trace is None:
+            self._pub.put(payload)
+        else:
+            t1 = now_ns()
+            self._pub.put(payload)
+            self._trace.add(("pub", self.topic.name, getattr(msg, "stamp_ns", -1), t0, t1, now_ns()))
         self.sent += 1
         return payload
 
@@ -207,8 +218,10 @@ class Bus:
         key = key_for(t, self.settings.namespace)
         sub = Subscription(t, key)
         record = t.record
+        trace = get_trace()
 
         def handle(payload: bytes) -> None:
+            t_rx = now_ns() if trace is not None else 0
             try:
                 msg = decode(record, payload, self.codec)
             except CodecError as exc:
@@ -222,6 +235,8 @@ class Bus:
                 sub.callback_errors += 1
                 sub.last_error = f"{type(exc).__name__}: {exc}"
                 log.exception("callback for %s failed", key)
+            if trace is not None:
+                trace.add(("rx", t.name, getattr(msg, "stamp_ns", -1), t_rx, now_ns()))
 
         deliver = handle if self.faults is None else self.faults.wrap(t.name, handle)
         sub._sub = self.session.declare_subscriber(key, self._handler(lambda sample: deliver(sample.payload.to_bytes())))
