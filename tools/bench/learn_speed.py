@@ -77,6 +77,27 @@ def matmul_share(net, target, opt, mem, rng, world, steps: int = 20) -> float:
     return us * 1e-6 / steps
 
 
+def update_flops(net, opt, mem, rng, world) -> float:
+    """Matrix-product FLOPs of one imitation update of batch 100, forward + backward (torch's counter)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    with FlopCounterMode(display=False) as counter:
+        train_step(net, None, opt, mem.sample(rng, 100), world.step_discount, 1.0)
+    return float(counter.get_total_flops())
+
+
+def gemm_rate(n: int = 512, seconds: float = 0.5) -> float:
+    """This core's sustained float32 matrix-product rate [FLOP/s] on a large square product (the best case)."""
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    for _ in range(3):
+        a @ b
+    reps, t = 0, time.perf_counter()
+    while time.perf_counter() - t < seconds:
+        a @ b
+        reps += 1
+    return 2 * n**3 * reps / (time.perf_counter() - t)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--threads", type=int, default=1)
@@ -145,6 +166,12 @@ def main() -> None:
     # perfectly over both cores
     floor = 400 * il_rows / 100 * mm_il_s / 2
     print(f"  floor: matrix products of the 400 IL epochs alone on 2 cores ~ {floor / 60:.1f} min")
+    # and the arithmetic itself: the same products at this core's best (large-matrix) rate, both cores
+    flops, rate = update_flops(net, opt, mem, rng, world), gemm_rate()
+    print(f"  arithmetic: {flops / 1e6:.0f} MFLOP of matrix products per IL update; at this core's large-GEMM rate "
+          f"({rate / 1e9:.0f} GFLOP/s) the 400 IL epochs alone take {400 * il_rows / 100 * flops / rate / 2 / 60:.1f} min "
+          f"on 2 cores (the update runs at {flops / mm_il_s / 1e9:.0f} GFLOP/s inside its products, "
+          f"{flops / upd_s / 1e9:.0f} GFLOP/s overall)")
 
 
 if __name__ == "__main__":
