@@ -11,7 +11,7 @@ and writes them at interpreter exit to ``DIR/<process>-<pid>.tsv`` (``process``:
 different processes of one machine compare directly (``tools/bench/stack_trace.py`` joins them). The
 stamp is the record's ``stamp_ns`` (-1 for a record without one, or a raw-bytes re-send).
 
-Off by default; when off, the cost is one attribute check per sample. At most :data:`MAX_EVENTS`
+Off by default; when off, the cost is one ``None`` check per sample. At most :data:`MAX_EVENTS`
 events are kept per process (the oldest stay; later ones are counted as dropped).
 """
 

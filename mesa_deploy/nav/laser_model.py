@@ -104,9 +104,11 @@ class LikelihoodField:
         self._origin = (ox, oy)
         self._cs = (math.cos(yaw), math.sin(yaw))
         self._inv_res = 1.0 / grid.resolution_m
-        # per-cell tables (+ an off-map entry at index H·W): beam near the map, p_z and log p_z by range_max
-        self._near_cell = np.append(self._flat, self.config.likelihood_max_dist_m) < self.config.beam_skip_distance_m
-        self._tables: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        # per-cell values (+ an off-map entry at index H·W): distance, "near the map", and p_z / log p_z
+        # for the last range_max seen (one entry: a sensor's range_max does not change)
+        self._cell_dist = np.append(self._flat, self.config.likelihood_max_dist_m)
+        self._near_cell = self._cell_dist < self.config.beam_skip_distance_m
+        self._tables: tuple[float, np.ndarray, np.ndarray] | None = None
 
     def distance_at(self, xy: np.ndarray) -> np.ndarray:
         """(...,) clipped distance [m] to the nearest obstacle for map-frame points (..., 2)."""
@@ -160,13 +162,11 @@ class LikelihoodField:
         once per (particle, beam) (the same expression on the same values: bit-identical).
         """
         key = float(range_max_m)
-        tables = self._tables.get(key)
-        if tables is None:
-            cfg = self.config
-            d = np.append(self._flat, cfg.likelihood_max_dist_m)
+        if self._tables is None or self._tables[0] != key:
+            cfg, d = self.config, self._cell_dist
             pz = cfg.z_hit * np.exp(-(d * d) / (2.0 * cfg.sigma_hit_m**2)) + cfg.z_rand / key
-            tables = self._tables[key] = (pz, np.log(np.maximum(pz, 1e-300)))
-        return tables
+            self._tables = (key, pz, np.log(np.maximum(pz, 1e-300)))
+        return self._tables[1], self._tables[2]
 
     def select_beams(self, scan: ScanData) -> tuple[np.ndarray, np.ndarray]:
         """(B,) angles [rad, sensor frame] and (B,) ranges [m] of the beams used (B ≤ max_beams)."""

@@ -118,6 +118,11 @@ def test_vectorised_score_equals_the_per_beam_formula(room, yaw_offset, map_orig
     kept = explained if explained.mean() >= 1.0 - cfg.beam_skip_error_threshold else np.ones_like(explained)
     assert skip.n_used == int(kept.sum())
     np.testing.assert_allclose(skip.loglik, ref[:, kept].sum(axis=1), rtol=0, atol=1e-9)
+    # the per-cell table follows the scan's range_max (z_rand / range_max), here a longer-range sensor
+    s5 = type(s)(s.angle_min_rad, s.angle_increment_rad, s.range_min_m, 5.0, s.ranges)
+    ref5, _ = _direct_score(field, parts, s5, offset)
+    np.testing.assert_allclose(field.score(parts, s5, offset, allow_skip=False).loglik, ref5.sum(axis=1),
+                               rtol=0, atol=1e-9)
 
 
 def test_beam_selection_uses_at_most_max_beams_valid_returns(room):
