@@ -194,8 +194,9 @@ class CommandLog:
         Commands are not counted against scans here: a best-effort scan may be lost, and the policy
         may skip a step, which would shift a count. Matching by window is exact while the pipeline
         answers within one scan period (at 10 Hz and factor F, 100 ms / F); a later answer falls in the
-        next window and is taken for that scan's, so this is a measurement for the paced modes, far
-        from that limit. Returns the latencies and the number of scans that got no command in
+        next window and is taken for that scan's, and a stop from the policy's stale-input watchdog
+        counts as an answer too, so this is a measurement for the paced modes with a running pipeline,
+        far from that limit. Returns the latencies and the number of scans that got no command in
         their window (the last scan's window ends now).
         """
         with self._cond:
