@@ -118,12 +118,15 @@ class LikelihoodField:
         c, s = self._cs
         dx = x - self._origin[0]
         dy = y - self._origin[1]
-        col = np.floor((c * dx + s * dy) * self._inv_res).astype(np.int64)
-        row = np.floor((-s * dx + c * dy) * self._inv_res).astype(np.int64)
+        return self._cell_dist[self._flat_index((c * dx + s * dy) * self._inv_res, (-s * dx + c * dy) * self._inv_res)]
+
+    def _flat_index(self, gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
+        """Flat cell index of continuous grid coordinates (column ``gx``, row ``gy``); off the map: ``H·W``."""
+        col = np.floor(gx).astype(np.int64)
+        row = np.floor(gy).astype(np.int64)
         h, w = self.distance_m.shape
         inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
-        flat = np.where(inside, row * w + col, 0)
-        return np.where(inside, self._flat[flat], self.config.likelihood_max_dist_m)
+        return np.where(inside, row * w + col, h * w)
 
     def _endpoint_cells(self, particles: np.ndarray, angles: np.ndarray, ranges: np.ndarray,
                         sensor_offset: np.ndarray) -> np.ndarray:
@@ -149,11 +152,7 @@ class LikelihoodField:
         rc, rs = (c * sp - s * cp) * k, (c * cp + s * sp) * k  # row
         gx = ((c * dx + s * dy) * k)[:, None] + cc[:, None] * bx + cs_[:, None] * by
         gy = ((c * dy - s * dx) * k)[:, None] + rc[:, None] * bx + rs[:, None] * by
-        col = np.floor(gx).astype(np.int64)
-        row = np.floor(gy).astype(np.int64)
-        h, w = self.distance_m.shape
-        inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
-        return np.where(inside, row * w + col, h * w)
+        return self._flat_index(gx, gy)
 
     def _cell_tables(self, range_max_m: float) -> tuple[np.ndarray, np.ndarray]:
         """Per cell (+ one off-map entry) ``p_z`` and ``log p_z`` for scans of ``range_max_m``.

@@ -202,11 +202,21 @@ class CommandLog:
         with self._cond:
             arrival = np.asarray(self._arrival, dtype=np.float64)
         pubs = np.asarray(pub_times[first:], dtype=np.float64)
-        ends = np.append(pubs[1:], np.inf)
-        j = np.searchsorted(arrival, pubs, side="right")  # first command after each publication
-        got = (j < len(arrival)) & (arrival[np.minimum(j, len(arrival) - 1)] < ends) if len(arrival) else j < 0
+        j, got = first_in_window(arrival, pubs)
         lat = arrival[j[got]] - pubs[got]
         return lat.tolist(), int((~got).sum())
+
+
+def first_in_window(events: np.ndarray, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For sorted ``starts`` (S,), the index into sorted ``events`` (E,) of the first event after each start
+    and before the next start (the last window is open), and whether there is one: ``(index (S,), found (S,))``.
+    Realtime scan → command matching here and in ``tools/bench/stack_rtf.py``."""
+    events, starts = np.asarray(events), np.asarray(starts)
+    j = np.searchsorted(events, starts, side="right")
+    if len(events) == 0:
+        return j, np.zeros(len(starts), dtype=bool)
+    ends = np.append(starts[1:], np.inf)
+    return j, (j < len(events)) & (events[np.minimum(j, len(events) - 1)] < ends)
 
 
 class SimPublisher:

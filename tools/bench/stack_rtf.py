@@ -33,6 +33,7 @@ import numpy as np
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+from mesa_deploy.nodes.sim import first_in_window
 from mesa_deploy.nodes.stack import StackConfig, StackRun
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -68,10 +69,7 @@ def hop_breakdown(mcap_path: Path, by_window: bool = False) -> dict[str, np.ndar
     scans = sorted(recv["scan"].items())
     if by_window:  # realtime: scan i's command is the first one received before scan i + 1 (see the sim's CommandLog)
         times = np.asarray(cmd, dtype=np.int64)
-        t_scans = np.asarray([t for _, t in scans], dtype=np.int64)
-        j = np.searchsorted(times, t_scans, side="right")
-        ends = np.append(t_scans[1:], np.iinfo(np.int64).max)
-        ok = (j < len(times)) & (times[np.minimum(j, len(times) - 1)] < ends)
+        j, ok = first_in_window(times, np.asarray([t for _, t in scans], dtype=np.int64))
         scans = [sc for sc, keep in zip(scans, ok) if keep]
         cmd = times[j[ok]].tolist()
     rows = []
