@@ -15,8 +15,8 @@ import time
 from pathlib import Path
 
 from ..bus import ZenohSettings
-from ..errors import ConfigError
 from ..bus.live_view import check_available
+from ..errors import ConfigError
 from .stack import StackConfig, StackRun
 
 

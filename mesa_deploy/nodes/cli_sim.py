@@ -17,9 +17,9 @@ import time
 from pathlib import Path
 
 from ..bus import ZenohSettings
+from ..bus.live_view import check_available
 from ..errors import ConfigError
 from ..physics.scenario import load_sim
-from ..bus.live_view import check_available
 from .runtime import add_fault_arguments, fault_argv, fault_config_from_args
 from .stack import PIPELINE, StackConfig, StackRun
 
