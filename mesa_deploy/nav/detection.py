@@ -34,6 +34,7 @@ own implementation):
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -134,6 +135,64 @@ def fit_circle(points: np.ndarray, sensor_xy: np.ndarray, min_radius_m: float,
     return mean + r * u, r, False
 
 
+def fit_circles(points: np.ndarray, groups: list[np.ndarray], sensor_xy: np.ndarray, min_radius_m: float,
+                max_radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`fit_circle` of every group of row indices into ``points`` (M, 2) at once (one set of sums).
+
+    Returns:
+        centres (G, 2) and radii (G,), each as :func:`fit_circle` gives them for ``points[group]`` (to the
+        rounding of the sums' order). Groups must not be empty.
+    """
+    n = np.array([len(g) for g in groups], dtype=np.int64)
+    if len(n) == 0:
+        return np.zeros((0, 2)), np.zeros(0)
+    starts = np.r_[0, np.cumsum(n)[:-1]]
+    pts = points[np.concatenate(groups)]
+    mean = np.add.reduceat(pts, starts, axis=0) / n[:, None]
+    u, v = (pts - np.repeat(mean, n, axis=0)).T
+    z = u * u + v * v
+    suu, suv, svv, suz, svz = np.add.reduceat(np.stack([u * u, u * v, v * v, u * z, v * z]), starts, axis=1)
+    det = suu * svv - suv * suv
+    algebraic = (n >= 3) & (det > 1e-12 * np.maximum(suu * svv, 1e-300))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.where(algebraic, -(suz * svv - svz * suv) / det, 0.0)
+        e = np.where(algebraic, -(svz * suu - suz * suv) / det, 0.0)
+    centre = mean - 0.5 * np.column_stack([d, e])
+    radius = np.sqrt(0.25 * (d * d + e * e) + np.add.reduceat(z, starts) / n)
+    behind = np.hypot(*(centre - sensor_xy).T) > np.hypot(*(mean - sensor_xy).T)
+    algebraic &= behind & (radius >= min_radius_m) & (radius <= max_radius_m)
+    # fallback (too few or collinear points, or an implausible circle): see fit_circle
+    chord = np.hypot(*(pts[starts + n - 1] - pts[starts]).T)
+    r_fb = np.clip(0.5 * chord, min_radius_m, max_radius_m)
+    away = mean - sensor_xy
+    norm = np.hypot(away[:, 0], away[:, 1])
+    away = np.where(norm[:, None] > 0, away / np.where(norm > 0, norm, 1.0)[:, None], [1.0, 0.0])
+    centre = np.where(algebraic[:, None], centre, mean + r_fb[:, None] * away)
+    return centre, np.where(algebraic, radius, r_fb)
+
+
+Circle = tuple[np.ndarray, float, np.ndarray]  # centre (2,), radius [m], point indices
+
+
+def merge_overlapping(circles: list[Circle], refit: Callable[[np.ndarray], Circle]) -> list[Circle]:
+    """Repeatedly pool the first pair ``(i, j)``, ``i < j`` in list order, whose centres are closer than the
+    larger radius: ``circles[i] = refit(indices_i ++ indices_j)``, ``circles[j]`` removed. Until no pair
+    overlaps. One distance matrix per merge instead of a Python loop over pairs.
+    """
+    circles = list(circles)
+    while len(circles) > 1:
+        cs = np.array([c[0] for c in circles])
+        rs = np.array([c[1] for c in circles])
+        dist = np.hypot(cs[:, None, 0] - cs[None, :, 0], cs[:, None, 1] - cs[None, :, 1])
+        close = np.triu(dist < np.maximum(rs[:, None], rs[None, :]), 1)
+        if not close.any():
+            break
+        i, j = np.argwhere(close)[0]  # row-major: smallest i, then smallest j
+        circles[i] = refit(np.r_[circles[i][2], circles[j][2]])
+        circles.pop(j)
+    return circles
+
+
 def _split(ranges: np.ndarray, depth_m: float) -> list[tuple[int, int]]:
     """Recursive concavity split of one group → list of [start, stop) index ranges."""
     n = len(ranges)
@@ -223,32 +282,20 @@ class HumanDetector:
         for g in groups:
             for s, e in _split(rng_m[g], cfg.split_depth_m):
                 parts.append(g[s:e])
-        # fit
-        circles = []
-        for g in parts:
-            if len(g) < cfg.min_points:
-                continue
+        # fit (all parts at once), merge overlapping circles
+        parts = [g for g in parts if len(g) >= cfg.min_points]
+        centres, radii = fit_circles(xy, parts, origin, cfg.min_radius_m, cfg.max_radius_m)
+        circles = [(centres[k], float(radii[k]), g) for k, g in enumerate(parts)]
+
+        def refit(g: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+            g = g[np.argsort(beam[g], kind="stable")]
             c, r, _ = fit_circle(xy[g], origin, cfg.min_radius_m, cfg.max_radius_m)
-            circles.append([c, r, g])
-        # merge overlapping circles
-        merged = True
-        while merged and len(circles) > 1:
-            merged = False
-            for i in range(len(circles)):
-                for j in range(i + 1, len(circles)):
-                    if np.linalg.norm(circles[i][0] - circles[j][0]) < max(circles[i][1], circles[j][1]):
-                        g = np.r_[circles[i][2], circles[j][2]]
-                        g = g[np.argsort(beam[g], kind="stable")]
-                        c, r, _ = fit_circle(xy[g], origin, cfg.min_radius_m, cfg.max_radius_m)
-                        circles[i] = [c, r, g]
-                        circles.pop(j)
-                        merged = True
-                        break
-                if merged:
-                    break
+            return c, r, g
+
+        circles = merge_overlapping(circles, refit)
         out = []
         for c, r, g in circles:
-            chord = float(np.linalg.norm(xy[g[-1]] - xy[g[0]]))
+            chord = math.dist(xy[g[-1]], xy[g[0]])
             if chord > 2 * cfg.max_radius_m or chord + inc * float(rng_m[g].max()) < 2 * cfg.min_radius_m:
                 continue
             out.append((c, r, len(g)))

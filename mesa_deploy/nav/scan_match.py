@@ -91,27 +91,47 @@ class DistanceField:
         """(M,) distances [m] and (M, 2) map-frame gradients for (M, 2) map-frame points.
 
         Points whose interpolation stencil leaves the grid get ``outside_m`` and a zero gradient.
+        The bilinear patch of a cell is written as ``v00 + fx a1 + fy a2 + fx fy a3`` (the four corners
+        taken from the flat field), so the value and both partial derivatives share the corner
+        differences.
         """
-        res = self.grid.resolution_m
-        d = xy - self._o
-        gx = (self._c * d[:, 0] + self._s * d[:, 1]) / res - 0.5  # continuous column of cell centres
-        gy = (-self._s * d[:, 0] + self._c * d[:, 1]) / res - 0.5
-        c0 = np.floor(gx).astype(np.int64)
-        r0 = np.floor(gy).astype(np.int64)
-        fx, fy = gx - c0, gy - r0
-        h, w = self.distance_m.shape
-        ok = (c0 >= 0) & (c0 + 1 < w) & (r0 >= 0) & (r0 + 1 < h)
-        c0c, r0c = np.where(ok, c0, 0), np.where(ok, r0, 0)
+        inv_res = 1.0 / self.grid.resolution_m
         f = self.distance_m
-        v00, v01 = f[r0c, c0c], f[r0c, c0c + 1]
-        v10, v11 = f[r0c + 1, c0c], f[r0c + 1, c0c + 1]
-        val = (1 - fy) * ((1 - fx) * v00 + fx * v01) + fy * ((1 - fx) * v10 + fx * v11)
-        dgx = ((1 - fy) * (v01 - v00) + fy * (v11 - v10)) / res  # ∂D/∂(grid x) [m/m]
-        dgy = ((1 - fx) * (v10 - v00) + fx * (v11 - v01)) / res
-        grad = np.column_stack([self._c * dgx - self._s * dgy, self._s * dgx + self._c * dgy])
-        val = np.where(ok, val, outside_m)
+        h, w = f.shape
+        dx = xy[:, 0] - self._o[0]
+        dy = xy[:, 1] - self._o[1]
+        gx = (self._c * dx + self._s * dy) * inv_res - 0.5  # continuous column of cell centres
+        gy = (self._c * dy - self._s * dx) * inv_res - 0.5
+        c0, r0 = np.floor(gx), np.floor(gy)
+        fx, fy = gx - c0, gy - r0
+        ok = (c0 >= 0) & (c0 < w - 1) & (r0 >= 0) & (r0 < h - 1)
+        idx = np.where(ok, r0 * w + c0, 0).astype(np.intp)
+        flat = f.reshape(-1)
+        v00, v01 = flat.take(idx), flat.take(idx + 1)
+        v10, v11 = flat.take(idx + w), flat.take(idx + (w + 1))
+        a1, a2 = v01 - v00, v10 - v00
+        a3 = v11 - v10 - a1
+        val = v00 + fx * a1 + fy * (a2 + fx * a3)
+        dgx = (a1 + fy * a3) * inv_res  # ∂D/∂(grid x) [m/m]
+        dgy = (a2 + fx * a3) * inv_res
+        grad = np.empty((len(val), 2))
+        grad[:, 0] = self._c * dgx - self._s * dgy
+        grad[:, 1] = self._s * dgx + self._c * dgy
+        val[~ok] = outside_m
         grad[~ok] = 0.0
         return val, grad
+
+
+_SUBSAMPLE: dict[tuple[int, int], np.ndarray] = {}  # (points, max_points) -> evenly spaced indices
+
+
+def _subsample(n: int, m: int) -> np.ndarray:
+    sel = _SUBSAMPLE.get((n, m))
+    if sel is None:
+        if len(_SUBSAMPLE) > 64:
+            _SUBSAMPLE.clear()
+        sel = _SUBSAMPLE[(n, m)] = np.linspace(0, n - 1, m).round().astype(np.int64)
+    return sel
 
 
 def refine_pose(field: DistanceField, points_xy: np.ndarray, pose_xy_yaw: np.ndarray,
@@ -131,39 +151,62 @@ def refine_pose(field: DistanceField, points_xy: np.ndarray, pose_xy_yaw: np.nda
     x0 = np.asarray(pose_xy_yaw, dtype=np.float64).reshape(3)
     pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
     if len(pts) > cfg.max_points:
-        pts = pts[np.linspace(0, len(pts) - 1, cfg.max_points).round().astype(np.int64)]
-    prior_inv = np.diag([cfg.prior_xy_m**-2, cfg.prior_xy_m**-2, cfg.prior_yaw_rad**-2])
-    x = x0.copy()
-    n_in, rms = 0, 0.0
+        pts = pts[_subsample(len(pts), cfg.max_points)]
+    prior_xy, prior_yaw = cfg.prior_xy_m**-2, cfg.prior_yaw_rad**-2  # Σ₀⁻¹ (diagonal)
+    inv_var = cfg.point_std_m**-2
+    outside = cfg.inlier_m + 1.0
+    rel0 = pts - x0[:2]  # points relative to the given position; at pose x: t + R(θ - θ₀) rel0
+    x, y, th = float(x0[0]), float(x0[1]), float(x0[2])
+    p = np.empty_like(pts)
+    d = np.zeros(0)
+    n_in = 0
     for it in range(cfg.iterations + 1):
-        p = move_points(pts, x0, x)
-        d, g = field.value_and_gradient(p, outside_m=cfg.inlier_m + 1.0)
+        a = th - x0[2]
+        ca, sa = math.cos(a), math.sin(a)
+        rx = ca * rel0[:, 0] - sa * rel0[:, 1]  # p - t
+        ry = sa * rel0[:, 0] + ca * rel0[:, 1]
+        p[:, 0], p[:, 1] = rx + x, ry + y
+        d, g = field.value_and_gradient(p, outside_m=outside)
         inl = d < cfg.inlier_m
-        n_in = int(inl.sum())
+        n_in = int(np.count_nonzero(inl))
         if n_in < cfg.min_inliers:
             return MatchResult(x0.copy(), n_in, 0.0, False)
-        rms = float(math.sqrt(np.mean(d[inl] ** 2)))
+        d = d[inl]
         if it == cfg.iterations:
             break
-        d, g, p = d[inl], g[inl], p[inl]
-        w = np.minimum(1.0, cfg.huber_m / np.maximum(np.abs(d), 1e-12)) / cfg.point_std_m**2
-        rel = p - x[:2]
-        jac = np.column_stack([g[:, 0], g[:, 1], -g[:, 0] * rel[:, 1] + g[:, 1] * rel[:, 0]])  # (M, 3)
-        dx = x - x0
-        dx[2] = math.atan2(math.sin(dx[2]), math.cos(dx[2]))
-        hess = (jac * w[:, None]).T @ jac + prior_inv
-        rhs = -(jac.T @ (w * d) + prior_inv @ dx)
-        step = np.linalg.solve(hess, rhs)
-        x = x + step
-        if np.abs(step[:2]).max() < 1e-4 and abs(step[2]) < 1e-5:
-            p = move_points(pts, x0, x)
-            d, _ = field.value_and_gradient(p, outside_m=cfg.inlier_m + 1.0)
-            inl = d < cfg.inlier_m
-            n_in = int(inl.sum())
-            rms = float(math.sqrt(np.mean(d[inl] ** 2))) if n_in else 0.0
+        # J_i = [∂D/∂x, ∂D/∂y, ∇D · (p_i − t)^⊥]; the 3 x 3 normal equations as scalar sums
+        gx, gy = g[inl, 0], g[inl, 1]
+        gt = gy * rx[inl] - gx * ry[inl]
+        w = np.minimum(1.0, cfg.huber_m / np.maximum(np.abs(d), 1e-12)) * inv_var
+        wx, wy, wt = w * gx, w * gy, w * gt
+        h00, h01, h02 = float(wx @ gx) + prior_xy, float(wx @ gy), float(wx @ gt)
+        h11, h12, h22 = float(wy @ gy) + prior_xy, float(wy @ gt), float(wt @ gt) + prior_yaw
+        b0 = -(float(wx @ d) + prior_xy * (x - x0[0]))
+        b1 = -(float(wy @ d) + prior_xy * (y - x0[1]))
+        b2 = -(float(wt @ d) + prior_yaw * math.atan2(math.sin(a), math.cos(a)))
+        s0, s1, s2 = _solve_sym3(h00, h01, h02, h11, h12, h22, b0, b1, b2)
+        x, y, th = x + s0, y + s1, th + s2
+        if max(abs(s0), abs(s1)) < 1e-4 and abs(s2) < 1e-5:
+            a = th - x0[2]
+            ca, sa = math.cos(a), math.sin(a)
+            p[:, 0] = ca * rel0[:, 0] - sa * rel0[:, 1] + x
+            p[:, 1] = sa * rel0[:, 0] + ca * rel0[:, 1] + y
+            d, _ = field.value_and_gradient(p, outside_m=outside)
+            d = d[d < cfg.inlier_m]
+            n_in = len(d)
             break
-    x[2] = math.atan2(math.sin(x[2]), math.cos(x[2]))
-    return MatchResult(x, n_in, rms, True)
+    rms = math.sqrt(float(d @ d) / n_in) if n_in else 0.0
+    return MatchResult(np.array([x, y, math.atan2(math.sin(th), math.cos(th))]), n_in, rms, True)
+
+
+def _solve_sym3(h00: float, h01: float, h02: float, h11: float, h12: float, h22: float,
+                b0: float, b1: float, b2: float) -> tuple[float, float, float]:
+    """Solve the symmetric 3 x 3 system ``H s = b`` by its adjugate (H is positive definite: the prior)."""
+    c00, c01, c02 = h11 * h22 - h12 * h12, h02 * h12 - h01 * h22, h01 * h12 - h02 * h11
+    c11, c12, c22 = h00 * h22 - h02 * h02, h01 * h02 - h00 * h12, h00 * h11 - h01 * h01
+    det = h00 * c00 + h01 * c01 + h02 * c02
+    return ((c00 * b0 + c01 * b1 + c02 * b2) / det, (c01 * b0 + c11 * b1 + c12 * b2) / det,
+            (c02 * b0 + c12 * b1 + c22 * b2) / det)  # fmt: skip
 
 
 def move_points(points_xy: np.ndarray, pose_from: np.ndarray, pose_to: np.ndarray) -> np.ndarray:
@@ -209,7 +252,7 @@ def refine_poses(field: DistanceField, points_robot_xy: np.ndarray, poses_xy_yaw
     x0 = np.asarray(poses_xy_yaw, dtype=np.float64).reshape(-1, 3)
     q = np.asarray(points_robot_xy, dtype=np.float64).reshape(-1, 2)
     if len(q) > cfg.max_points:
-        q = q[np.linspace(0, len(q) - 1, cfg.max_points).round().astype(np.int64)]
+        q = q[_subsample(len(q), cfg.max_points)]
     m_poses, n_pts = len(x0), len(q)
     prior_inv = np.array([cfg.prior_xy_m**-2, cfg.prior_xy_m**-2, cfg.prior_yaw_rad**-2])
     x = x0.copy()

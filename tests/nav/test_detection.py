@@ -6,9 +6,19 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mesa_deploy.errors import ConfigError
-from mesa_deploy.nav.detection import Detections, DetectorConfig, HumanDetector, _split, fit_circle
+from mesa_deploy.nav.detection import (
+    Detections,
+    DetectorConfig,
+    HumanDetector,
+    _split,
+    fit_circle,
+    fit_circles,
+    merge_overlapping,
+)
 from mesa_deploy.nav.map_file import OccupancyMap
 from mesa_deploy.nav.raycast import synthetic_scan
 from mesa_deploy.nav.tracking import MultiTracker, TrackerConfig
@@ -34,6 +44,72 @@ def test_circle_fit_exact_on_arc_points():
     cc, rr, algebraic = fit_circle(pts[[0, -1]], np.zeros(2), 0.1, 0.6)
     assert not algebraic and rr == pytest.approx(0.5 * np.linalg.norm(pts[-1] - pts[0]))
     assert np.linalg.norm(cc) > np.linalg.norm(pts[[0, -1]].mean(axis=0))
+
+
+def test_batched_circle_fit_equals_the_per_group_fit():
+    """fit_circles over many groups = fit_circle per group, through every branch: arcs (algebraic fit),
+    two-point groups and straight lines (fallback), arcs facing away (centre not behind) and radii out of
+    bounds (fallback), and a group whose mean is the sensor (fallback direction +x)."""
+    rng = np.random.default_rng(5)
+    sensor = np.array([0.3, -0.2])
+    groups_pts = []
+    for k in range(60):
+        kind = k % 6
+        c = sensor + rng.uniform(1.0, 4.0) * np.array([math.cos(k), math.sin(k)])
+        r = rng.uniform(0.05, 0.9)
+        face = math.atan2(*(sensor - c)[::-1]) + (math.pi if kind == 2 else 0.0)  # kind 2: far side
+        a = face + np.linspace(-0.7, 0.7, int(rng.integers(3, 12)))
+        pts = c + r * np.column_stack([np.cos(a), np.sin(a)]) + rng.normal(0, 0.005, (len(a), 2))
+        if kind == 3:
+            pts = pts[[0, -1]]
+        elif kind == 4:
+            pts = c + np.outer(np.linspace(-0.3, 0.3, 6), [math.cos(k), -math.sin(k)])  # collinear
+        elif kind == 5 and k == 5:
+            pts = sensor + np.array([[0.1, 0.0], [-0.1, 0.0]])  # mean exactly at the sensor
+        groups_pts.append(pts)
+    allpts = np.concatenate(groups_pts)
+    ends = np.cumsum([len(g) for g in groups_pts])
+    groups = [np.arange(e - len(g), e) for g, e in zip(groups_pts, ends)]
+    centres, radii = fit_circles(allpts, groups, sensor, 0.1, 0.6)
+    kinds = set()
+    for g, cc, rr in zip(groups, centres, radii):
+        want_c, want_r, algebraic = fit_circle(allpts[g], sensor, 0.1, 0.6)
+        kinds.add(algebraic)
+        np.testing.assert_allclose(cc, want_c, rtol=0, atol=1e-9)
+        assert rr == pytest.approx(want_r, abs=1e-9)
+    assert kinds == {True, False}
+    assert fit_circles(allpts, [], sensor, 0.1, 0.6)[0].shape == (0, 2)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(0, 3), st.floats(0, 3), st.floats(0.1, 0.8)), min_size=0, max_size=9))
+def test_merging_pools_the_first_overlapping_pair_until_none_overlaps(discs):
+    """merge_overlapping = the plain double loop over pairs (restart after each merge), with a refit that
+    puts the pooled circle at the mean of its members' centres."""
+    centre_of = {k: np.array(d[:2]) for k, d in enumerate(discs)}
+    radius_of = {k: d[2] for k, d in enumerate(discs)}
+
+    def refit(g):
+        return np.mean([centre_of[k] for k in g], axis=0), max(radius_of[k] for k in g), np.sort(g)
+
+    circles = [(centre_of[k], radius_of[k], np.array([k])) for k in range(len(discs))]
+    want = list(circles)
+    merged = True
+    while merged and len(want) > 1:
+        merged = False
+        for i in range(len(want)):
+            for j in range(i + 1, len(want)):
+                if np.linalg.norm(want[i][0] - want[j][0]) < max(want[i][1], want[j][1]):
+                    want[i] = refit(np.r_[want[i][2], want[j][2]])
+                    want.pop(j)
+                    merged = True
+                    break
+            if merged:
+                break
+    got = merge_overlapping(circles, refit)
+    assert [list(c[2]) for c in got] == [list(c[2]) for c in want]
+    for a, b in zip(got, want):
+        np.testing.assert_array_equal(a[0], b[0])
 
 
 def test_split_only_at_concave_points():

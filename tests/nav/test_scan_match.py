@@ -108,3 +108,64 @@ def test_batched_refinement_equals_the_single_pose_loop(dx, dy, dyaw):
         assert np.allclose(batch.poses_xy_yaw[k], one.pose_xy_yaw, atol=2e-4)
         assert batch.n_inliers[k] == one.n_inliers
         assert batch.rms_m[k] == pytest.approx(one.rms_m, abs=1e-4)
+
+
+def _reference_refine(f: DistanceField, pts: np.ndarray, x0: np.ndarray, cfg: ScanMatchConfig) -> np.ndarray:
+    """The module doc's Gauss–Newton in matrix form (np.linalg.solve on the 3 x 3 normal equations)."""
+    prior_inv = np.diag([cfg.prior_xy_m**-2, cfg.prior_xy_m**-2, cfg.prior_yaw_rad**-2])
+    x = x0.copy()
+    for _ in range(cfg.iterations):
+        p = move_points(pts, x0, x)
+        d, g = f.value_and_gradient(p, outside_m=cfg.inlier_m + 1.0)
+        inl = d < cfg.inlier_m
+        d, g, p = d[inl], g[inl], p[inl]
+        w = np.minimum(1.0, cfg.huber_m / np.maximum(np.abs(d), 1e-12)) / cfg.point_std_m**2
+        rel = p - x[:2]
+        jac = np.column_stack([g[:, 0], g[:, 1], -g[:, 0] * rel[:, 1] + g[:, 1] * rel[:, 0]])
+        dx = x - x0
+        dx[2] = math.atan2(math.sin(dx[2]), math.cos(dx[2]))
+        step = np.linalg.solve((jac * w[:, None]).T @ jac + prior_inv, -(jac.T @ (w * d) + prior_inv @ dx))
+        x = x + step
+        if np.abs(step[:2]).max() < 1e-4 and abs(step[2]) < 1e-5:
+            break
+    x[2] = math.atan2(math.sin(x[2]), math.cos(x[2]))
+    return x
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.floats(-0.15, 0.15), st.floats(-0.15, 0.15), st.floats(-0.07, 0.07), st.integers(0, 3))
+def test_refine_pose_equals_the_matrix_form_gauss_newton(dx, dy, dyaw, seed):
+    """The scalar-sum normal equations and the adjugate solve give the matrix-form iteration's pose."""
+    m = room()
+    f = field_of(m)
+    true = np.array([2.0, 3.0, 0.4])
+    s = synthetic_scan(m, true, range_max_m=5.6, noise_std_m=0.01, rng=np.random.default_rng(seed))
+    wrong = true + np.array([dx, dy, dyaw])
+    pts = scan_to_points(s, wrong).points_xy
+    cfg = ScanMatchConfig()
+    sub = pts[np.linspace(0, len(pts) - 1, cfg.max_points).round().astype(int)]  # refine_pose's subsample
+    want = _reference_refine(f, sub, wrong, cfg)
+    np.testing.assert_allclose(refine_pose(f, sub, wrong, cfg).pose_xy_yaw, want, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(refine_pose(f, pts, wrong, cfg).pose_xy_yaw, want, rtol=0, atol=1e-9)
+
+
+def test_distance_field_value_is_bilinear_interpolation_on_a_rotated_map():
+    """Value = scipy's order-1 map_coordinates at the point's continuous cell-centre coordinates (any map
+    yaw); points whose 2 x 2 stencil leaves the grid get ``outside_m`` and a zero gradient."""
+    d = np.zeros((50, 70), np.int8)
+    d[10:14, 20:40] = d[30:45, 50:53] = 100
+    yaw = 0.6
+    m = OccupancyMap(data=d, resolution_m=0.05, origin_xy_yaw=(1.0, -2.0, yaw), source="rotated")
+    occ = m.data >= 65
+    dist = ndimage.distance_transform_edt(~occ) * m.resolution_m
+    f = DistanceField(m, dist)
+    rng = np.random.default_rng(7)
+    gxy = np.column_stack([rng.uniform(-3, 72, 400), rng.uniform(-3, 52, 400)])  # continuous (col, row) of centres
+    local = (gxy + 0.5) * m.resolution_m
+    c, s_ = math.cos(yaw), math.sin(yaw)
+    xy = np.column_stack([1.0 + c * local[:, 0] - s_ * local[:, 1], -2.0 + s_ * local[:, 0] + c * local[:, 1]])
+    val, grad = f.value_and_gradient(xy, outside_m=-1.0)
+    inside = (gxy[:, 0] >= 0) & (gxy[:, 0] < 69) & (gxy[:, 1] >= 0) & (gxy[:, 1] < 49)
+    want = ndimage.map_coordinates(dist, [gxy[inside, 1], gxy[inside, 0]], order=1)
+    np.testing.assert_allclose(val[inside], want, rtol=0, atol=1e-12)
+    assert np.all(val[~inside] == -1.0) and np.all(grad[~inside] == 0.0) and (~inside).sum() > 20
