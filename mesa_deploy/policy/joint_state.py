@@ -13,6 +13,7 @@ and are masked out.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -76,16 +77,17 @@ def joint_state(
     hvx, hvy = to_frame(human_vel, cn, sn)
     di = np.hypot(px, py)
     shape = di.shape
-    rad = np.broadcast_to(human_radius, shape)
-    feats = np.empty((*shape, HUMAN_DIM))
-    feats[..., 0], feats[..., 1], feats[..., 2], feats[..., 3], feats[..., 4], feats[..., 5] = px, py, hvx, hvy, rad, di
-    feats[..., 6] = rad + robot_radius
+    # float32 from the start: storing a float64 result in a float32 array rounds as astype would
+    feats = np.empty((*shape, HUMAN_DIM), np.float32)
+    feats[..., 0], feats[..., 1], feats[..., 2], feats[..., 3], feats[..., 5] = px, py, hvx, hvy, di
+    feats[..., 4] = human_radius  # broadcast over the leading dims
+    feats[..., 6] = human_radius + robot_radius
     mask = np.broadcast_to(human_active, shape)
     # farthest first, padding last
     order = np.argsort(np.where(mask, -di, np.inf), axis=-1, kind="stable")
-    lead, n = int(np.prod(shape[:-1], dtype=np.int64)), shape[-1]
+    lead, n = math.prod(shape[:-1]), shape[-1]
     rows = np.arange(lead)[:, None]
     flat_order = order.reshape(lead, n)
     mask = mask.reshape(lead, n)[rows, flat_order]
-    humans = np.where(mask[..., None], feats.reshape(lead, n, HUMAN_DIM)[rows, flat_order], 0.0)
-    return JointState(robot, humans.astype(np.float32).reshape(*shape, HUMAN_DIM), mask.reshape(shape))
+    humans = np.where(mask[..., None], feats.reshape(lead, n, HUMAN_DIM)[rows, flat_order], np.float32(0.0))
+    return JointState(robot, humans.reshape(*shape, HUMAN_DIM), mask.reshape(shape))
