@@ -5,6 +5,8 @@ With ``MESA_BUS_TRACE=DIR`` in the environment, every :class:`~.node_io.Bus` of 
 * ``pub``: topic, stamp, and ``CLOCK_MONOTONIC`` [ns] at encode start, at the zenoh ``put`` and after it;
 * ``rx``: topic, stamp, and the time the payload reached our handler (before decoding) and the time
   the callback returned;
+* ``gc``: every garbage collection of the process: ``gen0``/``gen1``/``gen2``, the objects it freed,
+  its start and end (Python's ``gc.callbacks``), so a pause in a node shows up beside the samples;
 
 and writes them at interpreter exit to ``DIR/<process>-<pid>.tsv`` (``process``: the script or
 ``-m`` module's file name, e.g. ``policy``). ``CLOCK_MONOTONIC`` is system-wide on Linux, so times from
@@ -18,6 +20,7 @@ events are kept per process (the oldest stay; later ones are counted as dropped)
 from __future__ import annotations
 
 import atexit
+import gc
 import os
 import sys
 import threading
@@ -36,7 +39,15 @@ class BusTrace:
         self.events: list[tuple] = []
         self.dropped = 0
         self._lock = threading.Lock()
+        self._gc_start = 0
+        gc.callbacks.append(self._on_gc)
         atexit.register(self.write)
+
+    def _on_gc(self, phase: str, info: dict) -> None:
+        if phase == "start":
+            self._gc_start = time.monotonic_ns()
+        else:
+            self.add(("gc", f"gen{info['generation']}", info["collected"], self._gc_start, time.monotonic_ns()))
 
     def add(self, event: tuple) -> None:
         with self._lock:

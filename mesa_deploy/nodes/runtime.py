@@ -24,6 +24,7 @@ Fault injection (docs/reliability.md): ``--fault-drop P --fault-delay-ms MS --fa
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import signal
 import sys
@@ -181,6 +182,14 @@ def run_node(name: str, argv: list[str] | None, add_arguments: Callable[[argpars
             for sig in (signal.SIGINT, signal.SIGTERM):
                 signal.signal(sig, lambda *_: ctx.stop.set())
             spin = setup(ctx)
+            # Everything set up so far (imports, network, maps: ~210k objects in the policy node) goes to
+            # the collector's permanent generation, so a full collection during the run walks only what the
+            # run allocated. Without this, localization and the sim each paused 27-33 ms once per corridor
+            # episode (tools/bench/stack_trace.py's collection report); the policy's full collection takes
+            # ~75 ms.
+            gc.collect()
+            gc.freeze()
+            ctx.health.values["gc_frozen"] = gc.get_freeze_count()
             if ctx.health.message == "starting":
                 ctx.health.ok("running")
             if args.ready_file:

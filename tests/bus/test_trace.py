@@ -41,6 +41,10 @@ def test_trace_logs_every_send_and_receive_with_its_stamp_and_ordered_times(tmp_
     for stamp, (_, _, _, t_rx, t_done) in got.items():
         # received after its first send started, and the callback returned after it was received
         assert first_sent[stamp][4] <= t_rx <= t_done
+    # the process's garbage collections, the child's explicit gen0 and gen2 among them, with ordered times
+    gcs = [e for e in events if e[0] == "gc"]
+    assert {"gen0", "gen2"} <= {e[1] for e in gcs}
+    assert all(e[2] >= 0 and 0 < e[3] <= e[4] for e in gcs)
 
 
 def test_no_trace_without_the_environment_variable(tmp_path):

@@ -1,7 +1,9 @@
-"""Child process for test_trace.py: a hub and a node session in one process, tracing on (env), three scans."""
+"""Child process for test_trace.py: a hub and a node session in one process, tracing on (env), three scans,
+then two explicit garbage collections (a young one and a full one)."""
 
 from __future__ import annotations
 
+import gc
 import sys
 import threading
 
@@ -30,6 +32,8 @@ def main() -> int:
                 pub.publish(LaserScan(stamp_ns=stamp, ranges_m=np.ones(8, np.float32)))
             if done.wait(0.05):
                 break
+    gc.collect(0)
+    gc.collect(2)
     return 0 if done.is_set() else 1
 
 

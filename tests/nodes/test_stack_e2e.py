@@ -105,6 +105,25 @@ def test_every_topic_is_recorded_and_decodes_with_both_readers(two_runs):
         assert abs(expected[t] - n) <= 1, (t, expected[t], n)
 
 
+def test_every_node_froze_its_start_up_objects_for_the_collector(two_runs):
+    """run_node moves what setup allocated to the collector's permanent generation (gc.freeze), so no
+    full collection during the run walks the imports and the network; each node reports the count."""
+    from mesa_deploy.bus.messages import DiagnosticArray, decode
+
+    _, run = two_runs[0]
+    channels, frozen = {}, {}
+    for rec in iter_valid_records(run.recordings[0]):
+        kind = type(rec).__name__
+        if kind == "Channel":
+            channels[rec.id] = rec.topic
+        elif kind == "Message" and channels[rec.channel_id] == "/diagnostics":
+            for st in decode(DiagnosticArray, bytes(rec.data)).statuses:
+                if "gc_frozen" in dict(st.values):
+                    frozen[st.name] = int(dict(st.values)["gc_frozen"])
+    assert {"sim", "localization", "detector", "planner", "policy"} <= set(frozen), frozen
+    assert min(frozen.values()) > 10_000, frozen  # every node holds at least numpy's and zenoh's objects
+
+
 def test_same_seed_gives_the_same_messages(two_runs):
     (ca, a), (cb, b) = two_runs
     assert ca == cb == EXIT_OK

@@ -92,6 +92,18 @@ def callbacks(traces: dict[str, list[tuple]]) -> list[tuple[str, str, np.ndarray
     return out
 
 
+def gc_pauses(traces: dict[str, list[tuple]]) -> list[tuple[str, str, np.ndarray]]:
+    """Per process and generation: the durations [ms] of its garbage collections during the run."""
+    out = []
+    for node, events in sorted(traces.items()):
+        per: dict[str, list[float]] = collections.defaultdict(list)
+        for e in events:
+            if e[0] == "gc":
+                per[e[1]].append((e[4] - e[3]) / 1e6)
+        out += [(node, gen, np.asarray(v)) for gen, v in sorted(per.items())]
+    return out
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--episodes", type=int, default=1)
@@ -122,6 +134,9 @@ def main() -> int:
     print("callback durations (receive -> callback returned, decode included) [µs]: p50 / p90")
     for node, topic, v in callbacks(traces):
         print(f"  {node:14s} {topic:22s} n {len(v):5d}  {np.median(v):7.0f} {np.percentile(v, 90):7.0f}")
+    print("garbage collections (count, total, max) [ms]")
+    for node, gen, v in gc_pauses(traces):
+        print(f"  {node:14s} {gen:5s} n {len(v):6d}  total {v.sum():8.1f}  max {v.max():6.2f}")
     return code
 
 
