@@ -88,6 +88,7 @@ class Codec:
         types.update(get_types_from_msg(TRACKED_HUMAN_MSG, "mesa_msgs/msg/TrackedHuman"))
         types.update(get_types_from_msg(TRACKED_HUMANS_MSG, "mesa_msgs/msg/TrackedHumans"))
         self.typestore.register(types)
+        self._warm: set[str] = set()
 
     # -- rosbags objects ----------------------------------------------------------------------
     def msg_class(self, msgtype: str) -> type:
@@ -111,6 +112,16 @@ class Codec:
         if fields:
             raise CodecError(f"{msgtype} has no field(s) {sorted(fields)}")
         return cls(**values)
+
+    def warm(self, msgtype: str) -> None:
+        """Encode and decode a zero ``msgtype`` once, so rosbags builds its (de)serialiser for the type now.
+
+        The first encode of a process costs ~60 ms and each new type 3–6 ms more; a node that warms its
+        topics at start-up does not pay that in its first control step.
+        """
+        if msgtype not in self._warm:
+            self.decode(msgtype, self.encode(msgtype, self.new(msgtype)))
+            self._warm.add(msgtype)
 
     def _zero(self, desc: tuple[Any, Any]) -> Any:
         kind, rest = desc

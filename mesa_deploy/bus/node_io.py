@@ -42,7 +42,7 @@ from ..errors import CodecError, MesaError
 from .codec import Codec, get_codec
 from .config import ZenohSettings
 from .faults import FaultConfig, FaultInjector
-from .messages import decode, encode
+from .messages import decode, encode, msgtype_of
 from .topics import Topic, get_topic, key_for, topic_table
 from .trace import get_trace, now_ns
 
@@ -70,6 +70,7 @@ class Publisher:
         self.topic = topic
         self.key = key_for(topic, bus.settings.namespace)
         self._codec = bus.codec
+        self._codec.warm(msgtype_of(topic.record, self._codec))  # not in the first control step
         self._encoding = zenoh.Encoding.APPLICATION_CDR.with_schema(topic.msgtype)
         best_effort = topic.qos.reliability == "best_effort" and not lossless
         self._pub = bus.session.declare_publisher(
@@ -218,6 +219,7 @@ class Bus:
         key = key_for(t, self.settings.namespace)
         sub = Subscription(t, key)
         record = t.record
+        self.codec.warm(msgtype_of(record, self.codec))  # not in the first control step
         trace = get_trace()
 
         def handle(payload: bytes) -> None:

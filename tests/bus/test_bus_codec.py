@@ -122,6 +122,22 @@ def test_round_trip(cls, distro, data):
     assert M.encode(back, codec) == M.encode(rec, codec)
 
 
+@pytest.mark.parametrize("distro", list(Distro))
+def test_warming_round_trips_a_zero_message_of_every_topic_type(distro):
+    """Bus publishers and subscriptions warm their type (Codec.warm) at start-up: it must work for every
+    topic of the table under both distros, and warming twice does nothing more."""
+    from mesa_deploy.bus.codec import Codec
+
+    codec = Codec(distro)  # a fresh codec: nothing warmed yet
+    types = {M.msgtype_of(t.record, codec) for t in topic_table().values()}
+    for msgtype in sorted(types):
+        codec.warm(msgtype)
+        codec.warm(msgtype)
+    assert codec._warm == types
+    with pytest.raises(CodecError, match="unknown message type"):
+        codec.warm("nope_msgs/msg/Nothing")
+
+
 def test_laser_scan_bytes_are_what_rosbags_writes_closed_form():
     scan = M.LaserScan(stamp_ns=3_500_000_000, frame_id="base_scan", angle_increment_rad=0.5,
                        ranges_m=np.array([1.0, 2.0], np.float32))  # fmt: skip
