@@ -14,6 +14,7 @@ launcher that waits for it knows the recorder hears them all.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import threading
 import time
@@ -56,6 +57,13 @@ class LatchedOnceRecorder(BusRecorder):
         super()._on_sample(key, payload, encoding)
 
 
+# Niceness increment of the recorder process. It hears every sample and compresses a chunk every flush
+# period; at the default priority that work competes with the scan -> cmd_vel chain for the cores. At
+# nice 10 (CFS weight ~1/10) it takes the idle time instead: with recording on, lockstep p99 per
+# episode fell from 11.6 to 10.9 ms on average, lower in all 6 alternating pairs (docs/stack.md).
+DEFAULT_NICE = 10
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, help="MCAP file to write")
     p.add_argument(
@@ -71,9 +79,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--flush-period", type=float, default=RecorderConfig.flush_period_s,
                    help="seconds between forced flushes (what a SIGKILL can lose) [s]")  # fmt: skip
+    p.add_argument("--nice", type=int, default=DEFAULT_NICE,
+                   help="raise the process's niceness by this much (0: leave it): the recorder is not on "
+                        "the control path and yields the CPU to the nodes that are")  # fmt: skip
 
 
 def setup(ctx: NodeContext) -> Any:
+    if ctx.args.nice:
+        ctx.health.values["nice"] = os.nice(ctx.args.nice)
     out = Path(ctx.args.out)
     if not out.parent.exists():
         raise MesaError(f"{out}: directory {out.parent} does not exist")

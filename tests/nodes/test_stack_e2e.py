@@ -105,23 +105,26 @@ def test_every_topic_is_recorded_and_decodes_with_both_readers(two_runs):
         assert abs(expected[t] - n) <= 1, (t, expected[t], n)
 
 
-def test_every_node_froze_its_start_up_objects_for_the_collector(two_runs):
+def test_nodes_froze_their_start_up_objects_and_the_recorder_yields_the_cpu(two_runs):
     """run_node moves what setup allocated to the collector's permanent generation (gc.freeze), so no
-    full collection during the run walks the imports and the network; each node reports the count."""
+    full collection during the run walks the imports and the network; each node reports the count.
+    The recorder, off the control path, runs at niceness 10 (it reports the value os.nice returned)."""
     from mesa_deploy.bus.messages import DiagnosticArray, decode
 
     _, run = two_runs[0]
-    channels, frozen = {}, {}
+    channels, values = {}, defaultdict(dict)
     for rec in iter_valid_records(run.recordings[0]):
         kind = type(rec).__name__
         if kind == "Channel":
             channels[rec.id] = rec.topic
         elif kind == "Message" and channels[rec.channel_id] == "/diagnostics":
             for st in decode(DiagnosticArray, bytes(rec.data)).statuses:
-                if "gc_frozen" in dict(st.values):
-                    frozen[st.name] = int(dict(st.values)["gc_frozen"])
-    assert {"sim", "localization", "detector", "planner", "policy"} <= set(frozen), frozen
+                values[st.name].update(dict(st.values))
+    frozen = {name: int(v["gc_frozen"]) for name, v in values.items() if "gc_frozen" in v}
+    assert {"sim", "localization", "detector", "planner", "policy", "recorder"} <= set(frozen), frozen
     assert min(frozen.values()) > 10_000, frozen  # every node holds at least numpy's and zenoh's objects
+    assert int(values["recorder"]["nice"]) == min(19, os.nice(0) + 10), values["recorder"]  # 19: the cap
+    assert all("nice" not in v for name, v in values.items() if name != "recorder")
 
 
 def test_same_seed_gives_the_same_messages(two_runs):
