@@ -1,0 +1,83 @@
+"""Benchmark: two code trees' stack figures compared in alternating runs, with a sign test.
+
+This 2-core VM's speed drifts by 15–25 % within minutes, more than most changes move the stack, so
+"before" and "after" measured one after the other say little. This runs ``stack_rtf.py`` of tree A
+and of tree B in turns (A B, B A, A B, ...: each side goes first equally often), each tree's own script
+and code (``cwd`` and ``PYTHONPATH`` = the tree, inherited by every node), and prints per run the real-time factor and the
+per-episode p50 / p99 scan → ``cmd_vel`` latency, then per side the averages and, over the pairs,
+how often B was lower than A with the one-sided sign-test p-value (the chance of at least that many
+wins if B were no better).
+
+    .venv/bin/python tools/bench/stack_ab.py A_TREE B_TREE [--pairs 6] [--mode lockstep] [--record]
+
+A tree is any directory with this repository's layout, e.g. ``git worktree add /tmp/base HEAD~3``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def run_once(tree: Path, args: argparse.Namespace) -> dict:
+    """One run of ``tree``'s own ``stack_rtf.py`` (its code throughout: the launcher and every node);
+    the figures parsed from its output (the lines every version of the script prints)."""
+    cmd = [sys.executable, "tools/bench/stack_rtf.py", "--episodes", str(args.episodes), "--mode", args.mode]
+    cmd += ["--record"] if args.record else []
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    proc = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True, timeout=1800, check=False)
+    rtf = re.search(r"real-time factor ([0-9.]+)x", proc.stdout)
+    lat = re.search(r"latency per episode: p50 \[([^]]*)\] ms, p99 \[([^]]*)\] ms", proc.stdout)
+    if not (rtf and lat):
+        raise SystemExit(f"{tree}: no figures from stack_rtf.py (exit {proc.returncode}):\n{proc.stderr[-2000:]}")
+    load = re.search(r"load average ([0-9.]+)", proc.stdout)
+    return {"exit_code": proc.returncode, "rtf": float(rtf.group(1)),
+            "latency_p50_ms": [float(x) for x in lat.group(1).split(",")],
+            "latency_p99_ms": [float(x) for x in lat.group(2).split(",")],
+            "load_average": float(load.group(1)) if load else float("nan")}  # fmt: skip
+
+
+def sign_test_p(wins: int, n: int) -> float:
+    """P(at least ``wins`` of ``n`` fair coin flips): the one-sided sign test."""
+    return sum(math.comb(n, k) for k in range(wins, n + 1)) / 2**n
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("a", type=Path, help="tree A (e.g. the base)")
+    p.add_argument("b", type=Path, help="tree B (e.g. the change)")
+    p.add_argument("--pairs", type=int, default=6)
+    p.add_argument("--episodes", type=int, default=2)
+    p.add_argument("--mode", choices=("lockstep", "pipelined", "realtime"), default="lockstep")
+    p.add_argument("--record", action="store_true", help="run the recorder too")
+    args = p.parse_args()
+    trees = {"A": args.a.resolve(), "B": args.b.resolve()}
+    for name, tree in trees.items():
+        if not (tree / "tools/bench/stack_rtf.py").exists():
+            raise SystemExit(f"tree {name} {tree}: no tools/bench/stack_rtf.py")
+    runs: dict[str, list[dict]] = {"A": [], "B": []}
+    for k in range(args.pairs):
+        for side in "AB" if k % 2 == 0 else "BA":
+            r = run_once(trees[side], args)
+            runs[side].append(r)
+            print(f"pair {k} {side}: RTF {r['rtf']:5.1f}x  p50 {r['latency_p50_ms']} ms  p99 {r['latency_p99_ms']} ms  "
+                  f"exit {r['exit_code']}  load {r['load_average']:.2f}", flush=True)  # fmt: skip
+    print(f"\n{args.pairs} pairs, mode {args.mode}{', recording' if args.record else ''}; A {trees['A']}, B {trees['B']}")
+    for key, label in (("latency_p50_ms", "p50 per episode"), ("latency_p99_ms", "p99 per episode"), ("rtf", "RTF")):
+        per_run = {s: [float(np.mean(r[key])) for r in runs[s]] for s in runs}
+        lower_is_better = key != "rtf"
+        wins = sum((b < a) if lower_is_better else (b > a) for a, b in zip(per_run["A"], per_run["B"]))
+        print(f"  {label:16s} A {np.mean(per_run['A']):6.2f}  B {np.mean(per_run['B']):6.2f}  "
+              f"B better in {wins} of {args.pairs} pairs (sign test p = {sign_test_p(wins, args.pairs):.3f})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
