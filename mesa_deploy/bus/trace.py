@@ -38,7 +38,9 @@ class BusTrace:
         self.directory = directory
         self.events: list[tuple] = []
         self.dropped = 0
-        self._lock = threading.Lock()
+        # re-entrant: a collection can start while this thread holds the lock (an allocation in write()),
+        # and its callback adds an event
+        self._lock = threading.RLock()
         self._gc_start = 0
         gc.callbacks.append(self._on_gc)
         atexit.register(self.write)

@@ -81,26 +81,17 @@ def legs(traces: dict[str, list[tuple]]) -> tuple[dict[str, list[float]], collec
     return rows, last
 
 
-def callbacks(traces: dict[str, list[tuple]]) -> list[tuple[str, str, np.ndarray]]:
+def durations(traces: dict[str, list[tuple]], kind: str, unit_ns: float,
+              min_count: int = 1) -> list[tuple[str, str, np.ndarray]]:
+    """Per process and topic (``rx``: receive → callback returned) or generation (``gc``: one
+    collection): the events' durations in ``unit_ns`` units, where there are at least ``min_count``."""
     out = []
     for node, events in sorted(traces.items()):
         per: dict[str, list[float]] = collections.defaultdict(list)
         for e in events:
-            if e[0] == "rx":
-                per[e[1]].append((e[4] - e[3]) / 1e3)
-        out += [(node, topic, np.asarray(v)) for topic, v in sorted(per.items()) if len(v) >= 50]
-    return out
-
-
-def gc_pauses(traces: dict[str, list[tuple]]) -> list[tuple[str, str, np.ndarray]]:
-    """Per process and generation: the durations [ms] of its garbage collections during the run."""
-    out = []
-    for node, events in sorted(traces.items()):
-        per: dict[str, list[float]] = collections.defaultdict(list)
-        for e in events:
-            if e[0] == "gc":
-                per[e[1]].append((e[4] - e[3]) / 1e6)
-        out += [(node, gen, np.asarray(v)) for gen, v in sorted(per.items())]
+            if e[0] == kind:
+                per[e[1]].append((e[4] - e[3]) / unit_ns)
+        out += [(node, name, np.asarray(v)) for name, v in sorted(per.items()) if len(v) >= min_count]
     return out
 
 
@@ -132,10 +123,10 @@ def main() -> int:
         print(f"  {k:44s} {np.median(a):7.0f} {np.percentile(a, 90):7.0f} {np.percentile(a, 99):7.0f}")
     print("policy input that completed the join: " + ", ".join(f"{k} {v}" for k, v in last.most_common()))
     print("callback durations (receive -> callback returned, decode included) [µs]: p50 / p90")
-    for node, topic, v in callbacks(traces):
+    for node, topic, v in durations(traces, "rx", 1e3, min_count=50):
         print(f"  {node:14s} {topic:22s} n {len(v):5d}  {np.median(v):7.0f} {np.percentile(v, 90):7.0f}")
     print("garbage collections (count, total, max) [ms]")
-    for node, gen, v in gc_pauses(traces):
+    for node, gen, v in durations(traces, "gc", 1e6):
         print(f"  {node:14s} {gen:5s} n {len(v):6d}  total {v.sum():8.1f}  max {v.max():6.2f}")
     return code
 
