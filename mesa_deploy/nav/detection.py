@@ -103,49 +103,33 @@ class Detections:
 
 def fit_circle(points: np.ndarray, sensor_xy: np.ndarray, min_radius_m: float,
                max_radius_m: float) -> tuple[np.ndarray, float, bool]:
-    """Fit a circle to (n, 2) arc points seen from ``sensor_xy``.
+    """Fit a circle to (n, 2) arc points seen from ``sensor_xy`` (:func:`fit_circles` of one group).
 
     Returns:
         centre (2,), radius [m], and whether the algebraic fit was used (False: fallback, see module).
     """
-    mean = points.mean(axis=0)
-    if len(points) >= 3:
-        # Kåsa's least squares in coordinates centred on the mean: there Σu = Σv = 0, so the normal
-        # equations of x² + y² + D x + E y + F = 0 split into a 2 x 2 system for (D, E) and F = -mean(z)
-        # (the same solution as lstsq on [x y 1] for a full-rank fit, without an SVD per cluster)
-        u, v = (points - mean).T
-        z = u * u + v * v
-        suu, suv, svv = float(u @ u), float(u @ v), float(v @ v)
-        suz, svz = float(u @ z), float(v @ z)
-        det = suu * svv - suv * suv
-        if det > 1e-12 * max(suu * svv, 1e-300):  # else collinear (a wall, a straight edge): no circle
-            d = -(suz * svv - svz * suv) / det
-            e = -(svz * suu - suz * suv) / det
-            c = mean - 0.5 * np.array([d, e])
-            r2 = 0.25 * (d * d + e * e) + float(z.mean())
-            r = math.sqrt(r2)
-            behind = math.dist(c, sensor_xy) > math.dist(mean, sensor_xy)
-            if behind and min_radius_m <= r <= max_radius_m:
-                return c, r, True
-    chord = float(np.linalg.norm(points[-1] - points[0]))
-    r = float(np.clip(0.5 * chord, min_radius_m, max_radius_m))
-    u = mean - sensor_xy
-    n = np.linalg.norm(u)
-    u = u / n if n > 0 else np.array([1.0, 0.0])
-    return mean + r * u, r, False
+    c, r, algebraic = fit_circles(points, [np.arange(len(points))], sensor_xy, min_radius_m, max_radius_m)
+    return c[0], float(r[0]), bool(algebraic[0])
 
 
 def fit_circles(points: np.ndarray, groups: list[np.ndarray], sensor_xy: np.ndarray, min_radius_m: float,
-                max_radius_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`fit_circle` of every group of row indices into ``points`` (M, 2) at once (one set of sums).
+                max_radius_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Circles through every group of row indices into ``points`` (M, 2) at once (one set of sums).
+
+    Kåsa's least squares in coordinates centred on each group's mean: there Σu = Σv = 0, so the normal
+    equations of x² + y² + D x + E y + F = 0 split into a 2 x 2 system for (D, E) and F = -mean(z) (the
+    same solution as lstsq on [x y 1] for a full-rank fit, without an SVD per group). Accepted when the
+    system is not singular (collinear points: a wall, a straight edge), the centre lies behind the
+    points (seen from the sensor) and the radius is within bounds; otherwise the fallback: radius
+    ``clip(half chord)``, centre the mean pushed away from the sensor by it.
 
     Returns:
-        centres (G, 2) and radii (G,), each as :func:`fit_circle` gives them for ``points[group]`` (to the
-        rounding of the sums' order). Groups must not be empty.
+        centres (G, 2), radii (G,) and whether the algebraic fit was used (G,) bool. Groups must not
+        be empty.
     """
     n = np.array([len(g) for g in groups], dtype=np.int64)
     if len(n) == 0:
-        return np.zeros((0, 2)), np.zeros(0)
+        return np.zeros((0, 2)), np.zeros(0), np.zeros(0, bool)
     starts = np.r_[0, np.cumsum(n)[:-1]]
     pts = points[np.concatenate(groups)]
     mean = np.add.reduceat(pts, starts, axis=0) / n[:, None]
@@ -161,14 +145,13 @@ def fit_circles(points: np.ndarray, groups: list[np.ndarray], sensor_xy: np.ndar
     radius = np.sqrt(0.25 * (d * d + e * e) + np.add.reduceat(z, starts) / n)
     behind = np.hypot(*(centre - sensor_xy).T) > np.hypot(*(mean - sensor_xy).T)
     algebraic &= behind & (radius >= min_radius_m) & (radius <= max_radius_m)
-    # fallback (too few or collinear points, or an implausible circle): see fit_circle
     chord = np.hypot(*(pts[starts + n - 1] - pts[starts]).T)
     r_fb = np.clip(0.5 * chord, min_radius_m, max_radius_m)
     away = mean - sensor_xy
     norm = np.hypot(away[:, 0], away[:, 1])
     away = np.where(norm[:, None] > 0, away / np.where(norm > 0, norm, 1.0)[:, None], [1.0, 0.0])
     centre = np.where(algebraic[:, None], centre, mean + r_fb[:, None] * away)
-    return centre, np.where(algebraic, radius, r_fb)
+    return centre, np.where(algebraic, radius, r_fb), algebraic
 
 
 Circle = tuple[np.ndarray, float, np.ndarray]  # centre (2,), radius [m], point indices
@@ -284,7 +267,7 @@ class HumanDetector:
                 parts.append(g[s:e])
         # fit (all parts at once), merge overlapping circles
         parts = [g for g in parts if len(g) >= cfg.min_points]
-        centres, radii = fit_circles(xy, parts, origin, cfg.min_radius_m, cfg.max_radius_m)
+        centres, radii, _ = fit_circles(xy, parts, origin, cfg.min_radius_m, cfg.max_radius_m)
         circles = [(centres[k], float(radii[k]), g) for k, g in enumerate(parts)]
 
         def refit(g: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:

@@ -46,10 +46,30 @@ def test_circle_fit_exact_on_arc_points():
     assert np.linalg.norm(cc) > np.linalg.norm(pts[[0, -1]].mean(axis=0))
 
 
-def test_batched_circle_fit_equals_the_per_group_fit():
-    """fit_circles over many groups = fit_circle per group, through every branch: arcs (algebraic fit),
-    two-point groups and straight lines (fallback), arcs facing away (centre not behind) and radii out of
-    bounds (fallback), and a group whose mean is the sensor (fallback direction +x)."""
+def _reference_fit(points, sensor_xy, min_radius_m, max_radius_m):
+    """One group, written with scalar sums and early returns (the detector's original fit)."""
+    mean = points.mean(axis=0)
+    if len(points) >= 3:
+        u, v = (points - mean).T
+        z = u * u + v * v
+        suu, suv, svv, suz, svz = float(u @ u), float(u @ v), float(v @ v), float(u @ z), float(v @ z)
+        det = suu * svv - suv * suv
+        if det > 1e-12 * max(suu * svv, 1e-300):
+            d, e = -(suz * svv - svz * suv) / det, -(svz * suu - suz * suv) / det
+            c = mean - 0.5 * np.array([d, e])
+            r = math.sqrt(0.25 * (d * d + e * e) + float(z.mean()))
+            if math.dist(c, sensor_xy) > math.dist(mean, sensor_xy) and min_radius_m <= r <= max_radius_m:
+                return c, r, True
+    r = float(np.clip(0.5 * np.linalg.norm(points[-1] - points[0]), min_radius_m, max_radius_m))
+    away = mean - sensor_xy
+    norm = np.linalg.norm(away)
+    return mean + r * (away / norm if norm > 0 else np.array([1.0, 0.0])), r, False
+
+
+def test_batched_circle_fit_equals_the_per_group_reference():
+    """fit_circles over many groups = the scalar per-group fit, through every branch: arcs (algebraic
+    fit), two-point groups and straight lines (fallback), arcs facing away (centre not behind) and radii
+    out of bounds (fallback), and a group whose mean is the sensor (fallback direction +x)."""
     rng = np.random.default_rng(5)
     sensor = np.array([0.3, -0.2])
     groups_pts = []
@@ -70,13 +90,17 @@ def test_batched_circle_fit_equals_the_per_group_fit():
     allpts = np.concatenate(groups_pts)
     ends = np.cumsum([len(g) for g in groups_pts])
     groups = [np.arange(e - len(g), e) for g, e in zip(groups_pts, ends)]
-    centres, radii = fit_circles(allpts, groups, sensor, 0.1, 0.6)
+    centres, radii, algebraic = fit_circles(allpts, groups, sensor, 0.1, 0.6)
     kinds = set()
-    for g, cc, rr in zip(groups, centres, radii):
-        want_c, want_r, algebraic = fit_circle(allpts[g], sensor, 0.1, 0.6)
-        kinds.add(algebraic)
+    for g, cc, rr, alg in zip(groups, centres, radii, algebraic):
+        want_c, want_r, want_alg = _reference_fit(allpts[g], sensor, 0.1, 0.6)
+        kinds.add(want_alg)
+        assert alg == want_alg
         np.testing.assert_allclose(cc, want_c, rtol=0, atol=1e-9)
         assert rr == pytest.approx(want_r, abs=1e-9)
+        one = fit_circle(allpts[g], sensor, 0.1, 0.6)  # the one-group form
+        np.testing.assert_array_equal(one[0], cc)
+        assert one[1:] == (rr, alg)
     assert kinds == {True, False}
     assert fit_circles(allpts, [], sensor, 0.1, 0.6)[0].shape == (0, 2)
 
