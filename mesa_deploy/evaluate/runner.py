@@ -21,6 +21,8 @@ import concurrent.futures as cf
 import hashlib
 import json
 import multiprocessing as mp
+import os
+import sys
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -156,7 +158,14 @@ def _run_process(tasks: list[ChunkTask], workers: int, bar: tqdm) -> list[dict]:
     return out  # type: ignore[return-value]
 
 
+# Ray on Linux binds a local cluster's services to the machine's network address, not to loopback;
+# with this (read when ray is imported) a local cluster stays on 127.0.0.1, as everything else here does.
+RAY_LOOPBACK_ENV = ("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+
+
 def _run_ray(tasks: list[ChunkTask], workers: int, address: str | None, bar: tqdm) -> list[dict]:
+    if not address and "ray" not in sys.modules:
+        os.environ.setdefault(*RAY_LOOPBACK_ENV)
     try:
         import ray
     except ImportError as exc:

@@ -2,6 +2,7 @@
 
 import csv
 import json
+import os
 import sys
 
 import numpy as np
@@ -14,12 +15,14 @@ from mesa_deploy.crowd.world import WorldConfig, reset, step
 from mesa_deploy.errors import CheckpointError, ConfigError
 from mesa_deploy.evaluate.methods import AliveOnly, EpisodewiseValuePolicy, MethodSpec, build_policy
 from mesa_deploy.evaluate.results import load_columns, save_results
-from mesa_deploy.evaluate.runner import EvalSpec, evaluate
+from mesa_deploy.evaluate.runner import RAY_LOOPBACK_ENV, EvalSpec, evaluate
 from mesa_deploy.policy.baselines import OrcaRobot
 from mesa_deploy.policy.checkpoint import save_checkpoint
 from mesa_deploy.policy.lookahead import lookahead
 from mesa_deploy.policy.networks import make_network
 from mesa_deploy.policy.value_policy import ValuePolicy, action_space_for
+
+os.environ.setdefault(*RAY_LOOPBACK_ENV)  # before any test imports ray: its local cluster stays on loopback
 
 CIRCLE = ScenarioConfig(name="circle-crossing")
 
@@ -75,6 +78,7 @@ def test_ray_equals_local(models):
     local = evaluate(s, backend="serial", chunk_size=4, progress=False).columns
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
+        assert ray.util.get_node_ip_address() == "127.0.0.1"  # the local cluster stays on loopback
         remote = evaluate(s, backend="ray", chunk_size=1, progress=False).columns
     finally:
         ray.shutdown()
