@@ -51,13 +51,16 @@ def sign_test_p(wins: int, n: int) -> float:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("a", type=Path, help="tree A (e.g. the base)")
-    p.add_argument("b", type=Path, help="tree B (e.g. the change)")
+    p.add_argument("a", type=Path, nargs="?", help="tree A (e.g. the base)")
+    p.add_argument("b", type=Path, nargs="?", help="tree B (e.g. the change)")
     p.add_argument("--pairs", type=int, default=6)
     p.add_argument("--episodes", type=int, default=2)
     p.add_argument("--mode", choices=("lockstep", "pipelined", "realtime"), default="lockstep")
     p.add_argument("--record", action="store_true", help="run the recorder too")
     args = p.parse_args()
+    if args.a is None or args.b is None:  # e.g. under `make bench`, which runs every script bare
+        print("stack_ab.py compares two code trees: stack_ab.py A_TREE B_TREE (nothing to compare without them)")
+        return 0
     trees = {"A": args.a.resolve(), "B": args.b.resolve()}
     for name, tree in trees.items():
         if not (tree / "tools/bench/stack_rtf.py").exists():
