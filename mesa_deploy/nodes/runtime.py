@@ -186,7 +186,8 @@ def run_node(name: str, argv: list[str] | None, add_arguments: Callable[[argpars
             # the collector's permanent generation, so a full collection during the run walks only what the
             # run allocated. Without this, localization and the sim each paused 27-33 ms once per corridor
             # episode (tools/bench/stack_trace.py's collection report); the policy's full collection takes
-            # ~75 ms.
+            # ~75 ms. The price: a start-up object that later becomes cyclic garbage is never freed (bounded
+            # by what setup allocated, once).
             gc.collect()
             gc.freeze()
             ctx.health.values["gc_frozen"] = gc.get_freeze_count()
