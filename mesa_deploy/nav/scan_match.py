@@ -158,8 +158,7 @@ def refine_pose(field: DistanceField, points_xy: np.ndarray, pose_xy_yaw: np.nda
     rel0 = pts - x0[:2]  # points relative to the given position; at pose x: t + R(θ - θ₀) rel0
     x, y, th = float(x0[0]), float(x0[1]), float(x0[2])
     p = np.empty_like(pts)
-    d = np.zeros(0)
-    n_in = 0
+    converged = False  # the last step was tiny: evaluate the pose it reached, then stop
     for it in range(cfg.iterations + 1):
         a = th - x0[2]
         ca, sa = math.cos(a), math.sin(a)
@@ -169,10 +168,10 @@ def refine_pose(field: DistanceField, points_xy: np.ndarray, pose_xy_yaw: np.nda
         d, g = field.value_and_gradient(p, outside_m=outside)
         inl = d < cfg.inlier_m
         n_in = int(np.count_nonzero(inl))
-        if n_in < cfg.min_inliers:
+        if n_in < cfg.min_inliers and not converged:
             return MatchResult(x0.copy(), n_in, 0.0, False)
         d = d[inl]
-        if it == cfg.iterations:
+        if it == cfg.iterations or converged:
             break
         # J_i = [∂D/∂x, ∂D/∂y, ∇D · (p_i − t)^⊥]; the 3 x 3 normal equations as scalar sums
         gx, gy = g[inl, 0], g[inl, 1]
@@ -186,15 +185,7 @@ def refine_pose(field: DistanceField, points_xy: np.ndarray, pose_xy_yaw: np.nda
         b2 = -(float(wt @ d) + prior_yaw * math.atan2(math.sin(a), math.cos(a)))
         s0, s1, s2 = _solve_sym3(h00, h01, h02, h11, h12, h22, b0, b1, b2)
         x, y, th = x + s0, y + s1, th + s2
-        if max(abs(s0), abs(s1)) < 1e-4 and abs(s2) < 1e-5:
-            a = th - x0[2]
-            ca, sa = math.cos(a), math.sin(a)
-            p[:, 0] = ca * rel0[:, 0] - sa * rel0[:, 1] + x
-            p[:, 1] = sa * rel0[:, 0] + ca * rel0[:, 1] + y
-            d, _ = field.value_and_gradient(p, outside_m=outside)
-            d = d[d < cfg.inlier_m]
-            n_in = len(d)
-            break
+        converged = max(abs(s0), abs(s1)) < 1e-4 and abs(s2) < 1e-5
     rms = math.sqrt(float(d @ d) / n_in) if n_in else 0.0
     return MatchResult(np.array([x, y, math.atan2(math.sin(th), math.cos(th))]), n_in, rms, True)
 
