@@ -36,6 +36,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+import numba
 import numpy as np
 from scipy import ndimage
 from scipy.sparse import coo_matrix
@@ -110,6 +111,10 @@ class LikelihoodField:
         self._near_cell = self._cell_dist < self.config.beam_skip_distance_m
         self._tables: tuple[float, np.ndarray, np.ndarray] | None = None
 
+    def warm(self) -> None:
+        """Compile (or load from numba's cache) the endpoint kernel now, not in the first update."""
+        self._endpoint_cells(np.zeros((1, 3)), np.zeros(1), np.ones(1), np.zeros(3))
+
     def distance_at(self, xy: np.ndarray) -> np.ndarray:
         """(...,) clipped distance [m] to the nearest obstacle for map-frame points (..., 2)."""
         return self._lookup(xy[..., 0], xy[..., 1])
@@ -150,9 +155,8 @@ class LikelihoodField:
         # grid column/row = inv_res · R(-map yaw) (t + R(θ) b - origin)
         cc, cs_ = (c * cp + s * sp) * k, (s * cp - c * sp) * k  # column: coefficients of bx, by
         rc, rs = (c * sp - s * cp) * k, (c * cp + s * sp) * k  # row
-        gx = ((c * dx + s * dy) * k)[:, None] + cc[:, None] * bx + cs_[:, None] * by
-        gy = ((c * dy - s * dx) * k)[:, None] + rc[:, None] * bx + rs[:, None] * by
-        return self._flat_index(gx, gy)
+        h, w = self.distance_m.shape
+        return _grid_cells((c * dx + s * dy) * k, cc, cs_, (c * dy - s * dx) * k, rc, rs, bx, by, h, w)
 
     def _cell_tables(self, range_max_m: float) -> tuple[np.ndarray, np.ndarray]:
         """Per cell (+ one off-map entry) ``p_z`` and ``log p_z`` for scans of ``range_max_m``.
@@ -244,3 +248,28 @@ class BeamScore:
     n_used: int
     loglik_all: np.ndarray
     n_all: int
+
+
+@numba.njit(cache=True)
+def _grid_cells(x0: np.ndarray, xa: np.ndarray, xb: np.ndarray, y0: np.ndarray, ya: np.ndarray, yb: np.ndarray,
+                bx: np.ndarray, by: np.ndarray, h: int, w: int) -> np.ndarray:  # pragma: no cover - numba
+    """(N, B) flat cell index of the grid point ``(x0_i + xa_i bx_j + xb_i by_j, y0_i + ya_i bx_j + yb_i by_j)``
+    (column, row) for particle i and beam j; off the map (or NaN): ``h * w``.
+
+    One pass instead of ~15 numpy passes over (N, B) temporaries (the update's largest cost at 2000
+    particles). The same IEEE operations in the same order as the numpy expression it replaced, and a
+    cell is inside iff ``0 <= g < size`` (the same as ``0 <= floor(g) < size``): bit-identical indices
+    (tested against the numpy form).
+    """
+    n, m = x0.shape[0], bx.shape[0]
+    out = np.empty((n, m), np.int64)
+    off = h * w
+    for i in range(n):
+        for j in range(m):
+            gx = x0[i] + xa[i] * bx[j] + xb[i] * by[j]
+            gy = y0[i] + ya[i] * bx[j] + yb[i] * by[j]
+            if 0.0 <= gx < w and 0.0 <= gy < h:
+                out[i, j] = int(math.floor(gy)) * w + int(math.floor(gx))
+            else:
+                out[i, j] = off
+    return out

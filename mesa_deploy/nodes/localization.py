@@ -210,9 +210,10 @@ def setup(ctx: NodeContext) -> None:
     grid = grid_from_record(ctx.wait_for_map())
     cfg = AmclConfig(min_particles=a.min_particles, max_particles=a.max_particles)
     loc = Localizer(ParticleFilter(grid, cfg, seed=a.seed))
-    # the see-through check's numba kernel, once, now: a process's first numba call loads numba's typing
-    # registries (~130 ms), which would otherwise delay the first scan's answer
+    # the numba kernels (see-through check, beam endpoints), once, now: a process's first numba call loads
+    # numba's typing registries (~130 ms), which would otherwise delay the first scan's answer
     cast_rays(loc.pf.field, np.zeros((1, 3)), np.zeros(1), 0.0)
+    loc.pf.field.warm()
     if a.initial_pose is not None:
         loc.set_pose(np.array(a.initial_pose), loc.initial_cov)
     elif a.global_loc:

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mesa_deploy.errors import ConfigError
 from mesa_deploy.nav.amcl import AmclConfig, ParticleFilter, inverse, kld_bound, low_variance_resample
@@ -347,3 +349,55 @@ def test_kidnapping_triggers_random_particles(room):
         pf.update(odom, synthetic_scan(room, compose(kidnapped, odom), sensor_offset=OFFSET))
         fractions.append(pf.random_fraction)
     assert max(fractions) > 0.15
+
+
+def _numpy_endpoint_cells(field: LikelihoodField, particles, angles, ranges, offset) -> np.ndarray:
+    """The endpoint cells as the numpy expression the kernel replaced (session 6 code, kept as reference)."""
+    ox, oy, oyaw = offset
+    cp, sp = np.cos(particles[:, 2]), np.sin(particles[:, 2])
+    bx, by = ox + ranges * np.cos(angles + oyaw), oy + ranges * np.sin(angles + oyaw)
+    c, s = field._cs
+    k = field._inv_res
+    dx, dy = particles[:, 0] - field._origin[0], particles[:, 1] - field._origin[1]
+    cc, cs_ = (c * cp + s * sp) * k, (s * cp - c * sp) * k
+    rc, rs = (c * sp - s * cp) * k, (c * cp + s * sp) * k
+    gx = ((c * dx + s * dy) * k)[:, None] + cc[:, None] * bx + cs_[:, None] * by
+    gy = ((c * dy - s * dx) * k)[:, None] + rc[:, None] * bx + rs[:, None] * by
+    return field._flat_index(gx, gy)
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(1, 400), beams=st.integers(1, 60), seed=st.integers(0, 2**31), spread=st.sampled_from([0.5, 5.0, 1e6]),
+       origin=st.sampled_from([(0.0, 0.0, 0.0), (0.5, -0.3, 0.6)]), bad=st.booleans())  # fmt: skip
+def test_endpoint_kernel_is_bit_identical_to_the_numpy_form(room, n, beams, seed, spread, origin, bad):
+    """The numba endpoint kernel gives exactly the cells of the numpy expression, for particles on,
+    near and far off the map (spread 1e6 m), a rotated map, and NaN / inf poses (off the map)."""
+    grid = OccupancyMap(room.data, room.resolution_m, origin)
+    field = LikelihoodField(grid)
+    rng = np.random.default_rng(seed)
+    parts = np.column_stack([rng.normal(3.0, spread, n), rng.normal(2.0, spread, n), rng.uniform(-7, 7, n)])
+    if bad:
+        parts[rng.integers(0, n, 3)] = [np.nan, np.inf, -np.inf]
+    angles, ranges = rng.uniform(-math.pi, math.pi, beams), rng.uniform(0.0, 4.0, beams)
+    offset = (-0.032, 0.01, 0.2)
+    with np.errstate(invalid="ignore"):  # cos(inf)
+        got = field._endpoint_cells(parts, angles, ranges, np.array(offset))
+        want = _numpy_endpoint_cells(field, parts, angles, ranges, offset)
+    assert got.dtype == np.int64 and got.shape == (n, beams)
+    np.testing.assert_array_equal(got, want)
+
+
+def test_endpoint_kernel_puts_the_map_edges_where_the_numpy_form_does(room):
+    """Endpoints exactly on cell borders, the map's first and last rows and columns, and one cell
+    beyond: an exact grid (resolution 0.25 m, no rotation, beams of length 0) makes every grid
+    coordinate an exact integer, so a border test off by one comparison would show."""
+    grid = OccupancyMap(room.data, 0.25, (0.0, 0.0, 0.0))
+    field = LikelihoodField(grid)
+    h, w = field.distance_m.shape
+    xs = 0.25 * np.array([-1, 0, 1, w - 1, w, w + 1], dtype=float)
+    ys = 0.25 * np.array([-1, 0, 1, h - 1, h, h + 1], dtype=float)
+    parts = np.array([[x, y, 0.0] for x in xs for y in ys])
+    got = field._endpoint_cells(parts, np.zeros(1), np.zeros(1), np.zeros(3))
+    np.testing.assert_array_equal(got, _numpy_endpoint_cells(field, parts, np.zeros(1), np.zeros(1), (0.0, 0.0, 0.0)))
+    inside = (parts[:, 0] >= 0) & (parts[:, 0] < 0.25 * w) & (parts[:, 1] >= 0) & (parts[:, 1] < 0.25 * h)
+    assert inside.sum() == 9 and np.all((got[:, 0] == h * w) == ~inside)
