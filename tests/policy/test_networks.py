@@ -300,6 +300,41 @@ def test_bigru_equals_torch_gru_full_and_packed(b: int) -> None:
     torch.testing.assert_close(got[real], expected[real], rtol=0, atol=1e-6)
 
 
+def test_bigru_is_as_accurate_as_torch_gru_against_float64() -> None:
+    """The written-out loop (tanh as 2σ(2a) - 1) stays within float32 rounding of the exact GRU: its
+    error against nn.GRU in float64 is below 1e-6 and of the order of aten::gru's own float32 error."""
+    torch.manual_seed(2)
+    ref = nn.GRU(7, 20, batch_first=True, bidirectional=True)
+    ours = BiGRU(7, 20)
+    ours.copy_from_torch(ref)
+    x = torch.randn(81, 15, 7) * 2
+    with torch.no_grad():
+        exact = copy.deepcopy(ref).double()(x.double())[0]
+        err_ours = (ours(x).double() - exact).abs().max().item()
+        err_aten = (ref(x)[0].double() - exact).abs().max().item()
+    assert err_ours < 1e-6 and err_ours < 4 * err_aten, (err_ours, err_aten)
+
+
+def test_bigru_gradients_equal_torch_gru() -> None:
+    """Training runs through the loop too: its gradients are nn.GRU's (full and padded batches)."""
+    torch.manual_seed(3)
+    ref = nn.GRU(7, 20, batch_first=True, bidirectional=True)
+    ours = BiGRU(7, 20)
+    ours.copy_from_torch(ref)
+    x = torch.randn(6, 9, 7)
+    lengths = torch.tensor([9, 3, 1, 9, 5, 7])
+    weights = torch.randn(6, 9, 40)
+    real = (torch.arange(9).unsqueeze(0) < lengths.unsqueeze(1)).unsqueeze(-1)
+    (ours(x, lengths) * weights * real).sum().backward()
+    packed = nn.utils.rnn.pack_padded_sequence(x, lengths, batch_first=True, enforce_sorted=False)
+    out, _ = nn.utils.rnn.pad_packed_sequence(ref(packed)[0], batch_first=True, total_length=9)
+    (out * weights * real).sum().backward()
+    for d, sfx in enumerate(("", "_reverse")):
+        for name in ("weight_ih", "weight_hh", "bias_ih", "bias_hh"):
+            torch.testing.assert_close(getattr(ours, name).grad[d], getattr(ref, f"{name}_l0{sfx}").grad,
+                                       rtol=0, atol=1e-5)  # fmt: skip
+
+
 def test_bigru_weight_cache_follows_weight_changes() -> None:
     """The block-diagonal weights cached without autograd are rebuilt after load_state_dict / opt.step."""
     torch.manual_seed(4)

@@ -4,6 +4,7 @@ Measures, under ``torch.inference_mode()`` with ``torch.set_num_threads(1)``:
 
 - value of the lookahead batch: ``B = 81`` candidate next states x ``N = 15`` humans, every network;
 - the same with a padded batch (``N = 20`` slots, 5..15 real humans per row), every network;
+- MeSA's value on the lookahead batch, traced (what evaluation and the deployment's lookahead run);
 - MeSA's one-pass policy head (``forward_with_policy``) on ``1 x 15``, eager and traced (what ``ValuePolicy`` runs).
 
 Prints median and p90 wall time and median thread-CPU time in milliseconds, and the load average. Targets (issue 3): MeSA value 81 x 15 <= 3 ms median, policy
@@ -23,7 +24,7 @@ import torch
 
 from mesa_deploy import malloc_tuning
 from mesa_deploy.policy.networks import NETWORKS, MesaNetwork, make_network
-from mesa_deploy.policy.traced import TracedHead
+from mesa_deploy.policy.traced import TracedCall, TracedHead
 
 
 def _time_ms(fn: Callable[[], object], repeats: int, warmup: int) -> tuple[float, float, float]:
@@ -83,6 +84,8 @@ def main() -> None:
                     *_time_ms(lambda net=net: net(*padded), args.repeats, args.warmup),
                 )
             )
+        value = TracedCall(mesa)  # what the lookahead runs in evaluation and deployment
+        rows.append(("mesa value (traced)", "81 x 15", *_time_ms(lambda: value(*full), args.repeats, args.warmup)))
         head = _time_ms(lambda: mesa.forward_with_policy(*one), args.repeats, args.warmup)
         rows.append(("mesa policy head", "1 x 15", *head))
         traced = TracedHead(mesa)  # what ValuePolicy(mode="head") runs (mesa_deploy/policy/traced.py)

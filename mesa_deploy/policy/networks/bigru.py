@@ -14,6 +14,14 @@ Equations (Cho et al. 2014, PyTorch's gate layout ``r, z, n``), per direction an
     r = σ(W_ir x + b_ir + W_hr h + b_hr)      z = σ(W_iz x + b_iz + W_hz h + b_hz)
     n = tanh(W_in x + b_in + r ⊙ (W_hn h + b_hn))      h' = (1 - z) ⊙ n + z ⊙ h
 
+The steps are written out (~8 tensor ops each) instead of calling ``aten::gru``, for one reason:
+this CPU build's ``torch.tanh`` is not vectorised (float32: ~9 µs for the 81 x 40 candidate gate of
+one lookahead step, ``torch.sigmoid`` ~2.4 µs). The candidate gate uses ``tanh(a) = 2σ(2a) - 1``, with
+the factor 2 folded into that gate's rows of the weights and biases (an exact scaling in binary
+floating point); its absolute error is below 2e-7 (tested against float64). In a traced lookahead
+(81 candidates x 15 humans) the bi-GRU takes ~0.48 ms instead of ~0.65 ms
+(``tools/bench/network_latency.py``). Outputs differ from ``aten::gru``'s by float rounding only.
+
 Parameters use ``nn.GRU``'s per-direction layout stacked on a leading axis (0 forward, 1 backward):
 ``weight_ih (2, 3H, I)``, ``weight_hh (2, 3H, H)``, ``bias_ih (2, 3H)``, ``bias_hh (2, 3H)``;
 :meth:`BiGRU.copy_from_torch` loads an ``nn.GRU(bidirectional=True)`` and the outputs agree to float
@@ -30,6 +38,9 @@ import math
 
 import torch
 from torch import nn
+
+
+_MINUS_ONE, _TWO = torch.tensor(-1.0), torch.tensor(2.0)  # n = -1 + 2 σ(2a) as one op
 
 
 def _gate_block_diag(w: torch.Tensor, hidden: int) -> torch.Tensor:
@@ -86,11 +97,14 @@ class BiGRU(nn.Module):
 
     def _build(self) -> list[torch.Tensor]:
         hid = self.hidden_size
+        # rows of the candidate gate n (the last third) x 2: the loop evaluates tanh(a) as 2σ(2a) - 1
+        scale = self.weight_ih.new_ones(6 * hid)
+        scale[4 * hid :] = 2.0
         return [
-            _gate_block_diag(self.weight_ih, hid),
-            _gate_block_diag(self.weight_hh, hid),
-            _gate_interleave(self.bias_ih, hid),
-            _gate_interleave(self.bias_hh, hid),
+            _gate_block_diag(self.weight_ih, hid) * scale.unsqueeze(1),
+            _gate_block_diag(self.weight_hh, hid) * scale.unsqueeze(1),
+            _gate_interleave(self.bias_ih, hid) * scale,
+            _gate_interleave(self.bias_hh, hid) * scale,
         ]
 
     @torch.no_grad()
@@ -122,12 +136,7 @@ class BiGRU(nn.Module):
             last = (lengths - 1).unsqueeze(1)
             rev_index = torch.where(steps <= last, last - steps, steps)
             x_rev = torch.gather(x, 1, rev_index.unsqueeze(-1).expand_as(x))
-        params = self._combined_params()
-        h0 = x.new_zeros(1, b, 2 * hid)
-        # aten::gru(input, hx, params, has_biases, num_layers, dropout, train, bidirectional, batch_first)
-        out, _ = torch.gru(
-            torch.cat([x, x_rev], dim=-1), h0, params, True, 1, 0.0, self.training, False, True
-        )
+        out = self._run(torch.cat([x, x_rev], dim=-1))
         forward, backward = out[..., :hid], out[..., hid:]
         backward = (
             backward.flip(1)
@@ -135,3 +144,24 @@ class BiGRU(nn.Module):
             else torch.gather(backward, 1, rev_index.unsqueeze(-1).expand_as(backward))
         )
         return torch.cat([forward, backward], dim=-1)
+
+    def _run(self, x: torch.Tensor) -> torch.Tensor:
+        """The combined GRU (hidden ``2H``, zero initial state) over ``x (B, N, 2I)`` -> ``(B, N, 2H)``."""
+        w_ih, w_hh, b_ih, b_hh = self._combined_params()
+        k = 2 * self.hidden_size  # one gate's width (both directions)
+        # input part of every gate at every step at once, split into the r,z gates and the candidate n
+        gi_rz, gi_n = nn.functional.linear(x, w_ih, b_ih).split([2 * k, k], dim=-1)
+        w_hh_t = w_hh.t()
+        h: torch.Tensor | None = None
+        outs = []
+        for t in range(x.shape[1]):
+            if h is None:  # zero state: the recurrent part is its bias
+                gh_rz, gh_n = b_hh[: 2 * k], b_hh[2 * k :]
+            else:
+                gh_rz, gh_n = torch.addmm(b_hh, h, w_hh_t).split([2 * k, k], dim=1)
+            r, z = torch.sigmoid(gi_rz[:, t] + gh_rz).chunk(2, dim=1)
+            s = torch.sigmoid(torch.addcmul(gi_n[:, t], r, gh_n))  # σ(2a), a the candidate's input
+            n = torch.addcmul(_MINUS_ONE, s, _TWO)  # 2σ(2a) - 1 = tanh(a)
+            h = n - z * n if h is None else torch.lerp(n, h, z)  # (1 - z) n + z h
+            outs.append(h)
+        return torch.stack(outs, dim=1)
