@@ -27,6 +27,8 @@ import os
 import struct
 import sys
 import tempfile
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -34,9 +36,11 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from mesa_deploy.nodes.sim import first_in_window
+from mesa_deploy.physics.scenario import PhysicsConfig
 from mesa_deploy.nodes.stack import StackConfig, StackRun
 
 ROOT = Path(__file__).resolve().parents[2]
+CONTROL_PERIOD_S = PhysicsConfig().control_period_s  # the corridor scenario keeps the default
 
 
 def crowded_corridor(path: Path, humans: int) -> None:
@@ -87,6 +91,51 @@ def hop_breakdown(mcap_path: Path, by_window: bool = False) -> dict[str, np.ndar
     return {n: a[:, k] for k, n in enumerate(names)}
 
 
+class CpuMeter(threading.Thread):
+    """CPU time [s] each node process and this launcher (with the zenoh hub's threads) spent in the run
+    phase: ``/proc/<pid>/stat`` user + system time, read every ``period_s`` from the first ground-truth
+    stamp (start-up excluded) until the processes exit (the last reading per process counts). Less
+    sensitive to the VM's speed drift than the latency: work the stack no longer does shows here even
+    when the machine's noise hides it in the latency."""
+
+    def __init__(self, run: StackRun, period_s: float = 0.2) -> None:
+        super().__init__(daemon=True)
+        self.run_, self.period_s = run, period_s
+        self.first: dict[tuple[str, int], float] = {}
+        self.last: dict[tuple[str, int], float] = {}
+        self.done = threading.Event()
+
+    @staticmethod
+    def _cpu_s(pid: int) -> float | None:
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            return None
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime
+
+    def run(self) -> None:
+        while not self.done.is_set() and not (getattr(self.run_, "sup", None) and self.run_._last_stamp):
+            time.sleep(0.01)
+        self.first[("launcher + hub", os.getpid())] = time.process_time()
+        while not self.done.is_set():
+            for name in self.run_.sup.nodes:
+                pid = self.run_.sup.pid(name)
+                cpu = self._cpu_s(pid) if pid else None
+                if cpu is not None:
+                    self.first.setdefault((name, pid), cpu)
+                    self.last[(name, pid)] = cpu
+            time.sleep(self.period_s)
+
+    def per_process(self) -> dict[str, float]:
+        self.done.set()
+        self.join(2.0)
+        self.last[("launcher + hub", os.getpid())] = time.process_time()
+        out: dict[str, float] = {}
+        for key, start in self.first.items():
+            out[key[0]] = out.get(key[0], 0.0) + self.last.get(key, start) - start
+        return out
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--episodes", type=int, default=2)
@@ -111,7 +160,10 @@ def main() -> int:
                           record=Path(tmp) / "run.mcap" if args.record or args.hops else None,
                           extra_args={"policy": ["--threads", str(args.policy_threads)]})  # fmt: skip
         run = StackRun(cfg, log=print)
+        meter = CpuMeter(run)
+        meter.start()
         code = run.run()
+        cpu = meter.per_process()
         hops = hop_breakdown(Path(tmp) / "run.mcap", args.mode == "realtime") if args.hops else None
     sim_s = sum(float(v["time_s"]) for v in run.episode_events if v.get("event") == "end")
     lat50 = [float(v["latency_p50_ms"]) for v in run.episode_events if "latency_p50_ms" in v]
@@ -132,6 +184,10 @@ def main() -> int:
             f"p99 {np.round(lat99, 2).tolist()} ms, max {np.round(latmax, 2).tolist()} ms"
             + (f"; scans unanswered within their period {unanswered}" if args.mode == "realtime" else "")
         )
+    steps = sim_s / CONTROL_PERIOD_S
+    print(f"CPU in the run phase per control step ({CONTROL_PERIOD_S:g} s simulated) [ms]: total "
+          f"{sum(cpu.values()) / steps * 1e3:.2f}; " + ", ".join(f"{k} {v / steps * 1e3:.2f}" for k, v in
+          sorted(cpu.items(), key=lambda kv: -kv[1])))  # fmt: skip
     if hops:
         print(f"per stage over {len(next(iter(hops.values())))} scans (recorder receive times) [ms]: p50 / p99")
         for name, v in hops.items():
