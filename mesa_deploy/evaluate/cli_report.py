@@ -1,7 +1,7 @@
 """``mesa-deploy report``: regenerate ``docs/benchmark.md`` and ``docs/figures/*.png``.
 
 For grouped-10, grouped-15 and circle-crossing it reuses the saved results in ``--results`` when they still
-match (same seeds, methods and checkpoint contents), otherwise evaluates every method that can run (the
+match (same seeds, methods, checkpoint contents and result code), otherwise evaluates every method that can run (the
 non-learned ones and each learned one with a model in ``--models``) and saves the results; then it renders
 the tables (ours beside the published numbers), statistics and figures.
 """

@@ -1,7 +1,7 @@
 """The benchmark report: results per scenario (reused when still valid, else evaluated), figures, markdown.
 
 :func:`ensure_results` returns the saved results of a scenario when their fingerprint (scenario, world,
-seeds, methods, checkpoint contents) matches the current request, otherwise runs the evaluation and saves
+seeds, methods, checkpoint contents, the source of the code computing them) matches the current request, otherwise runs the evaluation and saves
 it; :func:`write_report` renders ``docs/benchmark.md`` and ``docs/figures/*.png`` from those results.
 """
 
@@ -150,7 +150,8 @@ def write_report(
         "```",
         "",
         f"which reuses `{results_dir}/<scenario>/` when its fingerprint (scenario, world, seeds, methods,",
-        "checkpoint contents) matches and otherwise runs, per scenario, exactly:",
+        "checkpoint contents, the source of `crowd/`, `policy/`, `evaluate/`) matches and otherwise runs, per",
+        "scenario, exactly:",
         "",
         "```",
         *(_eval_command(r, results_dir) for r in results),

@@ -84,10 +84,30 @@ class EvalSpec:
         }
 
     def fingerprint(self) -> str:
-        """Hash of everything that determines the results (checkpoint *contents*, not their paths)."""
+        """Hash of everything that determines the results: checkpoint *contents* (not their paths) and
+        the source of the code that computes them (:func:`code_sha256`), so results saved before a
+        change of, say, the network's arithmetic are not reused after it."""
         d = self.describe()
         d["methods"] = [{"name": m["name"], "sha256": m["sha256"]} for m in d["methods"]]
+        d["code"] = code_sha256()
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
+
+
+# under mesa_deploy/: the code the benchmark's results depend on (world, policies, metrics, seeds, config parsing)
+RESULT_CODE = ("config.py", "crowd", "policy", "evaluate", "learn/config.py")
+
+
+@lru_cache(maxsize=4)
+def code_sha256(root: Path | None = None) -> str:
+    """SHA-256 over the ``.py`` files of :data:`RESULT_CODE` under ``root`` (default: this package),
+    relative path and bytes of each, in sorted order."""
+    root = root or Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for entry in RESULT_CODE:
+        base = root / entry
+        for f in sorted(base.rglob("*.py")) if base.is_dir() else [base] if base.is_file() else []:
+            h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()
 
 
 def file_sha256(path: str | None) -> str | None:

@@ -148,6 +148,30 @@ def test_fingerprint_follows_checkpoint_contents_not_paths(models, tmp_path):
     assert a.fingerprint() != spec(models, methods=("mesa",), episodes=6).fingerprint()
 
 
+def test_fingerprint_follows_the_code_that_computes_the_results(models, tmp_path, monkeypatch):
+    """Saved results are reused only with the same code: any byte or file name of the result code
+    changes the code hash, and the code hash changes the fingerprint; other files do not count."""
+    from mesa_deploy.evaluate import runner
+
+    for rel in ("config.py", "crowd/world.py", "policy/networks/bigru.py", "learn/config.py", "learn/trainer.py"):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text(f"# {rel}\n")
+    first = runner.code_sha256(tmp_path)
+    (tmp_path / "learn/trainer.py").write_text("# training code does not change evaluation results\n")
+    runner.code_sha256.cache_clear()
+    assert runner.code_sha256(tmp_path) == first
+    (tmp_path / "policy/networks/bigru.py").write_text("# policy/networks/bigru.py \n")
+    runner.code_sha256.cache_clear()
+    second = runner.code_sha256(tmp_path)
+    (tmp_path / "policy/networks/bigru.py").rename(tmp_path / "policy/networks/gru.py")
+    runner.code_sha256.cache_clear()
+    assert len({first, second, runner.code_sha256(tmp_path)}) == 3
+    runner.code_sha256.cache_clear()
+    a = spec(models, methods=("orca",)).fingerprint()
+    monkeypatch.setattr(runner, "code_sha256", lambda: "another code")
+    assert spec(models, methods=("orca",)).fingerprint() != a
+
+
 def test_results_round_trip_bit_exact(models, tmp_path):
     r = evaluate(spec(models, methods=("orca", "social_force"), episodes=3), backend="serial", progress=False)
     save_results(r, tmp_path, "cmd")
