@@ -3,8 +3,9 @@
 This 2-core VM's speed drifts by 15–25 % within minutes, more than most changes move the stack, so
 "before" and "after" measured one after the other say little. This runs ``stack_rtf.py`` of tree A
 and of tree B in turns (A B, B A, A B, ...: each side goes first equally often), each tree's own script
-and code (``cwd`` and ``PYTHONPATH`` = the tree, inherited by every node), and prints per run the real-time factor and the
-per-episode p50 / p99 scan → ``cmd_vel`` latency, then per side the averages and, over the pairs,
+and code (``cwd`` and ``PYTHONPATH`` = the tree, inherited by every node), and prints per run the real-time factor, the
+per-episode p50 / p99 scan → ``cmd_vel`` latency and (where both trees' scripts print it) the CPU time of
+all processes per control step, then per side the averages and, over the pairs,
 how often B was lower than A with the one-sided sign-test p-value (the chance of at least that many
 wins if B were no better).
 
@@ -38,7 +39,9 @@ def run_once(tree: Path, args: argparse.Namespace) -> dict:
     if not (rtf and lat):
         raise SystemExit(f"{tree}: no figures from stack_rtf.py (exit {proc.returncode}):\n{proc.stderr[-2000:]}")
     load = re.search(r"load average ([0-9.]+)", proc.stdout)
+    cpu = re.search(r"per control step \([^)]*\) \[ms\]: total ([0-9.]+)", proc.stdout)  # newer scripts only
     return {"exit_code": proc.returncode, "rtf": float(rtf.group(1)),
+            "cpu_ms_per_step": float(cpu.group(1)) if cpu else None,
             "latency_p50_ms": [float(x) for x in lat.group(1).split(",")],
             "latency_p99_ms": [float(x) for x in lat.group(2).split(",")],
             "load_average": float(load.group(1)) if load else float("nan")}  # fmt: skip
@@ -70,10 +73,14 @@ def main() -> int:
         for side in "AB" if k % 2 == 0 else "BA":
             r = run_once(trees[side], args)
             runs[side].append(r)
+            cpu = f"  cpu {r['cpu_ms_per_step']:.2f} ms/step" if r["cpu_ms_per_step"] is not None else ""
             print(f"pair {k} {side}: RTF {r['rtf']:5.1f}x  p50 {r['latency_p50_ms']} ms  p99 {r['latency_p99_ms']} ms  "
-                  f"exit {r['exit_code']}  load {r['load_average']:.2f}", flush=True)  # fmt: skip
+                  f"exit {r['exit_code']}  load {r['load_average']:.2f}{cpu}", flush=True)  # fmt: skip
     print(f"\n{args.pairs} pairs, mode {args.mode}{', recording' if args.record else ''}; A {trees['A']}, B {trees['B']}")
-    for key, label in (("latency_p50_ms", "p50 per episode"), ("latency_p99_ms", "p99 per episode"), ("rtf", "RTF")):
+    keys = [("latency_p50_ms", "p50 per episode"), ("latency_p99_ms", "p99 per episode"), ("rtf", "RTF")]
+    if all(r["cpu_ms_per_step"] is not None for side in runs.values() for r in side):  # both scripts print it
+        keys.append(("cpu_ms_per_step", "CPU ms per step"))
+    for key, label in keys:
         per_run = {s: [float(np.mean(r[key])) for r in runs[s]] for s in runs}
         lower_is_better = key != "rtf"
         wins = sum((b < a) if lower_is_better else (b > a) for a, b in zip(per_run["A"], per_run["B"]))
