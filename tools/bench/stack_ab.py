@@ -9,7 +9,7 @@ all processes per control step, then per side the averages and, over the pairs,
 how often B was lower than A with the one-sided sign-test p-value (the chance of at least that many
 wins if B were no better).
 
-    .venv/bin/python tools/bench/stack_ab.py A_TREE B_TREE [--pairs 6] [--mode lockstep] [--record]
+    .venv/bin/python tools/bench/stack_ab.py A_TREE B_TREE [--pairs 6] [--mode lockstep] [--record] [--warmup 1]
 
 A tree is any directory with this repository's layout, e.g. ``git worktree add /tmp/base HEAD~3``.
 """
@@ -60,6 +60,8 @@ def main() -> int:
     p.add_argument("--episodes", type=int, default=2)
     p.add_argument("--mode", choices=("lockstep", "pipelined", "realtime"), default="lockstep")
     p.add_argument("--record", action="store_true", help="run the recorder too")
+    p.add_argument("--warmup", type=int, default=1,
+                   help="untimed runs per tree first (a fresh tree compiles its numba kernels in its first run)")
     args = p.parse_args()
     if args.a is None or args.b is None:  # e.g. under `make bench`, which runs every script bare
         print("stack_ab.py compares two code trees: stack_ab.py A_TREE B_TREE (nothing to compare without them)")
@@ -68,6 +70,9 @@ def main() -> int:
     for name, tree in trees.items():
         if not (tree / "tools/bench/stack_rtf.py").exists():
             raise SystemExit(f"tree {name} {tree}: no tools/bench/stack_rtf.py")
+    for _ in range(args.warmup):
+        for side in "AB":
+            run_once(trees[side], args)
     runs: dict[str, list[dict]] = {"A": [], "B": []}
     for k in range(args.pairs):
         for side in "AB" if k % 2 == 0 else "BA":
