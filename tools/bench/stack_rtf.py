@@ -94,9 +94,10 @@ def hop_breakdown(mcap_path: Path, by_window: bool = False) -> dict[str, np.ndar
 class CpuMeter(threading.Thread):
     """CPU time [s] each node process and this launcher (with the zenoh hub's threads) spent in the run
     phase: ``/proc/<pid>/stat`` user + system time, read every ``period_s`` from the first ground-truth
-    stamp (start-up excluded) until the processes exit (the last reading per process counts). Less
-    sensitive to the VM's speed drift than the latency: work the stack no longer does shows here even
-    when the machine's noise hides it in the latency."""
+    stamp (start-up excluded) until the processes exit (the last reading per process counts; the
+    launcher's includes its shutdown). It adds up every process's work, off the scan → cmd_vel path
+    too; it moves with the VM's speed like the latency (9.6-11.7 ms per step for the same code in one
+    session-7 comparison)."""
 
     def __init__(self, run: StackRun, period_s: float = 0.2) -> None:
         super().__init__(daemon=True)

@@ -14,13 +14,15 @@ Equations (Cho et al. 2014, PyTorch's gate layout ``r, z, n``), per direction an
     r = σ(W_ir x + b_ir + W_hr h + b_hr)      z = σ(W_iz x + b_iz + W_hz h + b_hz)
     n = tanh(W_in x + b_in + r ⊙ (W_hn h + b_hn))      h' = (1 - z) ⊙ n + z ⊙ h
 
-The steps are written out (~8 tensor ops each) instead of calling ``aten::gru``, for one reason:
+The steps are written out (~10 tensor ops each) instead of calling ``aten::gru``, for one reason:
 this CPU build's ``torch.tanh`` is not vectorised (float32: ~9 µs for the 81 x 40 candidate gate of
 one lookahead step, ``torch.sigmoid`` ~2.4 µs). The candidate gate uses ``tanh(a) = 2σ(2a) - 1``, with
 the factor 2 folded into that gate's rows of the weights and biases (an exact scaling in binary
-floating point); its absolute error is below 2e-7 (tested against float64). In a traced lookahead
-(81 candidates x 15 humans) the bi-GRU takes ~0.48 ms instead of ~0.65 ms
-(``tools/bench/network_latency.py``). Outputs differ from ``aten::gru``'s by float rounding only.
+floating point). The identity's absolute error is below 2e-7 in float32; the GRU's output stays within
+1e-6 of a float64 GRU, and its gradients equal ``nn.GRU``'s (tested). Traced, on the lookahead's 81
+candidates x 15 humans, the bi-GRU takes ~0.48 ms instead of ~0.65 ms and the whole MeSA value
+1.58-1.65 ms instead of 1.80-1.84 ms (``tools/bench/network_latency.py``, "mesa value (traced)").
+Outputs differ from ``aten::gru``'s by float rounding only.
 
 Parameters use ``nn.GRU``'s per-direction layout stacked on a leading axis (0 forward, 1 backward):
 ``weight_ih (2, 3H, I)``, ``weight_hh (2, 3H, H)``, ``bias_ih (2, 3H)``, ``bias_hh (2, 3H)``;
