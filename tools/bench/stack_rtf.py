@@ -36,11 +36,10 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from mesa_deploy.nodes.sim import first_in_window
-from mesa_deploy.physics.scenario import PhysicsConfig
+from mesa_deploy.physics.scenario import load_sim
 from mesa_deploy.nodes.stack import StackConfig, StackRun
 
 ROOT = Path(__file__).resolve().parents[2]
-CONTROL_PERIOD_S = PhysicsConfig().control_period_s  # the corridor scenario keeps the default
 
 
 def crowded_corridor(path: Path, humans: int) -> None:
@@ -155,6 +154,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         scen = Path(tmp) / "crowded.yaml"
         crowded_corridor(scen, args.humans)
+        period_s = load_sim(scen).physics.control_period_s  # one control step of the scenario that runs
         cfg = StackConfig(map="corridor", scenario=str(scen), episodes=args.episodes, seed=100, mode=args.mode,
                           realtime_factor=args.realtime_factor,
                           checkpoint=args.checkpoint, head=args.head, run_dir=Path(tmp) / "run",
@@ -185,8 +185,8 @@ def main() -> int:
             f"p99 {np.round(lat99, 2).tolist()} ms, max {np.round(latmax, 2).tolist()} ms"
             + (f"; scans unanswered within their period {unanswered}" if args.mode == "realtime" else "")
         )
-    steps = sim_s / CONTROL_PERIOD_S
-    print(f"CPU in the run phase per control step ({CONTROL_PERIOD_S:g} s simulated) [ms]: total "
+    steps = sim_s / period_s
+    print(f"CPU in the run phase per control step ({period_s:g} s simulated) [ms]: total "
           f"{sum(cpu.values()) / steps * 1e3:.2f}; " + ", ".join(f"{k} {v / steps * 1e3:.2f}" for k, v in
           sorted(cpu.items(), key=lambda kv: -kv[1])))  # fmt: skip
     if hops:
