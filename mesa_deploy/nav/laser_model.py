@@ -269,7 +269,7 @@ def _grid_cells(x0: np.ndarray, xa: np.ndarray, xb: np.ndarray, y0: np.ndarray, 
             gx = x0[i] + xa[i] * bx[j] + xb[i] * by[j]
             gy = y0[i] + ya[i] * bx[j] + yb[i] * by[j]
             if 0.0 <= gx < w and 0.0 <= gy < h:
-                out[i, j] = int(math.floor(gy)) * w + int(math.floor(gx))
+                out[i, j] = math.floor(gy) * w + math.floor(gx)
             else:
                 out[i, j] = off
     return out

@@ -36,8 +36,8 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from mesa_deploy.nodes.sim import first_in_window
-from mesa_deploy.physics.scenario import load_sim
 from mesa_deploy.nodes.stack import StackConfig, StackRun
+from mesa_deploy.physics.scenario import load_sim
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -41,7 +41,6 @@ import math
 import torch
 from torch import nn
 
-
 _MINUS_ONE, _TWO = torch.tensor(-1.0), torch.tensor(2.0)  # n = -1 + 2 σ(2a) as one op
 
 
@@ -127,7 +126,7 @@ class BiGRU(nn.Module):
             ``(B, N, 2H)``: ``[forward h_t, backward h_t]`` per step; entries at padded steps (and
             every entry of a length-0 row) are meaningless, callers mask them.
         """
-        b, n, _ = x.shape
+        n = x.shape[1]
         hid = self.hidden_size
         if lengths is None:
             rev_index = None
