@@ -10,13 +10,19 @@ how often B was lower than A with the one-sided sign-test p-value (the chance of
 wins if B were no better).
 
     .venv/bin/python tools/bench/stack_ab.py A_TREE B_TREE [--pairs 6] [--mode lockstep] [--record] [--warmup 1]
+        [--env-a KEY=VALUE ...] [--env-b KEY=VALUE ...] [--json runs.jsonl]
 
 A tree is any directory with this repository's layout, e.g. ``git worktree add /tmp/base HEAD~3``.
+The same tree twice with ``--env-b`` compares a runtime setting instead of code, e.g.
+``stack_ab.py . . --env-b 'ZENOH_RUNTIME=(rx: (worker_threads: 1))'`` (every node inherits the
+environment). ``--json`` appends one line per timed run (side, tree, environment, figures), which
+``tools/bench/stack_speed_plot.py`` draws.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import re
@@ -27,12 +33,13 @@ from pathlib import Path
 import numpy as np
 
 
-def run_once(tree: Path, args: argparse.Namespace) -> dict:
-    """One run of ``tree``'s own ``stack_rtf.py`` (its code throughout: the launcher and every node);
-    the figures parsed from its output (the lines every version of the script prints)."""
+def run_once(tree: Path, args: argparse.Namespace, extra_env: dict[str, str] | None = None) -> dict:
+    """One run of ``tree``'s own ``stack_rtf.py`` (its code throughout: the launcher and every node)
+    with ``extra_env`` added to the environment; the figures parsed from its output (the lines every
+    version of the script prints)."""
     cmd = [sys.executable, "tools/bench/stack_rtf.py", "--episodes", str(args.episodes), "--mode", args.mode]
     cmd += ["--record"] if args.record else []
-    env = {**os.environ, "PYTHONPATH": str(tree)}
+    env = {**os.environ, **(extra_env or {}), "PYTHONPATH": str(tree)}
     proc = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True, timeout=1800, check=False)
     rtf = re.search(r"real-time factor ([0-9.]+)x", proc.stdout)
     lat = re.search(r"latency per episode: p50 \[([^]]*)\] ms, p99 \[([^]]*)\] ms", proc.stdout)
@@ -45,6 +52,17 @@ def run_once(tree: Path, args: argparse.Namespace) -> dict:
             "latency_p50_ms": [float(x) for x in lat.group(1).split(",")],
             "latency_p99_ms": [float(x) for x in lat.group(2).split(",")],
             "load_average": float(load.group(1)) if load else float("nan")}  # fmt: skip
+
+
+def parse_env(items: list[str], flag: str) -> dict[str, str]:
+    """``["KEY=VALUE", ...]`` → dict; SystemExit naming the flag and the item if one has no ``=``."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"{flag}: expected KEY=VALUE, got {item!r}")
+        out[key] = value
+    return out
 
 
 def sign_test_p(wins: int, n: int) -> float:
@@ -62,7 +80,11 @@ def main() -> int:
     p.add_argument("--record", action="store_true", help="run the recorder too")
     p.add_argument("--warmup", type=int, default=1,
                    help="untimed runs per tree first (a fresh tree compiles its numba kernels in its first run)")
+    p.add_argument("--env-a", action="append", default=[], metavar="KEY=VALUE", help="environment for A's runs")
+    p.add_argument("--env-b", action="append", default=[], metavar="KEY=VALUE", help="environment for B's runs")
+    p.add_argument("--json", type=Path, default=None, help="append every timed run to this JSON-lines file")
     args = p.parse_args()
+    envs = {"A": parse_env(args.env_a, "--env-a"), "B": parse_env(args.env_b, "--env-b")}
     if args.a is None or args.b is None:  # e.g. under `make bench`, which runs every script bare
         print("stack_ab.py compares two code trees: stack_ab.py A_TREE B_TREE (nothing to compare without them)")
         return 0
@@ -72,16 +94,23 @@ def main() -> int:
             raise SystemExit(f"tree {name} {tree}: no tools/bench/stack_rtf.py")
     for _ in range(args.warmup):
         for side in "AB":
-            run_once(trees[side], args)
+            run_once(trees[side], args, envs[side])
     runs: dict[str, list[dict]] = {"A": [], "B": []}
     for k in range(args.pairs):
         for side in "AB" if k % 2 == 0 else "BA":
-            r = run_once(trees[side], args)
+            r = run_once(trees[side], args, envs[side])
             runs[side].append(r)
+            if args.json is not None:
+                with args.json.open("a") as fh:
+                    fh.write(json.dumps({"side": side, "pair": k, "tree": str(trees[side]), "env": envs[side],
+                                         "mode": args.mode, "episodes": args.episodes, **r}) + "\n")
             cpu = f"  cpu {r['cpu_ms_per_step']:.2f} ms/step" if r["cpu_ms_per_step"] is not None else ""
             print(f"pair {k} {side}: RTF {r['rtf']:5.1f}x  p50 {r['latency_p50_ms']} ms  p99 {r['latency_p99_ms']} ms  "
                   f"exit {r['exit_code']}  load {r['load_average']:.2f}{cpu}", flush=True)  # fmt: skip
     print(f"\n{args.pairs} pairs, mode {args.mode}{', recording' if args.record else ''}; A {trees['A']}, B {trees['B']}")
+    for side in "AB":
+        if envs[side]:
+            print(f"  {side} environment: {envs[side]}")
     keys = [("latency_p50_ms", "p50 per episode"), ("latency_p99_ms", "p99 per episode"), ("rtf", "RTF")]
     if all(r["cpu_ms_per_step"] is not None for side in runs.values() for r in side):  # both scripts print it
         keys.append(("cpu_ms_per_step", "CPU ms per step"))
