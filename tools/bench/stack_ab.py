@@ -7,7 +7,9 @@ and code (``cwd`` and ``PYTHONPATH`` = the tree, inherited by every node), and p
 per-episode p50 / p99 scan → ``cmd_vel`` latency and (where both trees' scripts print it) the CPU time of
 all processes per control step, then per side the averages and, over the pairs,
 how often B was lower than A with the one-sided sign-test p-value (the chance of at least that many
-wins if B were no better).
+wins if B were no better). With the CPU figure it also compares each run's p99 divided by its CPU per
+step: the VM's drift moves both together (p99 ≈ 0.96 × CPU ms per step, docs/stack.md), so the ratio
+shows a change that shortens the chain without saving CPU (A/A runs: 0.97 ± 0.04).
 
     .venv/bin/python tools/bench/stack_ab.py A_TREE B_TREE [--pairs 6] [--mode lockstep] [--record] [--warmup 1]
         [--env-a KEY=VALUE ...] [--env-b KEY=VALUE ...] [--json runs.jsonl]
@@ -114,6 +116,11 @@ def main() -> int:
     keys = [("latency_p50_ms", "p50 per episode"), ("latency_p99_ms", "p99 per episode"), ("rtf", "RTF")]
     if all(r["cpu_ms_per_step"] is not None for side in runs.values() for r in side):  # both scripts print it
         keys.append(("cpu_ms_per_step", "CPU ms per step"))
+    if ("cpu_ms_per_step", "CPU ms per step") in keys:  # the VM's drift moves latency with CPU (docs/stack.md)
+        for side in runs.values():
+            for r in side:
+                r["p99_per_cpu"] = float(np.mean(r["latency_p99_ms"])) / r["cpu_ms_per_step"]
+        keys.append(("p99_per_cpu", "p99 / CPU"))
     for key, label in keys:
         per_run = {s: [float(np.mean(r[key])) for r in runs[s]] for s in runs}
         lower_is_better = key != "rtf"
