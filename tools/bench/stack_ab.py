@@ -1,6 +1,7 @@
 """Benchmark: two code trees' stack figures compared in alternating runs, with a sign test.
 
-This 2-core VM's speed drifts by 15–25 % within minutes, more than most changes move the stack, so
+This 2-core VM's speed drifts by 15–25 % within minutes (session 8: one code's CPU per step went from
+9.7 to 17.8 ms within an hour), more than most changes move the stack, so
 "before" and "after" measured one after the other say little. This runs ``stack_rtf.py`` of tree A
 and of tree B in turns (A B, B A, A B, ...: each side goes first equally often), each tree's own script
 and code (``cwd`` and ``PYTHONPATH`` = the tree, inherited by every node), and prints per run the real-time factor, the
@@ -115,12 +116,9 @@ def main() -> int:
             print(f"  {side} environment: {envs[side]}")
     keys = [("latency_p50_ms", "p50 per episode"), ("latency_p99_ms", "p99 per episode"), ("rtf", "RTF")]
     if all(r["cpu_ms_per_step"] is not None for side in runs.values() for r in side):  # both scripts print it
-        keys.append(("cpu_ms_per_step", "CPU ms per step"))
-    if ("cpu_ms_per_step", "CPU ms per step") in keys:  # the VM's drift moves latency with CPU (docs/stack.md)
-        for side in runs.values():
-            for r in side:
-                r["p99_per_cpu"] = float(np.mean(r["latency_p99_ms"])) / r["cpu_ms_per_step"]
-        keys.append(("p99_per_cpu", "p99 / CPU"))
+        for r in (r for side in runs.values() for r in side):  # the VM's drift moves both together
+            r["p99_per_cpu"] = float(np.mean(r["latency_p99_ms"])) / r["cpu_ms_per_step"]
+        keys += [("cpu_ms_per_step", "CPU ms per step"), ("p99_per_cpu", "p99 / CPU")]
     for key, label in keys:
         per_run = {s: [float(np.mean(r[key])) for r in runs[s]] for s in runs}
         lower_is_better = key != "rtf"
