@@ -4,25 +4,52 @@ A :class:`ScanData` mirrors ``sensor_msgs/msg/LaserScan``: beam ``i`` points at
 ``angle_min_rad + i · angle_increment_rad`` in the sensor frame (``base_scan``, x forward, y left),
 ``ranges[i]`` is the distance [m] along it; ``inf`` (or > ``range_max_m``) means no return.
 
-Guards (never raise on data, only count): NaN, negative, below ``range_min_m`` (REP 117's ``-inf``
-included) → invalid beam; ``inf`` or above ``range_max_m`` → no return. Neither kind is used as a
+Guards (never raise on data, only count): NaN, negative, below ``range_min`` (REP 117's ``-inf``
+included), and a range of exactly 0 (the "no measurement" value of drivers whose ``range_min`` is 0,
+ld08_driver) → invalid beam; ``inf`` or above ``range_max`` → no return. Neither kind is used as a
 return anywhere (the proximity stop, detection and the laser model see only valid returns), i.e. a bad
 beam is treated like ROS treats ``inf``/``> range_max``: nothing seen along it. A scan is rejected as
 a whole (``rejected`` says why, nothing of it is used) when its header is not finite (``angle_min``,
 ``angle_increment``, ``range_max`` ≤ 0, or ``angle_increment`` = 0 with more than one beam), when its
-beam count differs from ``expected_beams``, or — if ``angle_max_rad`` is known — from the count the
-header implies, ``round((angle_max - angle_min) / angle_increment) + 1`` (sensor_msgs/LaserScan: the
-last beam is at ``angle_max``; one beam fewer is accepted when the span is a full turn, where the
-beam at ``angle_max`` would repeat the first). :class:`ScanGuard` adds the per-stream rule: a stamp older than the
-last accepted one is dropped, and counts every outcome for the node's diagnostics.
+beam count differs from ``expected_beams``, or — if ``angle_max_rad`` is known — when the count is
+not one the header allows (:func:`beam_count_bounds`).
+
+Beam count vs header. With ``k = (angle_max - angle_min) / angle_increment`` the TurtleBot3 drivers
+write (checked in their sources):
+
+=========================  ==============================================================  ==========
+LiDAR (driver)             header                                                          count
+=========================  ==============================================================  ==========
+LDS-01 (hls_lfcd_lds_      angle_min 0, angle_max 2π − inc, inc 2π/360, range 0.12–3.5 m   360 = k + 1
+driver)
+LDS-02 (ld08_driver)       angle_min / angle_max = first / last point's angle, inc from    ceil(k)
+                           the motor speed, range 0–100 m, missing beams NaN, filtered 0
+LDS-03 (coin_d4_driver)    angle_min 0, angle_max 2π, inc 2π / count, range 0.10–100 m     count − 1 = k − 1
+sim ``hokuyo`` / ``lds01``  angle_max = last beam (physics/lidar.py)                        k + 1
+=========================  ==============================================================  ==========
+
+sensor_msgs/LaserScan puts the last beam at ``angle_max`` (k + 1); a full turn written as
+``angle_max = angle_min + 2π`` has k beams. A scan is accepted when its count is within one beam of
+that range, ``k - 1 ≤ n ≤ k + 2`` (plus 0.01 beam for the float32 header), which covers every driver
+above; a count outside it (half a scan, a header of another sensor) is inconsistent and rejected. Beam
+``i`` is always at ``angle_min + i · angle_increment``, the only angle every driver gets right.
+:class:`ScanGuard` adds the per-stream rule: a stamp older than the last accepted one is dropped, and
+counts every outcome for the node's diagnostics; it logs the reason of the first rejection of each
+kind once (the counts carry the rest).
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
+log = logging.getLogger(__name__)
+
+#: slack of the beam-count rule for a float32 header [beams] (see module doc)
+COUNT_EPS_BEAMS = 0.01
 
 
 @dataclass(frozen=True)
@@ -86,15 +113,17 @@ def classify_beams(scan: ScanData, expected_beams: int | None = None) -> tuple[n
         return np.zeros(n, bool), ScanStats(
             n_beams=n, rejected=f"bad scan header angle_min={scan.angle_min_rad} "
             f"angle_increment={scan.angle_increment_rad} range_min={scan.range_min_m} range_max={scan.range_max_m}")
-    implied = implied_beams(scan)
-    if implied is not None and n != implied and not (n == implied - 1 and _full_circle(scan)):
+    bounds = beam_count_bounds(scan)
+    if bounds is not None and not bounds[0] <= n <= bounds[1]:
         return np.zeros(n, bool), ScanStats(
-            n_beams=n, rejected=f"beam count {n} != {implied} implied by angle_min={scan.angle_min_rad} "
-            f"angle_max={scan.angle_max_rad} angle_increment={scan.angle_increment_rad}")
+            n_beams=n, rejected=f"beam count {n} != {implied_beams(scan)} implied by angle_min={scan.angle_min_rad} "
+            f"angle_max={scan.angle_max_rad} angle_increment={scan.angle_increment_rad} "
+            f"(accepted: {bounds[0]}..{bounds[1]} beams)")
     nan = np.isnan(r)
     with np.errstate(invalid="ignore"):
         neg = ~nan & (r < 0) & np.isfinite(r)
-        below = ~nan & ~neg & (r < scan.range_min_m)  # includes -inf (REP 117: closer than range_min)
+        # includes -inf (REP 117: closer than range_min) and 0 (ld08_driver's filtered point, range_min 0)
+        below = ~nan & ~neg & ((r < scan.range_min_m) | (r == 0.0))
         no_ret = ~nan & (r > scan.range_max_m)  # includes +inf
     valid = ~(nan | neg | below | no_ret)
     stats = ScanStats(n_beams=n, n_valid=int(valid.sum()), n_no_return=int(no_ret.sum()), n_nan=int(nan.sum()),
@@ -118,11 +147,21 @@ def implied_beams(scan: ScanData) -> int | None:
     return round(k) + 1
 
 
-def _full_circle(scan: ScanData) -> bool:
-    """``angle_max - angle_min`` is a whole turn: drivers that write ``angle_max = angle_min + 2π`` for
-    ``2π / angle_increment`` beams (the beam at ``angle_max`` would repeat the first) are accepted."""
-    span = float(scan.angle_max_rad) - float(scan.angle_min_rad)  # type: ignore[arg-type]
-    return abs(span - 2 * math.pi) < 0.5 * abs(float(scan.angle_increment_rad))
+def beam_count_bounds(scan: ScanData) -> tuple[int, int] | None:
+    """``(lo, hi)``: the beam counts the header allows, ``k - 1 ≤ n ≤ k + 2`` for ``k = (angle_max -
+    angle_min) / angle_increment`` (module doc: every TurtleBot3 driver's convention, within one beam).
+
+    None when ``angle_max_rad`` is unknown (no check); ``(1, 0)``, which no count meets, when the header
+    cannot imply a count (non-finite, zero increment, a span against the increment's sign, > 1e6 beams)."""
+    if scan.angle_max_rad is None:
+        return None
+    amax, amin, inc = float(scan.angle_max_rad), float(scan.angle_min_rad), float(scan.angle_increment_rad)
+    if not (math.isfinite(amax) and math.isfinite(amin) and math.isfinite(inc)) or inc == 0.0:
+        return (1, 0)
+    k = (amax - amin) / inc
+    if not math.isfinite(k) or k < -COUNT_EPS_BEAMS or k > 1e6:
+        return (1, 0)
+    return max(math.ceil(k - 1 - COUNT_EPS_BEAMS), 0), math.floor(k + 2 + COUNT_EPS_BEAMS)
 
 
 def compose(pose_xy_yaw: np.ndarray, offset_xy_yaw: np.ndarray) -> np.ndarray:
@@ -174,6 +213,7 @@ class ScanGuard:
         self.last_stamp_ns: int | None = None
         self.counts: dict[str, int] = dict.fromkeys(self.COUNTERS, 0)
         self.last_reason = ""
+        self._logged: set[str] = set()
 
     def reset(self) -> None:
         """Forget the last stamp (a new episode, or the clock was reset on purpose)."""
@@ -189,6 +229,11 @@ class ScanGuard:
         if st.rejected:
             self.counts["rejected"] += 1
             self.last_reason = st.rejected
+            kind = st.rejected.split(" ", 2)[1]  # "count" / "scan" (header) / ...
+            if kind not in self._logged:
+                self._logged.add(kind)
+                log.warning("scan rejected: %s (further rejections are counted in diagnostics, not logged)",
+                            st.rejected)
             return "rejected"
         c = self.counts
         c["accepted"] += 1

@@ -4,7 +4,7 @@ odometry jumps — handled in the pure layers (nav/scan.py, nodes/convert.py, na
 Rules under test (docs: nav/scan.py and nodes/convert.py module/class docstrings):
 
 * a NaN, ±inf, negative, below-``range_min`` or above-``range_max`` range is never used as a return;
-* a scan whose beam count differs from ``round((angle_max - angle_min) / angle_increment) + 1`` (or
+* a scan whose beam count is more than a beam outside what the header implies (nav/scan.py, or
   whose header is not finite) is rejected whole, and the safety filter then stops (``bad_scan``);
 * :class:`ScanGuard` / :class:`OdomGuard` drop and count samples stamped before the last accepted one;
 * :class:`OdomGuard` absorbs an odometry jump above its plausibility bound, so a particle filter fed
@@ -69,13 +69,15 @@ def test_nan_inf_and_negative_beams_do_not_stop_the_robot_but_a_real_return_does
 # ------------------------------------------------------------------ beam count and header
 @pytest.mark.parametrize("n,amax,ok", [
     (360, -math.pi + 359 * INC, True),      # sensor_msgs/LaserScan: last beam at angle_max
-    (359, -math.pi + 359 * INC, False),     # one beam missing
-    (361, -math.pi + 359 * INC, False),     # one too many
+    (358, -math.pi + 359 * INC, True),      # one beam within the drivers' conventions (nav/scan.py)
+    (357, -math.pi + 359 * INC, False),     # more than a beam short
+    (362, -math.pi + 359 * INC, False),     # more than a beam too many
     (180, -math.pi + 359 * INC, False),     # half a scan
     (360, -math.pi + 359.3 * INC, True),    # angle_max a little off the last beam: rounding
     (360, math.pi, True),                   # full turn [-π, π] for 2π/inc beams (some drivers)
     (361, math.pi, True),                   # ... or with the repeated beam
-    (359, math.pi, False),
+    (359, math.pi, True),                   # coin_d4_driver (LDS-03): count − 1 beams over a full turn
+    (358, math.pi, False),
     (360, float("nan"), False),             # broken header
     (360, None, True),                      # angle_max unknown: no check
 ])  # fmt: skip
