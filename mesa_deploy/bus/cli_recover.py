@@ -13,9 +13,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    before = inspect(args.input)
     summary = recover(args.input, args.output)
     print(inspect(args.output).format())  # read back: proves the output is complete
-    print(f"\nrecovered {summary.message_count} messages"
-          + ("" if before.complete else f" (input stopped at: {before.error})"))  # fmt: skip
+    damage = ""
+    if summary.skipped_records:
+        damage = f" (input: {summary.skipped_records} damaged records, {summary.skipped_bytes} bytes skipped; first: {summary.error})"
+    elif summary.error:
+        damage = f" (input: {summary.error})"
+    print(f"\nrecovered {summary.message_count} messages{damage}")
     return 0

@@ -22,7 +22,7 @@ from typing import IO, Any, Self
 
 from mcap.writer import CompressionType, Writer
 
-from ..errors import MesaError
+from ..errors import CodecError, MesaError
 from .codec import Codec, get_codec
 from .topics import Topic, key_for, topic_for_key, topic_table
 
@@ -189,12 +189,19 @@ class BusRecorder:
     Key → topic: namespace stripped, ``/`` prepended. Type: from the topic table; for a key not in
     the table, from the sample's zenoh encoding ``application/cdr;<type>`` when the typestore knows
     it. Samples of unknown type are counted in :attr:`skipped` (by key), not recorded.
+
+    Every payload is decoded with its channel's type before it is written, so each message of every
+    ``cdr`` channel decodes with rosbags and ``mcap_ros2`` (one malformed sample would otherwise stop
+    a reader of the whole file at that point). A payload that does not decode is counted in
+    :attr:`undecodable` (by topic, with the last reason in :attr:`last_undecodable`), not recorded.
     """
 
     def __init__(self, bus: Any, recorder: McapRecorder) -> None:
         self.bus = bus
         self.recorder = recorder
         self.skipped: dict[str, int] = {}
+        self.undecodable: dict[str, int] = {}
+        self.last_undecodable = ""
         ns = bus.settings.namespace
         self._namespace = ns
         self.subscription = bus.subscribe_raw(f"{ns}/**" if ns else "**", self._on_sample)
@@ -218,6 +225,12 @@ class BusRecorder:
         msgtype = self._msgtype(topic_name, encoding) if topic_name else None
         if topic_name is None or msgtype is None:
             self.skipped[key] = self.skipped.get(key, 0) + 1
+            return
+        try:
+            self.recorder.codec.decode(msgtype, payload)
+        except CodecError as exc:
+            self.undecodable[topic_name] = self.undecodable.get(topic_name, 0) + 1
+            self.last_undecodable = f"{topic_name}: {exc}"
             return
         self.recorder.write(topic_name, msgtype, payload)
 

@@ -105,11 +105,15 @@ def setup(ctx: NodeContext) -> Any:
         try:
             while not ctx.stop.wait(0.2):
                 fetch_latched(ctx.bus, [t for t in latched if t.name not in sink.seen], sink)
-                ctx.health.values.update(messages=rec.count, skipped=sum(sink.skipped.values()))
+                ctx.health.values.update(messages=rec.count, skipped=sum(sink.skipped.values()),
+                                         undecodable=sum(sink.undecodable.values()))
         finally:
             sink.subscription.undeclare()
             rec.close()
-            print(f"recorder: {rec.count} messages written to {out}", file=sys.stderr)
+            bad = sum(sink.undecodable.values())
+            print(f"recorder: {rec.count} messages written to {out}"
+                  + (f"; {bad} undecodable payloads not recorded ({sink.last_undecodable})" if bad else ""),
+                  file=sys.stderr)  # fmt: skip
 
     return spin
 

@@ -145,9 +145,89 @@ def test_bad_files_raise_mesa_error(tmp_path):
     assert not (tmp_path / "out.mcap").exists()
     good = tmp_path / "good.mcap"
     write_sample(good, n=2)
-    with pytest.raises(McapFileError, match="must differ"):
+    with pytest.raises(McapFileError, match="is the input file"):
         recover(good, good)
     assert issubclass(McapFileError, MesaError)
+
+
+def test_recover_refuses_a_hard_link_or_symlink_to_the_input(tmp_path):
+    good = tmp_path / "good.mcap"
+    write_sample(good, n=15)
+    before = good.read_bytes()
+    os.link(good, tmp_path / "hard.mcap")
+    os.symlink(good, tmp_path / "soft.mcap")
+    for alias in ("hard.mcap", "soft.mcap"):
+        with pytest.raises(McapFileError, match="same inode"):
+            recover(good, tmp_path / alias)
+    assert good.read_bytes() == before and inspect(good).message_count == 45
+
+
+def _chunk_spans(data: bytes) -> list[tuple[int, int]]:
+    """(start, end) of every chunk record of a good file."""
+    from mesa_deploy.bus.mcap_tools import _parse
+
+    spans, pos = [], 8
+    while pos < len(data) - 8:
+        end, _ = _parse(data, pos)
+        if data[pos] == 6:
+            spans.append((pos, end))
+        if data[pos] == 2:  # footer
+            break
+        pos = end
+    return spans
+
+
+def test_recover_skips_a_corrupt_chunk_and_keeps_the_rest(tmp_path):
+    full = tmp_path / "full.mcap"
+    write_sample(full, n=200, chunk_size_bytes=4000)  # ~100 chunks of a few messages
+    data = full.read_bytes()
+    spans = _chunk_spans(data)
+    assert len(spans) > 50
+    for frac in (0.05, 0.5):
+        start, end = next(sp for sp in spans if sp[1] > len(data) * frac)
+        bad = bytearray(data)
+        bad[(start + 60 + end) // 2] ^= 0x10  # one flipped bit in the chunk's compressed records
+        path = tmp_path / f"flip{frac}.mcap"
+        path.write_bytes(bytes(bad))
+        got = recover(path, tmp_path / f"fixed{frac}.mcap")
+        assert got.skipped_records == 1 and got.error and not inspect(path).complete
+        assert 600 - 12 <= got.message_count < 600  # one chunk lost, nothing else
+        rb, mc = read_both(tmp_path / f"fixed{frac}.mcap")
+        assert sum(map(len, mc.values())) == sum(map(len, rb.values())) == got.message_count
+        stamps = [int(m.ranges[0]) for m in mc["/scan"]]
+        assert stamps == sorted(stamps) and stamps[-1] == 199  # everything after the damage is kept
+    # a damaged length field (it runs past the end): the walk resumes at the next chunk that checks
+    start, _ = spans[len(spans) // 10]
+    bad = bytearray(data)
+    bad[start + 6] ^= 0x01
+    (tmp_path / "len.mcap").write_bytes(bytes(bad))
+    got = recover(tmp_path / "len.mcap", tmp_path / "len_fixed.mcap")
+    assert got.skipped_records == 1 and 600 - 12 <= got.message_count < 600
+    # a length one byte short: lands inside the chunk; resumes at the next one
+    bad = bytearray(data)
+    bad[start + 1] = (bad[start + 1] - 1) % 256
+    (tmp_path / "short.mcap").write_bytes(bytes(bad))
+    got = recover(tmp_path / "short.mcap", tmp_path / "short_fixed.mcap")
+    assert 600 - 12 <= got.message_count < 600
+
+
+def test_recover_reports_an_unwritable_or_full_output_without_a_traceback(tmp_path):
+    good = tmp_path / "good.mcap"
+    write_sample(good, n=200)
+    with pytest.raises(McapFileError, match="cannot write"):
+        recover(good, tmp_path / "no" / "such" / "dir" / "out.mcap")
+    # a full disk: the file size limit makes the write fail as ENOSPC would (EFBIG), in a child process
+    code = (
+        "import resource, signal, sys\n"
+        "from mesa_deploy.cli import main\n"
+        "signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
+        "resource.setrlimit(resource.RLIMIT_FSIZE, (20000, 20000))\n"
+        f"sys.exit(main(['recover', {str(good)!r}, {str(tmp_path / 'out.mcap')!r}]))\n"
+    )
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "error:" in p.stderr and "cannot write" in p.stderr, p.stderr
+    assert "Traceback" not in p.stderr
+    assert not (tmp_path / "out.mcap").exists() and [q.name for q in tmp_path.iterdir()] == ["good.mcap"]
 
 
 def test_cli_inspect_and_recover(tmp_path, capsys):
@@ -306,3 +386,23 @@ def test_mesa_deploy_main_reports_bad_files_without_traceback(tmp_path, capsys, 
     assert capsys.readouterr().err.startswith(f"error: {bad}: not an MCAP file")
     assert cli.main(["recover", str(tmp_path / "none.mcap"), str(tmp_path / "out.mcap")]) == 2
     assert "cannot read" in capsys.readouterr().err
+
+
+def test_bus_recorder_records_only_payloads_that_decode(tmp_path):
+    """Garbage on ros2 channels is counted, not written: both ROS readers decode the whole file."""
+    path = tmp_path / "garbage.mcap"
+    rng = np.random.default_rng(3)
+    good = encode(scan(1))
+    with Bus(hub_settings(free_loopback_port())) as bus:
+        rec = McapRecorder(path, bus.codec)
+        sink = BusRecorder(bus, rec)
+        for i in range(40):
+            sink.feed("scan", encode(scan(i)), "")
+            sink.feed("scan", rng.integers(0, 256, int(rng.integers(0, 3000)), dtype=np.uint8).tobytes(), "")
+            sink.feed("scan", good[: len(good) // 2], "")  # truncated
+            sink.feed("cmd_vel", b"\x00\x01\x00\x00" + bytes(47), "")  # one byte short of a Twist
+            sink.feed("cmd_vel", encode(CmdVel(0.1, 0.0)), "")
+        rec.close()
+    assert sink.undecodable == {"/scan": 80, "/cmd_vel": 40} and "Twist" in sink.last_undecodable
+    rb, mc = read_both(path)
+    assert {k: len(v) for k, v in rb.items()} == {k: len(v) for k, v in mc.items()} == {"/scan": 40, "/cmd_vel": 40}
