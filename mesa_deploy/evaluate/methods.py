@@ -33,6 +33,7 @@ from ..policy.joint_state import JointState, robot_dim
 from ..policy.lookahead import current_joint_state, lookahead
 from ..policy.traced import TracedCall, TracedHead
 from ..policy.value_policy import action_space_for, to_tensors
+from ..resources import models_dir
 
 LEARNED = ("mesa", "sarl", "lstm_rl", "cadrl", "cam_rl")
 HEAD = {"mesa_head": "mesa"}  # one-pass policy-head rows -> the network they use
@@ -41,7 +42,7 @@ METHODS = (*LEARNED, *HEAD, *NON_LEARNED)
 LABELS = {"mesa": "MeSA", "mesa_head": "mesa (head)", "sarl": "SARL", "lstm_rl": "LSTM-RL", "cadrl": "CADRL",
           "cam_rl": "CAM-RL", "orca": "ORCA", "social_force": "Social force", "goal_seeker": "goal seeker"}
 MODEL_SUFFIX = {"circle-crossing": "-circle"}  # models folder naming per scenario (model cards)
-DEFAULT_MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+DEFAULT_MODELS_DIR = models_dir()
 
 
 def network_of(method: str) -> str | None:

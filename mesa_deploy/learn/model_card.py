@@ -17,8 +17,9 @@ from pathlib import Path
 import yaml
 
 from ..policy.checkpoint import load_checkpoint
+from ..resources import models_dir
 
-MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+MODELS_DIR = models_dir()
 
 
 def _val_rows(log: Path) -> list[dict[str, str]]:

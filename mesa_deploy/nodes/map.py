@@ -12,10 +12,11 @@ import time
 from pathlib import Path
 
 from ..nav.map_file import load_map
+from ..resources import data_dir
 from .convert import grid_record
 from .runtime import NodeContext, Spin, run_node
 
-MAPS_DIR = Path(__file__).resolve().parents[2] / "maps"
+MAPS_DIR = data_dir("maps")
 
 
 def resolve_map(name: str) -> Path:

@@ -31,9 +31,10 @@ from ..nav.safety import SafetyConfig, SafetyFilter
 from ..nav.scan import ScanData
 from ..policy.joint_state import JointState
 from ..policy.value_policy import ValuePolicy, action_space_for
+from ..resources import models_dir, runs_dir
 
-MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
-RUNS_DIR = Path(__file__).resolve().parents[2] / "runs" / "train"
+MODELS_DIR = models_dir()
+RUNS_DIR = runs_dir() / "train"
 
 
 def default_checkpoint(name: str = "mesa-tb3") -> Path | None:

@@ -21,9 +21,10 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError
+from ..resources import data_dir
 from .bullet import p
 
-URDF_DIR = Path(__file__).resolve().parents[2] / "robots" / "turtlebot3_urdf"
+URDF_DIR = data_dir("robots") / "turtlebot3_urdf"
 
 #: collision filter groups (bits): static world (ground, walls), robot links, human bodies.
 #: The robot collides with world and humans; LiDAR rays never hit the robot. A pair is tested only

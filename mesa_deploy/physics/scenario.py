@@ -26,6 +26,7 @@ from ..config import from_mapping, load_yaml
 from ..crowd.orca import OrcaConfig
 from ..errors import ConfigError
 from ..nav.map_file import load_map
+from ..resources import data_dir
 from .odometry import OdometryErrorConfig
 from .robot import DriveConfig
 
@@ -179,7 +180,7 @@ class SimConfig:
         return Path(self.source).parent / path
 
 
-SIM_DIR = Path(__file__).resolve().parents[2] / "sim"
+SIM_DIR = data_dir("sim")
 
 
 def load_sim(path: str | Path) -> SimConfig:
