@@ -10,7 +10,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet torch==2.13.0      # CPU wheel first, so no CUDA build is pulled
-	$(PY) -m pip install --quiet -e '.[dev]'
+	$(PY) -m pip install --quiet -e '.[dev,ros]'  # ros: Jazzy rclpy wheels for tests/robot
 	touch $(STAMP)
 
 install: $(STAMP)
