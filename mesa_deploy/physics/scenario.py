@@ -19,6 +19,7 @@ Example (``sim/corridor.yaml`` is the reference)::
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,9 +27,10 @@ from ..config import from_mapping, load_yaml
 from ..crowd.orca import OrcaConfig
 from ..errors import ConfigError
 from ..nav.map_file import load_map
-from ..resources import data_dir
+from ..resources import data_dir, scenario_file, shipped_map
 from .odometry import OdometryErrorConfig
-from .robot import DriveConfig
+from .placement import check_scenario
+from .robot import DriveConfig, robot_model
 
 Rect = tuple[float, float, float, float]
 
@@ -183,24 +185,64 @@ class SimConfig:
 SIM_DIR = data_dir("sim")
 
 
-def load_sim(path: str | Path) -> SimConfig:
+def shipped_names() -> list[str]:
+    """Names that have both a shipped map and a shipped scenario, sorted."""
+    return sorted(p.stem for p in SIM_DIR.glob("*.yaml") if shipped_map(p.stem).is_file())
+
+
+def resolve_map_arg(name: str | Path) -> Path:
+    """A ``--map`` value: a bare name that is no file → the shipped map; anything else a path."""
+    path = Path(name)
+    if path.suffix == "" and not path.exists():
+        return shipped_map(str(name))
+    return path
+
+
+def resolve_scenario_arg(name: str | Path) -> Path:
+    """A ``--scenario`` value: a bare name that is no file → the shipped scenario; anything else a path."""
+    path = Path(name)
+    if path.suffix == "" and not path.exists():
+        return scenario_file(str(name))
+    return path
+
+
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """Whether two paths name the same file (``os.path.samefile``; resolved paths when one is missing)."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return Path(a).resolve() == Path(b).resolve()
+
+
+def load_sim(path: str | Path, *, validate: bool = True) -> SimConfig:
     """Load and validate ``sim/<map>.yaml``; a bare name (``"corridor"``) means the shipped file.
+
+    With ``validate`` (default) the start, goal and human flows are checked against the map
+    (:func:`~.placement.check_scenario`: finite, on the map, free for the robot's footprint, the goal
+    reachable; flows' regions on free cells).
 
     Raises:
         ConfigError: unreadable file, unknown key, wrong type or bad value (names file and field); a
-            ``map`` that does not load (missing or invalid map YAML/image: the map's own error is quoted).
+            ``map`` that does not load (missing or invalid map YAML/image: the map's own error is quoted);
+            a map_server map YAML given instead of a scenario; a start, goal or flow region the map does
+            not allow.
     """
-    path = Path(path)
-    if path.suffix == "" and not path.exists():
-        path = SIM_DIR / f"{path}.yaml"
+    path = resolve_scenario_arg(path)
     data = load_yaml(path)
     if isinstance(data, dict) and "source" in data:
         raise ConfigError(f"{path}: unknown field(s) ['source'] for SimConfig")
+    if isinstance(data, dict) and "image" in data and "map" not in data:
+        raise ConfigError(
+            f"{path}: this is a map_server map YAML, not a sim scenario (a scenario names its map in "
+            f"field 'map'; see sim/corridor.yaml)"
+        )
     if isinstance(data, dict):
         data = {**data, "source": str(path)}
     cfg = from_mapping(SimConfig, data, source=str(path))
     try:  # the map is a user file too: validate it before anything starts
-        load_map(cfg.map_path())
+        occ_map = load_map(cfg.map_path())
     except ConfigError as exc:
         raise ConfigError(f"{path}: field 'map' = {cfg.map!r}: {exc}") from exc
+    if validate:
+        check_scenario(cfg, occ_map, robot_model(cfg.robot.model, str(path)).radius_m)
     return cfg

@@ -1,47 +1,122 @@
-"""Walls from an occupancy map (pure numpy): merged boxes for physics, outline segments for ORCA.
+"""Walls from an occupancy map (pure numpy/numba): merged boxes for physics, outline segments for ORCA.
 
-- :func:`merge_cells` covers the occupied cells exactly with few axis-aligned boxes: horizontal
-  runs per row, stacked upwards while the next row has the identical run (optimal for the
-  axis-aligned rooms, corridors and pillars of our maps; exact for any mask).
-- :func:`outline_segments` returns the boundary between occupied and passable cells as
-  maximal straight segments, the obstacle input ORCA needs (van den Berg et al. 2011 treat
-  obstacles as line segments). Edges that face unknown cells or the map border are dropped
-  (nobody walks there).
+- :func:`blocked_cells`: what the physics treats as solid: occupied cells *and* unknown cells (-1). A
+  SLAM map is unknown outside its walls and in the shadows of obstacles; a robot (or a human) must not
+  drive into space nobody has seen, so the simulated world is solid there.
+- :func:`merge_cells` covers a mask exactly with few disjoint axis-aligned boxes by greedy maximal
+  rectangles (numba, one pass in scan order; at every uncovered cell the larger of "widest run, then
+  as many rows as fit" and "tallest run, then as many columns as fit" is taken). Ragged SLAM walls and
+  unknown regions merge into a few boxes per jag instead of one box per cell.
+- :func:`boundary_boxes`: the boxes that touch a passable cell. A ray or a body starting in passable
+  space meets a box enclosed by other boxes only after one of these, so the physics needs no other.
+- :func:`outline_segments` returns the boundary between blocked and passable cells (and the grid's
+  edge next to passable cells) as maximal straight segments, the obstacle input ORCA needs (van den
+  Berg et al. 2011 treat obstacles as line segments).
 """
 
 from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
-from ..nav.map_file import OccupancyMap
+from ..nav.map_file import UNKNOWN, OccupancyMap
+
+
+def blocked_cells(occ_map: OccupancyMap, occupied_threshold: int = 50) -> np.ndarray:
+    """(H, W) bool: cells that are solid in the simulated world (occupied ≥ threshold, or unknown)."""
+    return (occ_map.data >= occupied_threshold) | (occ_map.data == UNKNOWN)
+
+
+@numba.njit(cache=True)
+def _greedy_rectangles(mask: np.ndarray) -> np.ndarray:  # pragma: no cover - numba
+    h, w = mask.shape
+    used = np.zeros((h, w), dtype=np.bool_)
+    out = np.empty((1024, 4), dtype=np.int64)
+    k = 0
+    for r in range(h):
+        for c in range(w):
+            if not mask[r, c] or used[r, c]:
+                continue
+            # A: widest run in this row, then grow over rows while the whole span is free to take
+            c1 = c
+            while c1 < w and mask[r, c1] and not used[r, c1]:
+                c1 += 1
+            ra = r + 1
+            while ra < h:
+                ok = True
+                for cc in range(c, c1):
+                    if not mask[ra, cc] or used[ra, cc]:
+                        ok = False
+                        break
+                if not ok:
+                    break
+                ra += 1
+            # B: tallest run in this column, then grow over columns
+            r1 = r
+            while r1 < h and mask[r1, c] and not used[r1, c]:
+                r1 += 1
+            cb = c + 1
+            while cb < w:
+                ok = True
+                for rr in range(r, r1):
+                    if not mask[rr, cb] or used[rr, cb]:
+                        ok = False
+                        break
+                if not ok:
+                    break
+                cb += 1
+            if (ra - r) * (c1 - c) >= (r1 - r) * (cb - c):
+                box_r1, box_c1 = ra, c1
+            else:
+                box_r1, box_c1 = r1, cb
+            for rr in range(r, box_r1):
+                for cc in range(c, box_c1):
+                    used[rr, cc] = True
+            if k == out.shape[0]:
+                bigger = np.empty((2 * k, 4), dtype=np.int64)
+                bigger[:k] = out
+                out = bigger
+            out[k, 0] = r
+            out[k, 1] = c
+            out[k, 2] = box_r1
+            out[k, 3] = box_c1
+            k += 1
+    return out[:k].copy()
 
 
 def merge_cells(mask: np.ndarray) -> np.ndarray:
-    """Cover ``mask`` (H, W) bool exactly with disjoint boxes.
+    """Cover ``mask`` (H, W) bool exactly with disjoint boxes (greedy maximal rectangles, see module doc).
 
     Returns:
         (K, 4) int64 ``[row0, col0, row1, col1]``, half-open (cells ``row0 ≤ r < row1``,
-        ``col0 ≤ c < col1``).
+        ``col0 ≤ c < col1``), in scan order of their first cell.
     """
-    mask = np.asarray(mask, dtype=bool)
-    h, _ = mask.shape
-    open_boxes: dict[tuple[int, int], int] = {}  # (col0, col1) -> row0
-    boxes: list[tuple[int, int, int, int]] = []
-    for r in range(h + 1):
-        runs: set[tuple[int, int]] = set()
-        if r < h:
-            padded = np.concatenate(([False], mask[r], [False]))
-            edges = np.flatnonzero(padded[1:] != padded[:-1])
-            runs = {(int(a), int(b)) for a, b in zip(edges[0::2], edges[1::2])}
-        for key in list(open_boxes):
-            if key not in runs:
-                boxes.append((open_boxes.pop(key), key[0], r, key[1]))
-        for key in runs:
-            open_boxes.setdefault(key, r)
-    out = np.array(sorted(boxes), dtype=np.int64).reshape(-1, 4)
-    return out
+    mask = np.ascontiguousarray(np.asarray(mask, dtype=bool))
+    if mask.ndim != 2 or mask.size == 0:
+        return np.zeros((0, 4), dtype=np.int64)
+    return _greedy_rectangles(mask).reshape(-1, 4)
+
+
+def boundary_boxes(boxes: np.ndarray, blocked: np.ndarray) -> np.ndarray:
+    """(K,) bool: which boxes of a cover of ``blocked`` touch a passable cell (8-neighbourhood).
+
+    A box all of whose neighbouring cells are blocked lies inside the solid region: no ray from and no
+    body in passable space reaches it before a boundary box.
+    """
+    boxes = np.asarray(boxes, dtype=np.int64).reshape(-1, 4)
+    passable = ~np.asarray(blocked, dtype=bool)
+    h, w = passable.shape
+    # summed-area table of passable cells: any passable cell in the box grown by one cell
+    sat = np.zeros((h + 1, w + 1), dtype=np.int64)
+    sat[1:, 1:] = np.cumsum(np.cumsum(passable, axis=0), axis=1)
+    r0 = np.clip(boxes[:, 0] - 1, 0, h)
+    c0 = np.clip(boxes[:, 1] - 1, 0, w)
+    r1 = np.clip(boxes[:, 2] + 1, 0, h)
+    c1 = np.clip(boxes[:, 3] + 1, 0, w)
+    count = sat[r1, c1] - sat[r0, c1] - sat[r1, c0] + sat[r0, c0]
+    return count > 0
 
 
 def rasterize_boxes(boxes: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
@@ -77,22 +152,23 @@ def _runs(flags: np.ndarray) -> list[tuple[int, int]]:
 
 
 def outline_segments(occ_map: OccupancyMap, *, occupied_threshold: int = 50) -> np.ndarray:
-    """Occupied/passable boundary as maximal segments in the map frame.
+    """Blocked/passable boundary as maximal segments in the map frame.
 
-    A cell is passable when it is neither occupied (value ≥ ``occupied_threshold``) nor
-    unknown (-1).
+    A cell is blocked when it is occupied (value ≥ ``occupied_threshold``) or unknown (-1), as in
+    :func:`blocked_cells`; outside the grid counts as blocked, so passable cells on the grid's edge get
+    a segment there too. Faces between two blocked cells are not segments (nobody walks there).
 
     Returns:
-        (S, 4) float64 ``[x1, y1, x2, y2]`` [m]. Segments are oriented with the occupied side on
+        (S, 4) float64 ``[x1, y1, x2, y2]`` [m]. Segments are oriented with the blocked side on
         the left (counter-clockwise around each obstacle), which ORCA implementations may use.
     """
-    occ = occ_map.data >= occupied_threshold
-    passable = (~occ) & (occ_map.data != -1)
+    occ = np.pad(blocked_cells(occ_map, occupied_threshold), 1, constant_values=True)
+    passable = ~occ
     h, w = occ.shape
-    segs: list[tuple[float, float, float, float]] = []  # in cell-corner grid coords (col, row)
+    segs: list[tuple[float, float, float, float]] = []  # in cell-corner grid coords (col, row) of the padded grid
     # horizontal edges between row r-1 and r (grid line y = r)
     for r in range(1, h):
-        # occupied below, passable above: wall's top face; walking along it with the wall on the
+        # blocked below, passable above: wall's top face; walking along it with the wall on the
         # left means going -x
         for a, b in _runs(occ[r - 1] & passable[r]):
             segs.append((b, r, a, r))
@@ -106,7 +182,7 @@ def outline_segments(occ_map: OccupancyMap, *, occupied_threshold: int = 50) -> 
             segs.append((c, b, c, a))
     if not segs:
         return np.zeros((0, 4))
-    g = np.array(segs, dtype=np.float64) * occ_map.resolution_m
+    g = (np.array(segs, dtype=np.float64) - 1.0) * occ_map.resolution_m  # undo the padding
     ox, oy, yaw = occ_map.origin_xy_yaw
     cs, sn = math.cos(yaw), math.sin(yaw)
     out = np.empty_like(g)

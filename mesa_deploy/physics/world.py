@@ -14,9 +14,11 @@ sub-step, and a LiDAR sweep is cast whenever one falls due at the profile's rate
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import replace
 from pathlib import Path
+from typing import Self
 
 import numpy as np
 
@@ -28,7 +30,7 @@ from .odometry import WheelOdometry
 from .robot import HUMAN_GROUP, RAY_GROUP, ROBOT_GROUP, WORLD_GROUP, RobotBody, clamp_cmd, robot_model
 from .scenario import SimConfig, load_sim
 from .types import HumansTruth, LaserScan, Odometry, RobotTruth, StepResult
-from .walls import boxes_to_world, merge_cells, outline_segments
+from .walls import blocked_cells, boundary_boxes, boxes_to_world, merge_cells, outline_segments
 
 NS = 1_000_000_000
 PARK_Z = -50.0  # height [m] at which humans far from the robot wait (out of contact and ray reach)
@@ -38,6 +40,37 @@ PARK_Z = -50.0  # height [m] at which humans far from the robot wait (out of con
 # per sub-step (~100 µs of a ~120 µs sub-step). RAY_GROUP in the mask keeps them visible to the
 # LiDAR's ray batch (walls, and humans in "bullet" mode).
 STATIC_MASK = ROBOT_GROUP | RAY_GROUP  # ground, walls and humans: touched by the robot and by rays only
+
+
+def wall_boxes(occ_map: OccupancyMap) -> tuple[np.ndarray, np.ndarray]:
+    """The map's solid region as boxes: (exact cover, the boxes the simulation builds).
+
+    The cover (:func:`~.walls.merge_cells`) holds every occupied and unknown cell
+    (:func:`~.walls.blocked_cells`). The simulation builds only the cover's boxes that touch a
+    passable cell (:func:`~.walls.boundary_boxes`: nothing in passable space reaches the others
+    first) plus, where passable cells lie on the grid's edge, a one-cell frame just outside the grid,
+    so that no robot leaves the map: outside the map is unknown space too.
+
+    Returns:
+        cover (K, 4) and built (K', 4) int64 cell boxes ``[row0, col0, row1, col1]`` (half-open;
+        the frame's boxes have indices -1 and H / W).
+    """
+    blocked = blocked_cells(occ_map)
+    cover = merge_cells(blocked)
+    built = cover[boundary_boxes(cover, blocked)]
+    h, w = blocked.shape
+    frame = []
+    if not blocked[0].all():
+        frame.append((-1, -1, 0, w + 1))
+    if not blocked[-1].all():
+        frame.append((h, -1, h + 1, w + 1))
+    if not blocked[:, 0].all():
+        frame.append((0, -1, h, 0))
+    if not blocked[:, -1].all():
+        frame.append((0, w, h, w + 1))
+    if frame:
+        built = np.concatenate([built, np.array(frame, dtype=np.int64)])
+    return cover, built
 
 
 class PhysicsWorld:
@@ -60,12 +93,12 @@ class PhysicsWorld:
         if sim.physics.lidar_noise_std_m is not None:
             prof = replace(prof, noise_std_m=sim.physics.lidar_noise_std_m)
         self.lidar_profile = prof
-        self.wall_boxes = merge_cells(self.map.occupied())
+        self.wall_boxes, self.solid_boxes = wall_boxes(self.map)
         self.wall_segments = outline_segments(self.map)
         self.gui = gui
         self.client = p.connect(p.GUI if gui else p.DIRECT)
         self.dt = 1.0 / sim.physics.physics_hz
-        self.substeps = int(round(sim.physics.control_period_s * sim.physics.physics_hz))
+        self.substeps = round(sim.physics.control_period_s * sim.physics.physics_hz)
         self._shape_cache: dict[int, int] = {}
         self._human_bodies: dict[int, int] = {}  # slot -> body id
         self._started = False
@@ -85,17 +118,15 @@ class PhysicsWorld:
                 pass
             self.client = -1
 
-    def __enter__(self) -> PhysicsWorld:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
 
     def __del__(self) -> None:  # pragma: no cover - best effort
-        try:
+        with contextlib.suppress(Exception):  # interpreter shutdown may have torn pybullet down
             self.close()
-        except Exception:
-            pass
 
     def _build_static(self) -> None:
         c = self.client
@@ -111,9 +142,9 @@ class PhysicsWorld:
         p.setCollisionFilterGroupMask(ground, -1, WORLD_GROUP, STATIC_MASK, physicsClientId=c)
         self.ground = ground
         self.wall_bodies: set[int] = set()
-        if self.wall_boxes.shape[0]:
+        if self.solid_boxes.shape[0]:
             # one static box body per merged box (a compound shape misses rays in pybullet 3.2.7)
-            centres, half, yaw = boxes_to_world(self.map, self.wall_boxes)
+            centres, half, yaw = boxes_to_world(self.map, self.solid_boxes)
             h = self.sim.physics.wall_height_m
             orn = p.getQuaternionFromEuler([0, 0, yaw])
             for (x, y), (hx, hy) in zip(centres, half):
@@ -134,7 +165,7 @@ class PhysicsWorld:
         cross-section is exactly the human's circle at every height of the straight part (the end
         caps reach below the ground, which static humans do not touch).
         """
-        key = int(round(radius * 1000))
+        key = round(radius * 1000)
         c = self.client
         h = self.sim.humans.height_m
         if key not in self._shape_cache:
@@ -179,7 +210,7 @@ class PhysicsWorld:
         p.changeDynamics(
             self.robot.body, -1, activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=self.client
         )
-        centres, half, grid_yaw = boxes_to_world(self.map, self.wall_boxes)
+        centres, half, grid_yaw = boxes_to_world(self.map, self.solid_boxes)
         self.lidar = Lidar(
             self.client, self.lidar_profile, self.sim.physics.human_rays, self.sim.physics.wall_rays,
             (centres, half, grid_yaw, self.sim.physics.wall_height_m),
@@ -229,7 +260,7 @@ class PhysicsWorld:
         if self.lidar.human_rays == "bullet":
             self._place_humans(xy, None)
         act = self.crowd.active
-        return self.lidar.cast(xyz, yaw, int(round(t * NS)), self.lidar_rng, (xy[act], self.crowd.radius[act]))
+        return self.lidar.cast(xyz, yaw, round(t * NS), self.lidar_rng, (xy[act], self.crowd.radius[act]))
 
     def _humans_xy_at(self, t: float) -> np.ndarray:
         """(N, 2) crowd positions interpolated to sim time ``t``."""
@@ -339,7 +370,7 @@ class PhysicsWorld:
     # ------------------------------------------------------------------ outputs
     def _result(self, scan: LaserScan | None, collisions: set[int], wall_contact: bool) -> StepResult:
         t = self.time_s
-        stamp = int(round(t * NS))
+        stamp = round(t * NS)
         x, y, _, yaw = self.robot.pose()
         vx, vy, wz = self.robot.velocity()
         _, _, el, er = self.robot.encoders()

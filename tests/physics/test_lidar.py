@@ -33,7 +33,7 @@ def _expected(world: PhysicsWorld, res) -> dict[float, float]:
 
 
 def _beam(scan, angle: float) -> int:
-    return int(round((angle - scan.angle_min_rad) / scan.angle_increment_rad)) % len(scan.ranges)
+    return round((angle - scan.angle_min_rad) / scan.angle_increment_rad) % len(scan.ranges)
 
 
 def test_range_to_walls_within_noise(room) -> None:
@@ -187,7 +187,7 @@ def test_analytic_wall_rays_equal_bullet_cast(name: str) -> None:
 
 
 def _box_corners(world: PhysicsWorld) -> np.ndarray:
-    centres, half, yaw = boxes_to_world(world.map, world.wall_boxes)
+    centres, half, yaw = boxes_to_world(world.map, world.solid_boxes)
     c, s = math.cos(yaw), math.sin(yaw)
     out = []
     for sx, sy in ((-1, -1), (-1, 1), (1, -1), (1, 1)):

@@ -58,6 +58,11 @@ def test_outline_of_a_pillar() -> None:
     data[2:4, 1:4] = 100  # 2 rows x 3 cols pillar
     m = OccupancyMap(data, 1.0, (0.0, 0.0, 0.0))
     segs = outline_segments(m)
+    on_edge = np.all((segs == 0.0) | (segs == 6.0), axis=1) | (segs[:, 0] == segs[:, 2]) & np.isin(
+        segs[:, 0], [0.0, 6.0]
+    ) | (segs[:, 1] == segs[:, 3]) & np.isin(segs[:, 1], [0.0, 6.0])
+    assert on_edge.sum() == 4  # the grid's edge next to free cells: outside the map is blocked
+    segs = segs[~on_edge]
     assert segs.shape == (4, 4)
     lengths = sorted(np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1]))
     assert lengths == [2.0, 2.0, 3.0, 3.0]
@@ -68,13 +73,17 @@ def test_outline_of_a_pillar() -> None:
     assert area == pytest.approx(6.0)
 
 
-def test_outline_ignores_unknown_and_border() -> None:
+def test_outline_faces_unknown_and_border_but_not_wall_backs() -> None:
     data = np.full((5, 5), -1, dtype=np.int8)
     data[:, 0] = 100
     data[:, 1:3] = 0
     m = OccupancyMap(data, 1.0, (0.0, 0.0, 0.0))
     segs = outline_segments(m)
-    np.testing.assert_allclose(segs, [[1.0, 0.0, 1.0, 5.0]])  # only the occupied|free face
+    # occupied|free face at x = 1, free|unknown face at x = 3, the grid's bottom and top edge under
+    # the free columns; nothing between the wall and the unknown cells or along the wall's back
+    key = sorted((round(min(a, c), 6), round(min(b, d), 6), round(max(a, c), 6), round(max(b, d), 6))
+                 for a, b, c, d in segs)  # fmt: skip
+    assert key == [(1.0, 0.0, 1.0, 5.0), (1.0, 0.0, 3.0, 0.0), (1.0, 5.0, 3.0, 5.0), (3.0, 0.0, 3.0, 5.0)]
 
 
 def test_point_segment_distance() -> None:
