@@ -145,6 +145,8 @@ class ZenohSettings:
         out["listen/endpoints"] = list(self.listen_endpoints)
         out["scouting/multicast/enabled"] = self.multicast_scouting
         out["scouting/gossip/enabled"] = self.gossip
+        # latched topics use zenoh's AdvancedPublisher (node_io), whose cache needs timestamps
+        out["timestamping/enabled"] = True
         if self.effective_mode == "client":  # wait for the hub (start order does not matter), then fail
             out["connect/timeout_ms"] = CLIENT_CONNECT_TIMEOUT_MS
             out["connect/exit_on_failure"] = True
@@ -190,6 +192,7 @@ class ZenohSettings:
             keys.add("listen/endpoints")
         if self.multicast_scouting:
             keys.add("scouting/multicast/enabled")
+        keys.add("timestamping/enabled")  # always: a latched topic's publisher cannot be declared without
         return keys
 
 

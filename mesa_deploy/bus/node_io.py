@@ -12,9 +12,18 @@
 
 Topics are names from :mod:`mesa_deploy.bus.topics`; the key gets the settings' namespace. Payloads
 carry the zenoh encoding ``application/cdr;<ros type>`` so a recorder can type keys it does not
-know. Latched topics (``map``, ``tf_static``): the publisher keeps its last payload and answers
-zenoh queries with it, and :meth:`Bus.subscribe` on such a topic also asks for that value once, so
-a late joiner gets the map without waiting for the next publication.
+know.
+
+Latched topics (``map``, ``tf_static``, QoS transient-local) are served the way
+zenoh-bridge-ros2dds serves a TRANSIENT_LOCAL route, so they meet the robot's in both directions:
+the publisher is a zenoh ``AdvancedPublisher`` with a cache of the topic's depth and publisher
+detection (the bridge's route toward a robot-side TRANSIENT_LOCAL reader is an ``AdvancedSubscriber``
+with history and late-publisher detection: it gets the map at once, whoever starts first), and
+:meth:`Bus.subscribe` on such a topic is an ``AdvancedSubscriber`` with history and late-publisher
+detection (it gets the robot's ``tf_static`` that the bridge's cache holds, published before the
+stack started). A plain zenoh ``get`` does not reach an AdvancedPublisher's cache, so the publisher
+also answers plain queries on the topic's key with its last payload (:meth:`Bus.get`). Every session
+runs with zenoh timestamping on, which the cache needs (:mod:`.config`).
 
 Callbacks run on zenoh's threads: by default one Python thread per subscription (zenoh-python's
 ``indirect`` callbacks), with ``Bus(..., ordered=True)`` (every node) on the session's receiving thread
@@ -73,14 +82,21 @@ class Publisher:
         self._codec.warm(msgtype_of(topic.record, self._codec))  # not in the first control step
         self._encoding = zenoh.Encoding.APPLICATION_CDR.with_schema(topic.msgtype)
         best_effort = topic.qos.reliability == "best_effort" and not lossless
-        self._pub = bus.session.declare_publisher(
-            self.key,
-            encoding=self._encoding,
-            congestion_control=zenoh.CongestionControl.DROP if best_effort else zenoh.CongestionControl.BLOCK,
-            priority=zenoh.Priority.INTERACTIVE_HIGH if topic.qos.express else zenoh.Priority.DATA,
-            express=topic.qos.express,
-            reliability=zenoh.Reliability.BEST_EFFORT if best_effort else zenoh.Reliability.RELIABLE,
-        )
+        opts: dict[str, Any] = {
+            "encoding": self._encoding,
+            "congestion_control": zenoh.CongestionControl.DROP if best_effort else zenoh.CongestionControl.BLOCK,
+            "priority": zenoh.Priority.INTERACTIVE_HIGH if topic.qos.express else zenoh.Priority.DATA,
+            "express": topic.qos.express,
+            "reliability": zenoh.Reliability.BEST_EFFORT if best_effort else zenoh.Reliability.RELIABLE,
+        }
+        if topic.qos.latched:  # the bridge's TRANSIENT_LOCAL route: cache = history depth (module doc)
+            import zenoh.ext as zext
+
+            self._pub = zext.declare_advanced_publisher(
+                bus.session, self.key, cache=zext.CacheConfig(max_samples=topic.qos.depth),
+                publisher_detection=True, **opts)  # fmt: skip
+        else:
+            self._pub = bus.session.declare_publisher(self.key, **opts)
         self.sent = 0
         self._last: bytes | None = None
         self._lock = threading.Lock()
@@ -89,17 +105,18 @@ class Publisher:
         if topic.qos.latched:
             self._queryable = bus.session.declare_queryable(self.key, self._answer)
 
-    def publish(self, msg: Any) -> bytes:
-        """Encode (unless ``msg`` is bytes) and send; returns the payload. Raises CodecError."""
+    def publish(self, msg: Any, attachment: bytes | None = None) -> bytes:
+        """Encode (unless ``msg`` is bytes) and send, with a zenoh ``attachment`` if given (e.g.
+        :func:`~mesa_deploy.bus.stamp_tag.stamp_attachment`); returns the payload. Raises CodecError."""
         t0 = now_ns() if self._trace is not None else 0
         payload = bytes(msg) if isinstance(msg, (bytes, bytearray, memoryview)) else encode(msg, self._codec)
         with self._lock:
             self._last = payload
         if self._trace is None:
-            self._pub.put(payload)
+            self._pub.put(payload) if attachment is None else self._pub.put(payload, attachment=attachment)
         else:
             t1 = now_ns()
-            self._pub.put(payload)
+            self._pub.put(payload) if attachment is None else self._pub.put(payload, attachment=attachment)
             self._trace.add(("pub", self.topic.name, getattr(msg, "stamp_ns", -1), t0, t1, now_ns()))
         self.sent += 1
         return payload
@@ -209,11 +226,14 @@ class Bus:
         self._publishers.append(pub)
         return pub
 
-    def subscribe(self, topic: str | Topic, callback: Callable[[Any], None], *, fetch_latched: bool = True) -> Subscription:
-        """Call ``callback(record)`` for every decodable sample on ``topic``.
+    def subscribe(self, topic: str | Topic, callback: Callable[..., None], *, fetch_latched: bool = True,
+                  with_attachment: bool = False) -> Subscription:  # fmt: skip
+        """Call ``callback(record)`` for every decodable sample on ``topic`` (``with_attachment``:
+        ``callback(record, attachment)``, the sample's zenoh attachment as bytes or None).
 
-        For a latched topic the current value is also requested once (unless ``fetch_latched`` is
-        false) and delivered through the same callback.
+        A latched topic is subscribed with history (an ``AdvancedSubscriber``, module doc): the
+        publishers' cached values, also of publishers that appear later, arrive through the same
+        callback; ``fetch_latched=False``: a plain subscriber, new publications only.
         """
         t = self.topic(topic)
         key = key_for(t, self.settings.namespace)
@@ -222,7 +242,8 @@ class Bus:
         self.codec.warm(msgtype_of(record, self.codec))  # not in the first control step
         trace = get_trace()
 
-        def handle(payload: bytes) -> None:
+        def handle(item: Any) -> None:
+            payload, attachment = item if with_attachment else (item, None)
             t_rx = now_ns() if trace is not None else 0
             try:
                 msg = decode(record, payload, self.codec)
@@ -232,7 +253,7 @@ class Bus:
                 return
             sub.received += 1
             try:
-                callback(msg)
+                callback(msg, attachment) if with_attachment else callback(msg)
             except Exception as exc:  # a node bug must not kill zenoh's thread silently
                 sub.callback_errors += 1
                 sub.last_error = f"{type(exc).__name__}: {exc}"
@@ -241,10 +262,18 @@ class Bus:
                 trace.add(("rx", t.name, getattr(msg, "stamp_ns", -1), t_rx, now_ns()))
 
         deliver = handle if self.faults is None else self.faults.wrap(t.name, handle)
-        sub._sub = self.session.declare_subscriber(key, self._handler(lambda sample: deliver(sample.payload.to_bytes())))
-        self._subscriptions.append(sub)
+        if with_attachment:
+            handler = self._handler(lambda sample: deliver((sample.payload.to_bytes(), _attachment(sample))))
+        else:
+            handler = self._handler(lambda sample: deliver(sample.payload.to_bytes()))
         if t.qos.latched and fetch_latched:
-            self.session.get(key, lambda reply: handle(reply.ok.payload.to_bytes()) if reply.ok else None)
+            import zenoh.ext as zext
+
+            history = zext.HistoryConfig(detect_late_publishers=True, max_samples=t.qos.depth)
+            sub._sub = zext.declare_advanced_subscriber(self.session, key, handler, history=history)
+        else:
+            sub._sub = self.session.declare_subscriber(key, handler)
+        self._subscriptions.append(sub)
         return sub
 
     def subscribe_raw(self, key_expr: str, callback: Callable[[str, bytes, str], None]) -> Subscription:
@@ -294,3 +323,8 @@ class Bus:
                 return True
             time.sleep(0.02)
         return False
+
+
+def _attachment(sample: Any) -> bytes | None:
+    att = sample.attachment
+    return None if att is None else att.to_bytes()
