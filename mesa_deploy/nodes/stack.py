@@ -71,7 +71,7 @@ def _module(name: str) -> list[str]:
 class StackRun:
     """One supervised run; :meth:`run` returns the exit code, :attr:`results` the finished episodes."""
 
-    def __init__(self, cfg: StackConfig, log: Any = print) -> None:
+    def __init__(self, cfg: StackConfig, log: Any = print, meter: EpisodeMeter | None = None) -> None:
         self.cfg = cfg
         self.log = log
         self.results: list[EpisodeResult] = []
@@ -80,7 +80,7 @@ class StackRun:
         self._lock = threading.Lock()
         # every truth/estimate sample by stamp (the meter scores in any arrival order); an episode is
         # the stamp window from its 'start' to its 'end' status, scored once its last estimates are in
-        self._meter = EpisodeMeter(MetricsConfig())
+        self._meter = meter if meter is not None else EpisodeMeter(MetricsConfig())
         self._episode_start_ns: int | None = None
         self._pending: list[tuple[dict[str, str], int, int, float]] = []  # (end status, first, last ns, deadline)
         self._episodes_done = 0
