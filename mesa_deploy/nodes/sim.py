@@ -9,16 +9,32 @@ Modes:
 
 * ``lockstep`` (default): after publishing step k the sim waits for the ``cmd_vel`` answering it, then
   steps. The message sequence is a function of the seed (tests, evaluation), and the run goes as fast
-  as the slowest node allows. If no command comes within ``--cmd-timeout`` wall seconds (a sample lost
-  while sessions were still connecting, a node being restarted) the step's scan and odometry are sent
-  again; every node re-sends its answer for a stamp it already handled (:mod:`.sync`).
+  as the slowest node allows. A command is paired with the step by the stamp of the scan it answers
+  (:mod:`.lockstep`; on Humble the stamp rides as a zenoh attachment, :mod:`mesa_deploy.bus.stamp_tag`):
+  duplicates, commands for stamps never published and commands without a stamp are dropped, counted
+  (``cmd_duplicates``, ``cmd_unexpected``, ``cmd_unstamped`` in the episode status) and reported on
+  stderr. If no answer comes within the adaptive resend timeout (smoothed answer latency + 4
+  deviations, at least 50 ms, doubling per resend of the step up to ``--cmd-timeout``: a sample lost, a
+  node being restarted) the step's scan and odometry are sent again; every node re-sends its answer
+  for a stamp it already handled (:mod:`.sync`). After ``--max-resends`` resends of one step the sim
+  gives up: the reason goes to stderr and as an ERROR ``sim/episode`` status (event ``gave_up``) on
+  ``diagnostics``, and the node exits 3.
 * ``realtime``: steps paced at ``control_period / --realtime-factor`` of wall time with the newest
-  command (a factor > 1 is faster than real time); the policy's own watchdog covers stalls. Like the
-  real robot, the sim stops by itself when ``cmd_vel`` goes quiet: a command is not applied beyond
-  ``--cmd-vel-timeout`` (0.5 s of sim time) after it arrived — the TurtleBot3 OpenCR firmware stops
-  its motors when no ``cmd_vel`` came for 500 ms (``CONTROL_MOTOR_TIMEOUT``, turtlebot3_core). This is
-  what stops the robot when the policy node itself is killed. The episode's end status reports
-  ``cmd_timeout_steps`` and ``cmd_age_max_s`` (the oldest command that still drove the robot, sim s).
+  command (a factor > 1 is faster than real time); the policy's own watchdog covers stalls.
+
+The robot side is modelled as the documented TurtleBot3 set-up has it (docs/hardware.md):
+
+* **Firmware** (OpenCR ``turtlebot3_ros2``, every mode): ``turtlebot3_node`` writes ``cmd_vel`` to the
+  board as integers of 0.01 m/s and 0.01 rad/s (``static_cast<int32_t>(x * 100)``, truncation), and
+  the board clamps them to its limits (:data:`FIRMWARE_LIMITS`). It keeps the last command for as long
+  as ``turtlebot3_node``'s heartbeat runs (``HEARTBEAT_TIMEOUT_MS`` = 500 ms applies to that heartbeat,
+  not to ``cmd_vel``): with ``--watchdog 0`` the sim drives on with the last command, as the bare
+  robot does when the stack dies or the link drops.
+* **Watchdog** (``robot_side/mesa_cmd_watchdog``, realtime mode, ``--watchdog 0.3`` by default): a
+  command is not applied beyond 0.3 s of sim time after it arrived (checked at the end of the step
+  about to run). This is what stops the robot when the policy node itself is killed. The episode's
+  end status reports ``cmd_timeout_steps`` and ``cmd_age_max_s`` (the oldest command that still drove
+  the robot, sim s).
 
 Time: ``stamp = time offset + sim time``; each episode starts 1 s after the previous one ended so stamps
 never go back (``--time-offset-ns`` continues after a restart). Episode events are published on
@@ -49,6 +65,7 @@ from ..bus.messages import (
     TransformStamped,
     Vec3,
 )
+from ..bus.stamp_tag import attachment_stamp
 from ..physics.scenario import load_sim
 from ..physics.types import StepResult
 from ..physics.world import PhysicsWorld
@@ -60,6 +77,7 @@ from .convert import (
     truth_humans_record,
     truth_pose_record,
 )
+from .lockstep import AnswerBook, ResendTimer
 from .runtime import NodeContext, run_node
 
 NS = 1_000_000_000
@@ -68,6 +86,14 @@ EPISODE_GAP_NS = NS  # stamps of consecutive episodes are this far apart
 # footprint, base_scan at (-0.032, 0, 0.172) in base_link.
 BASE_LINK_Z_M = 0.010
 SCAN_IN_BASE_LINK_M = (-0.032, 0.0, 0.172)
+# OpenCR turtlebot3_ros2 (turtlebot3.cpp, TurtleBot3Core::begin): max_linear = wheel_radius * 2 pi *
+# motor_rpm / 60, max_angular = max_linear / turning_radius; burger 0.033 m, 61 rpm, 0.080 m; waffle(_pi)
+# 0.033 m, 77 rpm, 0.1435 m. [m/s], [rad/s]
+FIRMWARE_LIMITS = {
+    "burger": (0.033 * 2 * np.pi * 61 / 60, 0.033 * 2 * np.pi * 61 / 60 / 0.080),  # 0.2108, 2.635
+    "waffle_pi": (0.033 * 2 * np.pi * 77 / 60, 0.033 * 2 * np.pi * 77 / 60 / 0.1435),  # 0.2661, 1.854
+}
+WATCHDOG_TIMEOUT_S = 0.3  # mesa_cmd_watchdog's default timeout_s
 INITIAL_POSE_COV = np.diag([0.05**2, 0.05**2, 0.05**2])
 
 
@@ -98,10 +124,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="humans avoid the robot (ORCA) whatever the scenario's humans.robot_visible says",
     )
     p.add_argument(
-        "--max-resends", type=int, default=30, help="lockstep: give up a run after this many resends"
+        "--max-resends", type=int, default=30, help="lockstep: give up after this many resends of one step"
     )
-    p.add_argument("--cmd-vel-timeout", type=float, default=0.5,
-                   help="realtime: a cmd_vel older than this stops the robot (as the TB3 firmware) [s sim]; 0 = off")  # fmt: skip
+    p.add_argument("--watchdog", "--cmd-vel-timeout", dest="watchdog", type=float, default=WATCHDOG_TIMEOUT_S,
+                   help="realtime: model the robot-side watchdog: a cmd_vel older than this stops the robot [s sim]; "
+                   "0 = the bare TB3 firmware, which keeps the last command")  # fmt: skip
 
 
 class EpisodeStats:
@@ -121,6 +148,7 @@ class EpisodeStats:
         self.cmd_timeout_steps = 0  # realtime: steps run with (0, 0) because cmd_vel was older than the timeout
         self.cmd_age_max_s = 0.0  # realtime: oldest moving command applied, at the end of its step [s sim]
         self.last_scan_ns = 0  # stamp of the episode's last scan: the last stamp the pipeline answers
+        self.mismatch: dict[str, int] = {}  # lockstep: commands dropped (AnswerBook.counters, this episode)
 
     def add(self, res: StepResult) -> None:
         self.steps += 1
@@ -141,6 +169,7 @@ class EpisodeStats:
                   ("steps", str(self.steps)), ("resends", str(self.resends)),
                   ("cmd_timeout_steps", str(self.cmd_timeout_steps)), ("cmd_age_max_s", f"{self.cmd_age_max_s:.3f}"),
                   ("last_scan_ns", str(self.last_scan_ns)))  # fmt: skip
+        values += tuple((k, str(v)) for k, v in self.mismatch.items())
         if self.latency_s:
             p50, p99 = np.percentile(np.asarray(self.latency_s) * 1e3, [50, 99])
             values += (("latency_p50_ms", f"{p50:.2f}"), ("latency_p99_ms", f"{p99:.2f}"),
@@ -293,6 +322,14 @@ def robot_command(cmds: CommandLog, timeout_s: float, realtime_factor: float,
     return cmd
 
 
+def firmware_command(model: str, cmd: tuple[float, float]) -> tuple[float, float]:
+    """What the TurtleBot3 firmware drives for ``cmd``: truncated to 0.01 m/s and 0.01 rad/s by
+    ``turtlebot3_node`` (int32 of x * 100), then clamped to the board's limits (:data:`FIRMWARE_LIMITS`)."""
+    v_max, w_max = FIRMWARE_LIMITS[model]
+    v, w = (float(np.trunc(x * 100.0) / 100.0) if np.isfinite(x) else 0.0 for x in cmd)
+    return min(max(v, -v_max), v_max), min(max(w, -w_max), w_max)
+
+
 def _restamp(rec: Any, stamp_ns: int) -> Any:
     return dataclasses.replace(rec, stamp_ns=stamp_ns)
 
@@ -305,7 +342,15 @@ def setup(ctx: NodeContext) -> Any:
     world = PhysicsWorld(sim_cfg, gui=a.gui)
     out = SimPublisher(ctx, lossless_scan=a.sim_mode in ("lockstep", "pipelined"))
     cmds = CommandLog()
-    ctx.bus.subscribe("cmd_vel", lambda c: cmds.add(float(c.v_mps), float(c.w_radps)))  # not under ctx.lock
+    book = AnswerBook()
+
+    def on_cmd(c: Any, attachment: bytes | None) -> None:  # not under ctx.lock
+        cmds.add(float(c.v_mps), float(c.w_radps))
+        stamp = attachment_stamp(attachment)
+        book.add(c.v_mps, c.w_radps, stamp if stamp is not None else (c.stamp_ns or None))  # Jazzy: the header
+
+    ctx.bus.subscribe("cmd_vel", on_cmd, with_attachment=True)
+    timer = ResendTimer(max_s=a.cmd_timeout)
     ctx.health.values.update(scenario=sim_cfg.source, mode=a.sim_mode, episodes=a.episodes)
     dt = sim_cfg.physics.control_period_s
     # lockstep: step k uses the answer to scan k; pipelined: the answer to scan k - 1 (computed while
@@ -321,6 +366,7 @@ def setup(ctx: NodeContext) -> Any:
         offset = a.time_offset_ns
         total_resends = 0
         pub_times: list[float] = []  # wall time each scan was published (index = scan number)
+        scan_stamps: list[int] = []  # its stamp
         cmd = (0.0, 0.0)
         for e in range(a.episodes):
             stats = EpisodeStats(e, a.seed + e)
@@ -330,38 +376,56 @@ def setup(ctx: NodeContext) -> Any:
             ctx.health.ok(f"episode {e} running")
             t_wall0 = time.monotonic()
             first_scan = len(pub_times)
+            book.new_episode()
+            seen = book.counters()
             cmd = (0.0, 0.0)
             while not ctx.stop.is_set():
+                if res.scan is not None:
+                    book.expect(offset + res.stamp_ns)
                 t_pub = time.perf_counter()
                 if out.step(res, offset):
                     pub_times.append(t_pub)
+                    scan_stamps.append(offset + res.stamp_ns)
                 if stats.outcome != "running":
                     break
                 world.prepare_step()  # the crowd's ORCA update runs while the pipeline computes the command
                 if lag is not None:
                     need = len(pub_times) - lag  # answers needed before this step
                     if need > first_scan:  # else: no scan of this episode answered yet → keep (0, 0)
-                        while not cmds.wait_for(need, a.cmd_timeout):
+                        want = scan_stamps[need - 1]
+                        wait, step_resends = timer.timeout(), 0
+                        while not book.wait(want, wait):
                             if ctx.stop.is_set():
                                 return
+                            step_resends += 1
                             stats.resends += 1
                             total_resends += 1
-                            if total_resends > a.max_resends:
-                                ctx.health.error(f"no cmd_vel after {total_resends} resends; giving up")
-                                raise SystemExit(3)
+                            if step_resends > a.max_resends:
+                                give_up(ctx, out, stats, offset + res.stamp_ns, want, pub_times[need - 1],
+                                        a.max_resends, book)  # fmt: skip
                             out.resend()
-                        cmd = cmds.get(need - 1)
+                            wait = timer.backoff(wait)
+                        if step_resends == 0:  # Karn: only unambiguous latencies feed the timer
+                            timer.observe(book.arrival(want) - pub_times[need - 1])  # type: ignore[operator]
+                        cmd = book.get(want)
                 else:
                     wait = t_wall0 + (stats.steps + 1) * dt / a.realtime_factor - time.monotonic()
                     if wait > 0 and ctx.stop.wait(wait):
                         return
-                    cmd = robot_command(cmds, a.cmd_vel_timeout, a.realtime_factor, stats)
-                res = world.step(cmd)
+                    cmd = robot_command(cmds, a.watchdog, a.realtime_factor, stats)
+                res = world.step(firmware_command(sim_cfg.robot.model, cmd))
                 stats.add(res)
                 ctx.health.values.update(episode=e, sim_time_s=round(stats.time_s, 2), resends=total_resends)
             if lag is not None:  # wait for the answer to the episode's last scan: it belongs to this episode
-                cmds.wait_for(len(pub_times), a.cmd_timeout)
-                stats.latency_s = cmds.latencies(pub_times, first_scan)
+                if len(pub_times) > first_scan:
+                    book.wait(scan_stamps[-1], a.cmd_timeout)
+                stats.latency_s = book.latencies(scan_stamps[first_scan:], pub_times[first_scan:])
+                stats.mismatch = {k: v - seen[k] for k, v in book.counters().items()}
+                if any(stats.mismatch.values()):
+                    dropped = ", ".join(f"{v} {k.removeprefix('cmd_')}" for k, v in stats.mismatch.items() if v)
+                    print(f"sim: episode {e}: cmd_vel not paired with a scan and dropped: {dropped}"
+                          + (f" (last: {book.last_mismatch})" if book.last_mismatch else ""),
+                          file=sys.stderr, flush=True)  # fmt: skip
             else:  # realtime: the last scan's answer is due within one period
                 ctx.stop.wait(dt / a.realtime_factor)
                 stats.latency_s, stats.unanswered_scans = cmds.window_latencies(pub_times, first_scan)
@@ -373,6 +437,24 @@ def setup(ctx: NodeContext) -> Any:
         world.close()
 
     return spin
+
+
+def give_up(ctx: NodeContext, out: SimPublisher, stats: EpisodeStats, stamp_ns: int, want_ns: int,
+            published: float, max_resends: int, book: AnswerBook) -> None:  # fmt: skip
+    """Lockstep: no answer to one step after ``max_resends`` resends. Says why on stderr and on
+    ``diagnostics`` (an ERROR ``sim/episode`` status, event ``gave_up``, value ``reason``), then exits 3."""
+    reason = (f"no cmd_vel answering the scan stamped {want_ns} (episode {stats.index}, step {stats.steps}) "
+              f"after {max_resends} resends over {time.perf_counter() - published:.1f} s "
+              f"(--max-resends {max_resends} per step); dropped so far: "
+              + ", ".join(f"{v} {k.removeprefix('cmd_')}" for k, v in book.counters().items()))  # fmt: skip
+    st = stats.status("gave_up")
+    st = DiagnosticStatus(DiagnosticStatus.ERROR, st.name, f"gave up: {reason}", st.hardware_id,
+                          (*st.values, ("reason", reason)))  # fmt: skip
+    ctx.health.error(f"gave up: {reason}")
+    print(f"sim: error: gave up: {reason}", file=sys.stderr, flush=True)
+    out.publish("diagnostics", DiagnosticArray(stamp_ns, (st,)))
+    time.sleep(0.3)  # let the status leave before the session closes
+    raise SystemExit(3)
 
 
 def main(argv: list[str] | None = None) -> int:
