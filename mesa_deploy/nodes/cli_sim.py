@@ -4,6 +4,15 @@ Every node runs as its own process (sim, map, localization, detector, planner, p
 episode and in total it prints success, collisions, time, path length, localisation error, detection
 precision/recall and warning-zone intrusions, measured against the sim's ground-truth topics.
 
+One source of truth for map and world: the scenario names its map (field ``map``), and the nodes are
+served exactly that map. ``--scenario FILE`` alone uses its map; ``--map NAME`` (or a map YAML path)
+alone picks the shipped scenario ``sim/NAME.yaml``; both together must agree (the same file), else
+the run is refused with an ``error:``. A map YAML given as ``--scenario`` (or a scenario as ``--map``)
+is refused too.
+
+``--results-json FILE`` appends one JSON object per finished episode (every field of the summary row,
+the outcome's ``reason`` where the summary has one, and the ground-truth trajectory) as each ends.
+
 Default (no flags): corridor map and scenario, one episode, headless, deterministic lockstep (as fast
 as the pipeline runs), a recording in ``runs/``. ``--realtime-factor X`` paces the sim at X × real time
 instead. Exit code: 0 every episode succeeded, 1 some did not, 3 the stack failed (a node crashed more
@@ -13,13 +22,22 @@ than ``--max-restarts`` times or never became ready), 130 interrupted.
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
+import math
 import time
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from ..bus import ZenohSettings
 from ..bus.live_view import check_available
+from ..config import load_yaml
 from ..errors import ConfigError
-from ..physics.scenario import load_sim
+from ..physics.scenario import load_sim, resolve_map_arg, resolve_scenario_arg, same_file
+from ..resources import scenario_file
+from .metrics import EpisodeMeter, EpisodeResult, MetricsConfig
 from .runtime import add_fault_arguments, fault_argv, fault_config_from_args
 from .stack import PIPELINE, StackConfig, StackRun
 
@@ -28,9 +46,20 @@ RUNS = Path("runs")
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
-        "--map", default="corridor", help="map name (maps/NAME.yaml) or YAML path (default corridor)"
+        "--map",
+        default=None,
+        help="map name (maps/NAME.yaml, its scenario sim/NAME.yaml) or map YAML path; with --scenario it must "
+        "be the scenario's map (default: the scenario's map, else corridor)",
     )
-    p.add_argument("--scenario", default=None, help="sim scenario file (default sim/<map>.yaml)")
+    p.add_argument(
+        "--scenario", default=None, help="sim scenario file or name; it names its map (default sim/<map>.yaml)"
+    )
+    p.add_argument(
+        "--results-json",
+        default=None,
+        metavar="FILE",
+        help="append one JSON object per finished episode (metrics, reason, trajectory) as each ends",
+    )
     p.add_argument("--episodes", type=int, default=1, help="episodes to run (default 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode (episode i uses seed + i)")
     p.add_argument("--gui", action="store_true", help="show the pybullet GUI")
@@ -71,6 +100,71 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_fault_arguments(p)  # passed on to every node (docs/reliability.md)
 
 
+def _kind(path: Path) -> str:
+    """``"map"``, ``"scenario"`` or ``"other"`` by the YAML's keys (unreadable files: ``"other"``)."""
+    if not path.is_file():
+        return "other"
+    try:
+        doc = load_yaml(path)
+    except ConfigError:
+        return "other"
+    if isinstance(doc, dict) and "image" in doc and "map" not in doc:
+        return "map"
+    if isinstance(doc, dict) and "map" in doc:
+        return "scenario"
+    return "other"
+
+
+def resolve_map_and_scenario(map_arg: str | None, scenario_arg: str | None) -> tuple[str, str]:
+    """The (map, scenario) pair a run uses, from ``--map`` / ``--scenario`` (see the module doc).
+
+    Returns the values passed to the map and sim nodes: the user's bare names where they were given
+    and agree, else paths. Raises ConfigError (naming both files) for a mismatch or a swapped kind.
+    """
+    if scenario_arg is not None:
+        scen = resolve_scenario_arg(scenario_arg)
+        if _kind(scen) == "map":
+            raise ConfigError(
+                f"--scenario {scenario_arg}: {scen} is a map_server map YAML, not a sim scenario; pass it as "
+                f"--map {scenario_arg} (its scenario is sim/NAME.yaml) or give a scenario that names it"
+            )
+        sim = load_sim(scen)  # ConfigError names file and field (map, start, goal, flows)
+        scen_map = sim.map_path()
+        if map_arg is None:
+            return str(scen_map.resolve()), scenario_arg
+        given = resolve_map_arg(map_arg)
+        if not same_file(given, scen_map):
+            raise ConfigError(
+                f"--map {map_arg} ({given}) is not the map of --scenario {scenario_arg}: {sim.source} field 'map' "
+                f"= {sim.map!r} ({scen_map}); drop --map (the scenario names its map) or pass a scenario for it"
+            )
+        return map_arg, scenario_arg
+    map_arg = map_arg or "corridor"
+    given = resolve_map_arg(map_arg)
+    kind = _kind(given)
+    if kind == "scenario":
+        raise ConfigError(
+            f"--map {map_arg}: {given} is a sim scenario, not a map_server map YAML; pass it as --scenario {map_arg}"
+        )
+    if not given.is_file():
+        raise ConfigError(f"--map {map_arg}: map file {given} not found")
+    scen = scenario_file(given.stem)
+    if not scen.is_file():
+        raise ConfigError(
+            f"--map {map_arg}: no scenario sim/{given.stem}.yaml for this map; pass --scenario FILE (a scenario "
+            f"names its map in field 'map', robot start/goal and human flows: see sim/corridor.yaml)"
+        )
+    sim = load_sim(scen)
+    if not same_file(given, sim.map_path()):
+        raise ConfigError(
+            f"--map {map_arg} ({given}) is not the map of its scenario {scen} (field 'map' = {sim.map!r}, "
+            f"{sim.map_path()}); pass --scenario FILE for this map"
+        )
+    if Path(map_arg).suffix == "" and not Path(map_arg).exists():
+        return map_arg, map_arg  # shipped names: the nodes resolve them the same way
+    return str(given.resolve()), str(scen)
+
+
 def config_from_args(args: argparse.Namespace) -> StackConfig:
     if args.episodes < 1:
         raise ConfigError(f"--episodes must be >= 1, got {args.episodes}")
@@ -78,10 +172,9 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
         raise ConfigError("--pipelined and --realtime-factor exclude each other")
     if args.realtime_factor is not None and not args.realtime_factor > 0:
         raise ConfigError(f"--realtime-factor must be > 0, got {args.realtime_factor}")
-    scenario = args.scenario or args.map
-    load_sim(scenario)  # validate before starting any process (ConfigError names file and field)
+    map_value, scenario = resolve_map_and_scenario(args.map, args.scenario)
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    record = None if args.no_record else Path(args.record or RUNS / f"sim-{Path(args.map).stem}-{stamp}.mcap")
+    record = None if args.no_record else Path(args.record or RUNS / f"sim-{resolve_map_arg(map_value).stem}-{stamp}.mcap")
     if record is not None:
         record.parent.mkdir(parents=True, exist_ok=True)
     faults = fault_config_from_args(args)  # ConfigError for a bad probability or delay
@@ -91,7 +184,7 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
     if args.foxglove is not None:
         check_available(args.foxglove)
     return StackConfig(
-        map=args.map, scenario=scenario, episodes=args.episodes, seed=args.seed,
+        map=map_value, scenario=scenario, episodes=args.episodes, seed=args.seed,
         mode=("pipelined" if args.pipelined else "lockstep") if args.realtime_factor is None else "realtime", realtime_factor=args.realtime_factor or 1.0,
         gui=args.gui, record=record, checkpoint=args.checkpoint, head=args.head,
         run_dir=Path(args.run_dir or RUNS / f"stack-{stamp}"), zenoh=ZenohSettings(distro=args.distro),
@@ -100,10 +193,69 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
     )  # fmt: skip
 
 
+class TrajectoryMeter(EpisodeMeter):
+    """The summary's meter, also keeping each scored episode's ground-truth trajectory (x, y per stamp)."""
+
+    def __init__(self, config: MetricsConfig | None = None) -> None:
+        super().__init__(config)
+        self._xy: dict[int, tuple[float, float]] = {}
+        self.trajectories: dict[int, list[list[float]]] = {}
+
+    def truth_pose(self, stamp_ns: int, xy_yaw: np.ndarray) -> None:
+        super().truth_pose(stamp_ns, xy_yaw)
+        self._xy[int(stamp_ns)] = (float(xy_yaw[0]), float(xy_yaw[1]))
+
+    def finish(self, episode: int, *args: Any, window: tuple[int, int] | None = None, **kw: Any) -> EpisodeResult:
+        lo, hi = window if window is not None else (-math.inf, math.inf)
+        stamps = sorted(s for s in self._xy if lo <= s <= hi)
+        self.trajectories[episode] = [[round(self._xy[s][0], 3), round(self._xy[s][1], 3)] for s in stamps]
+        for s in [s for s in self._xy if s <= hi]:
+            del self._xy[s]
+        return super().finish(episode, *args, window=window, **kw)
+
+
+def result_record(r: EpisodeResult, trajectory: list[list[float]] | None) -> dict[str, Any]:
+    """One episode as a JSON-ready dict: every dataclass field, success / precision / recall, the trajectory."""
+    rec: dict[str, Any] = {}
+    for f in dataclasses.fields(r):
+        v = getattr(r, f.name)
+        rec[f.name] = v if not isinstance(v, float) or math.isfinite(v) else None
+    for name in ("success", "precision", "recall"):
+        v = getattr(r, name)
+        rec[name] = v if not isinstance(v, float) or math.isfinite(v) else None
+    rec.setdefault("reason", "")
+    rec["trajectory"] = trajectory or []
+    return rec
+
+
 def run(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
-    stack = StackRun(cfg)
+    results_path = Path(args.results_json) if args.results_json else None
+    if results_path is not None:
+        try:
+            results_path.parent.mkdir(parents=True, exist_ok=True)
+            results_path.open("a").close()
+        except OSError as exc:
+            raise ConfigError(f"--results-json {results_path}: cannot write ({exc.strerror or exc})") from exc
+    meter = TrajectoryMeter(MetricsConfig())
+    written = 0
+    stack: StackRun | None = None
+
+    def log(line: str) -> None:
+        nonlocal written
+        print(line, flush=True)
+        if results_path is None or stack is None:
+            return
+        with results_path.open("a") as fh:
+            while written < len(stack.results):
+                r = stack.results[written]
+                common = {"map": cfg.map, "scenario": str(cfg.scenario)}
+                fh.write(json.dumps({**common, **result_record(r, meter.trajectories.pop(r.episode, None))}) + "\n")
+                written += 1
+
+    stack = StackRun(cfg, log=log, meter=meter)
     code = stack.run()
+    log("")  # any result not yet written
     for path in stack.recordings:
         print(f"recording: {path}")
     print(
