@@ -8,8 +8,13 @@ own implementation):
    pose is first aligned to the map (:mod:`.scan_match`): between filter updates the localiser's
    pose carries the odometry's yaw drift (degrees), which would turn distant wall points into
    false detections.
-2. **Static removal** — a point within ``static_tolerance_m`` of an occupied map cell is explained by
-   the map (exact Euclidean distance transform of the map, computed once).
+2. **Static removal** — a point within ``static_tolerance_m`` (+ the localisation margin, below) of a
+   solid map cell is explained by the map (exact Euclidean distance transform of the map, computed
+   once). Solid = occupied (≥ ``occupied_threshold``) and, with ``unknown_is_static``, unknown (-1): a
+   SLAM map is unknown outside its ragged walls and inside pillars, and the world there is solid. The
+   localisation margin is ``min(pose_std_gain · σ, max_pose_margin_m)`` for the position standard
+   deviation ``σ`` the caller passes (the localiser's covariance): a pose known to ±5 cm places wall
+   points up to ~10 cm off the wall.
 3. **Segmentation** — consecutive remaining points (in beam order) belong to one group while their
    distance is below ``group_distance_m + group_beam_factor · r · angle_increment`` (the spacing of
    two neighbouring beams at range ``r`` grows linearly with ``r``) *and* their beams are at most
@@ -28,7 +33,13 @@ own implementation):
 6. **Merge** — circles whose centres are closer than ``max(r1, r2)`` are merged (points pooled, refit).
 7. **Reject** — fewer than ``min_points`` points; a chord longer than ``2 · max_radius_m`` (walls,
    furniture absent from the map); an extent ``chord + r · angle_increment`` (the chord plus one beam
-   spacing, what the points can under-measure) below ``2 · min_radius_m`` (table legs, poles).
+   spacing, what the points can under-measure) below ``2 · min_radius_m`` (table legs, poles); a centre
+   closer than ``centre_clearance_m`` to a solid map cell (a person's centre is at least its radius,
+   ≥ 0.2 m, from any wall; a circle centred in or at a wall is a remnant of the wall or of a mapped
+   pillar the map draws slightly smaller than it is).
+
+Static round obstacles that the map does *not* explain (a pillar or bin absent from the map) are
+recognised over time by the tracker (:mod:`.tracking`, static-obstacle memory).
 """
 
 from __future__ import annotations
@@ -61,13 +72,18 @@ class DetectorConfig:
     occupied_threshold: int = 65  # map values ≥ this are obstacles
     max_beam_gap: int = 1  # consecutive points of a group are at most this many beams apart (0: no limit) [-]
     refine_pose: bool = True  # align the scan to the map before static removal (needs a map) [-]
+    unknown_is_static: bool = True  # unknown map cells (-1) explain scan points like occupied ones [-]
+    pose_std_gain: float = 2.0  # localisation margin = gain x position std (2 σ) [-]
+    max_pose_margin_m: float = 0.10  # cap of the localisation margin [m]
+    centre_clearance_m: float = 0.10  # a circle centred closer than this to a solid cell is the map's [m]
     scan_match: ScanMatchConfig = field(default_factory=ScanMatchConfig)
 
     def __post_init__(self) -> None:
         if self.max_beam_gap < 0:
             raise ConfigError(f"DetectorConfig: field 'max_beam_gap' must be ≥ 0, got {self.max_beam_gap}")
         for name in ("max_range_m", "static_tolerance_m", "group_distance_m", "group_beam_factor",
-                     "split_depth_m", "min_radius_m", "max_radius_m"):
+                     "split_depth_m", "min_radius_m", "max_radius_m", "pose_std_gain", "max_pose_margin_m",
+                     "centre_clearance_m"):
             v = getattr(self, name)
             if not math.isfinite(v) or v < 0:
                 raise ConfigError(f"DetectorConfig: field '{name}' must be finite and ≥ 0, got {v!r}")
@@ -206,6 +222,8 @@ class HumanDetector:
         self._field: DistanceField | None = None
         if grid is not None:
             occ = grid.data >= self.config.occupied_threshold
+            if self.config.unknown_is_static:
+                occ = occ | (grid.data < 0)
             self._dist = (ndimage.distance_transform_edt(~occ) * grid.resolution_m if occ.any()
                           else np.full(grid.shape, np.inf))
             self._field = DistanceField(grid, self._dist) if occ.any() else None
@@ -221,9 +239,12 @@ class HumanDetector:
         return out
 
     def detect(self, scan: ScanData, robot_pose_xy_yaw: np.ndarray,
-               sensor_offset: np.ndarray = (0.0, 0.0, 0.0)) -> Detections:
-        """Detect humans in ``scan`` taken at ``robot_pose_xy_yaw`` (3,) (map frame)."""
+               sensor_offset: np.ndarray = (0.0, 0.0, 0.0), pose_std_m: float = 0.0) -> Detections:
+        """Detect humans in ``scan`` taken at ``robot_pose_xy_yaw`` (3,) (map frame); ``pose_std_m``: the
+        position standard deviation of that pose (widens the static tolerance, module doc step 2)."""
         cfg = self.config
+        sigma = float(pose_std_m) if math.isfinite(pose_std_m) and pose_std_m > 0 else 0.0
+        tolerance = cfg.static_tolerance_m + min(cfg.pose_std_gain * sigma, cfg.max_pose_margin_m)
         pose = np.asarray(robot_pose_xy_yaw, dtype=np.float64).reshape(3)
         pts = scan_to_points(scan, pose, sensor_offset)
         keep = pts.range_m <= cfg.max_range_m
@@ -236,7 +257,7 @@ class HumanDetector:
                 xy = move_points(xy, pose, m.pose_xy_yaw)
                 origin = move_points(origin[None], pose, m.pose_xy_yaw)[0]
                 pose, refined = m.pose_xy_yaw, True
-        dyn = self.static_distance(xy) > cfg.static_tolerance_m
+        dyn = self.static_distance(xy) > tolerance
         xy, rng_m, beam = xy[dyn], rng_m[dyn], beam[dyn]
         empty = Detections(np.zeros((0, 2)), np.zeros(0), np.zeros(0, np.int64), scan.stamp_ns, len(xy),
                            pose, refined)
@@ -282,6 +303,9 @@ class HumanDetector:
             if chord > 2 * cfg.max_radius_m or chord + inc * float(rng_m[g].max()) < 2 * cfg.min_radius_m:
                 continue
             out.append((c, r, len(g)))
+        if out and self.grid is not None:
+            clear = self.static_distance(np.array([o[0] for o in out])) >= cfg.centre_clearance_m
+            out = [o for o, ok in zip(out, clear) if ok]
         if not out:
             return empty
         return Detections(centers_xy=np.array([o[0] for o in out]), radii_m=np.array([o[1] for o in out]),

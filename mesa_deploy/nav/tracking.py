@@ -16,7 +16,19 @@ minimised with :func:`scipy.optimize.linear_sum_assignment`; gated pairs are nev
 Track life: an unassigned detection starts a *tentative* track (velocity 0, std
 ``init_speed_std_mps``); it is *confirmed* after ``confirm_hits`` associated scans and deleted if it
 misses ``tentative_max_misses`` scans before that; a confirmed track is deleted once it has not been
-seen for ``max_coast_s``. Only confirmed tracks are reported. Ids are never reused.
+seen for ``max_coast_s`` (until then it coasts on the constant-velocity prediction, reported at its
+predicted position, so a person hidden for a few scans keeps its id). Only confirmed tracks are
+reported. Ids are never reused.
+
+Static-obstacle memory (round things the map does not explain: a pillar, a bin, a post missing from
+the map): a track whose every measured position has stayed within ``static_max_displacement_m`` of its
+first one for ``static_after_s`` is not a person walking but a static obstacle. It is removed from the
+tracks and remembered as a disc (mean measured position, largest measured radius); from then on a
+detection whose centre lies within that radius + ``static_margin_m`` of a remembered disc is dropped
+before association. A remembered disc that no detection has confirmed for ``static_forget_s`` is
+forgotten (something that stood there moved away). The price: a person who stands still from the moment
+it is first seen is reported for ``static_after_s`` only; a person who walked and then stopped has moved
+more than ``static_max_displacement_m`` since its first measurement and stays a track.
 """
 
 from __future__ import annotations
@@ -44,9 +56,14 @@ class TrackerConfig:
     tentative_max_misses: int = 1  # misses that delete a tentative track [-]
     max_coast_s: float = 0.6  # a confirmed track unseen this long is deleted [s]
     radius_smoothing: float = 0.2  # EMA weight of a new radius measurement [-]
+    static_after_s: float = 3.0  # a track that has not moved for this long is a static obstacle [s]
+    static_max_displacement_m: float = 0.3  # "not moved": every measurement this close to the first [m]
+    static_margin_m: float = 0.10  # detections within a remembered disc's radius + this are dropped [m]
+    static_forget_s: float = 10.0  # a remembered disc no detection confirmed for this long is forgotten [s]
 
     def __post_init__(self) -> None:
-        for name in ("accel_std_mps2", "meas_std_m", "init_speed_std_mps", "gate_chi2", "gate_max_m", "max_coast_s"):
+        for name in ("accel_std_mps2", "meas_std_m", "init_speed_std_mps", "gate_chi2", "gate_max_m", "max_coast_s",
+                     "static_after_s", "static_max_displacement_m", "static_margin_m", "static_forget_s"):
             v = getattr(self, name)
             if not math.isfinite(v) or v <= 0:
                 raise ConfigError(f"TrackerConfig: field '{name}' must be finite and > 0, got {v!r}")
@@ -89,6 +106,15 @@ class MultiTracker:
         self.last_seen_ns = np.zeros(0, np.int64)
         self.confirmed = np.zeros(0, bool)
         self.radius = np.zeros(0)
+        self.anchor = np.zeros((0, 2))  # first measured position of each track [m]
+        self.max_disp = np.zeros(0)  # largest distance of a measurement from the anchor [m]
+        self.first_seen_ns = np.zeros(0, np.int64)
+        self.meas_sum = np.zeros((0, 2))  # sum of measured positions (their mean is a static disc's centre)
+        self.meas_n = np.zeros(0, np.int64)
+        self.max_radius = np.zeros(0)  # largest measured radius [m]
+        # static-obstacle memory: (S, 3) discs (x, y, r) and when a detection last confirmed each [ns]
+        self.static_xyr = np.zeros((0, 3))
+        self.static_seen_ns = np.zeros(0, np.int64)
         self._next_id = 1
         self._stamp_ns: int | None = None
 
@@ -107,7 +133,8 @@ class MultiTracker:
         self.P = f @ self.P @ f.T + q * qm
 
     def _keep(self, mask: np.ndarray) -> None:
-        for name in ("x", "P", "ids", "hits", "misses", "last_seen_ns", "confirmed", "radius"):
+        for name in ("x", "P", "ids", "hits", "misses", "last_seen_ns", "confirmed", "radius", "anchor",
+                     "max_disp", "first_seen_ns", "meas_sum", "meas_n", "max_radius"):
             setattr(self, name, getattr(self, name)[mask])
 
     def update(self, detections: Detections) -> list[TrackedHuman]:
@@ -122,6 +149,7 @@ class MultiTracker:
         self._stamp_ns = now if self._stamp_ns is None else max(now, self._stamp_ns)
         z = np.asarray(detections.centers_xy, dtype=np.float64).reshape(-1, 2)
         radii = np.asarray(detections.radii_m, dtype=np.float64).reshape(-1)
+        z, radii = self._drop_static(z, radii, now)
         n_t, n_d = len(self.x), len(z)
         r_mat = cfg.meas_std_m**2 * np.eye(2)
         assigned_t = np.zeros(n_t, bool)
@@ -146,6 +174,10 @@ class MultiTracker:
                 self.radius[rows] = (1 - a) * self.radius[rows] + a * radii[cols]
                 self.hits[rows] += 1
                 self.misses[rows] = 0
+                self.max_disp[rows] = np.maximum(self.max_disp[rows], np.hypot(*(z[cols] - self.anchor[rows]).T))
+                self.meas_sum[rows] += z[cols]
+                self.meas_n[rows] += 1
+                self.max_radius[rows] = np.maximum(self.max_radius[rows], radii[cols])
                 self.last_seen_ns[rows] = now
                 assigned_t[rows] = True
                 assigned_d[cols] = True
@@ -153,7 +185,13 @@ class MultiTracker:
         self.confirmed |= self.hits >= cfg.confirm_hits
         stale = (now - self.last_seen_ns) * 1e-9 > cfg.max_coast_s
         dead = np.where(self.confirmed, stale, self.misses >= cfg.tentative_max_misses)
-        self._keep(~dead)
+        static = ~dead & ((now - self.first_seen_ns) * 1e-9 >= cfg.static_after_s) & (
+            self.max_disp <= cfg.static_max_displacement_m)
+        if static.any():
+            centre = self.meas_sum[static] / self.meas_n[static, None]
+            self.static_xyr = np.vstack([self.static_xyr, np.column_stack([centre, self.max_radius[static]])])
+            self.static_seen_ns = np.r_[self.static_seen_ns, self.last_seen_ns[static]]
+        self._keep(~(dead | static))
         new = np.flatnonzero(~assigned_d)
         if len(new):
             m = len(new)
@@ -171,7 +209,28 @@ class MultiTracker:
             self.last_seen_ns = np.r_[self.last_seen_ns, np.full(m, now, np.int64)]
             self.confirmed = np.r_[self.confirmed, np.full(m, cfg.confirm_hits <= 1)]
             self.radius = np.r_[self.radius, radii[new]]
+            self.anchor = np.vstack([self.anchor, z[new]])
+            self.max_disp = np.r_[self.max_disp, np.zeros(m)]
+            self.first_seen_ns = np.r_[self.first_seen_ns, np.full(m, now, np.int64)]
+            self.meas_sum = np.vstack([self.meas_sum, z[new]])
+            self.meas_n = np.r_[self.meas_n, np.ones(m, np.int64)]
+            self.max_radius = np.r_[self.max_radius, radii[new]]
         return self.humans()
+
+    def _drop_static(self, z: np.ndarray, radii: np.ndarray, now: int) -> tuple[np.ndarray, np.ndarray]:
+        """Forget stale remembered discs; drop (and count as a sighting) the detections inside the others."""
+        cfg = self.config
+        if len(self.static_xyr) == 0:
+            return z, radii
+        keep = (now - self.static_seen_ns) * 1e-9 <= cfg.static_forget_s
+        self.static_xyr, self.static_seen_ns = self.static_xyr[keep], self.static_seen_ns[keep]
+        if len(self.static_xyr) == 0 or len(z) == 0:
+            return z, radii
+        d = np.hypot(z[:, None, 0] - self.static_xyr[None, :, 0], z[:, None, 1] - self.static_xyr[None, :, 1])
+        inside = d <= self.static_xyr[None, :, 2] + cfg.static_margin_m  # (D, S)
+        self.static_seen_ns[inside.any(axis=0)] = now
+        hit = inside.any(axis=1)
+        return z[~hit], radii[~hit]
 
     def humans(self) -> list[TrackedHuman]:
         """Confirmed tracks as :class:`TrackedHuman` (sorted by id)."""

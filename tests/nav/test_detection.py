@@ -272,10 +272,12 @@ def test_pose_refinement_removes_wall_remnants_of_a_yaw_error():
     s = synthetic_scan(m, ROBOT, range_max_m=5.6, circles_xyr=humans, noise_std_m=0.005,
                        rng=np.random.default_rng(2))
     skewed = ROBOT + np.array([0.05, -0.03, math.radians(3.0)])  # odometry drift between filter updates
-    raw = HumanDetector(m, DetectorConfig(refine_pose=False)).detect(s, skewed)
+    raw = HumanDetector(m, DetectorConfig(refine_pose=False, centre_clearance_m=0.0)).detect(s, skewed)
     fixed = HumanDetector(m).detect(s, skewed)
     spurious = lambda d: sum(np.linalg.norm(humans[:, :2] - c, axis=1).min() > 0.3 for c in d.centers_xy)
     assert spurious(raw) > 0  # the walls 4-5 m away moved by ~0.25 m: "humans"
+    # the centre-clearance rule alone also rejects those remnants (their circles are centred at the walls)
+    assert spurious(HumanDetector(m, DetectorConfig(refine_pose=False)).detect(s, skewed)) == 0
     assert spurious(fixed) == 0 and len(fixed.centers_xy) == 2
     assert fixed.pose_refined and abs(fixed.pose_xy_yaw[2] - ROBOT[2]) < math.radians(0.3)
 
@@ -295,3 +297,129 @@ def test_a_see_through_beam_separates_two_people_in_front_of_a_wall():
     assert len(merged.centers_xy) == 1  # without the gap rule: one circle between the two
     with pytest.raises(ConfigError, match="max_beam_gap"):
         DetectorConfig(max_beam_gap=-1)
+
+
+# ------------------------------------------------------------------ pillars, static memory, occlusion
+PILLARS = np.array([[3.0, 3.0, 0.15], [7.0, 3.0, 0.25], [3.0, 7.0, 0.3], [7.0, 7.5, 0.2], [5.0, 2.0, 0.1]])
+
+
+def pillar_map(with_pillars: bool) -> OccupancyMap:
+    """The 10 m box with the round pillars rasterised as a map_server map would draw them (cells whose
+    centre lies inside the disc); the scans below see the exact discs."""
+    m = box_map()
+    if not with_pillars:
+        return m
+    d = m.data.copy()
+    cells = m.cell_to_world(np.stack(np.mgrid[0 : d.shape[0], 0 : d.shape[1]], axis=-1))
+    for x, y, r in PILLARS:
+        d[np.hypot(cells[..., 0] - x, cells[..., 1] - y) <= r] = 100
+    return OccupancyMap(data=d, resolution_m=m.resolution_m, source="pillars")
+
+
+def walk_past_pillars(grid: OccupancyMap, n_scans: int = 80, seed: int = 0) -> tuple[list, np.ndarray]:
+    """The robot drives along y = 5 while one person walks across; scans of the exact pillar discs and
+    the person (with the walls of an empty box), placed with a pose off by ~3 cm / 0.5° (a localiser's
+    error). Returns the tracks of every scan and the person's (n_scans, 2) positions."""
+    rng = np.random.default_rng(seed)
+    det, trk = HumanDetector(grid), MultiTracker()
+    out, person = [], []
+    for k in range(n_scans):
+        t = 0.1 * k
+        robot = np.array([1.5 + 0.2 * t, 5.0, 0.0])
+        p = np.array([6.5 - 0.6 * t, 4.0 - 0.05 * t])
+        person.append(p)
+        s = synthetic_scan(box_map(), robot, range_max_m=5.6, noise_std_m=0.01, rng=rng, stamp_ns=round(t * 1e9),
+                           circles_xyr=np.vstack([PILLARS, [[*p, 0.25]]]))
+        pose = robot + np.r_[rng.normal(0, 0.03, 2), rng.normal(0, math.radians(0.5))]
+        out.append(trk.update(det.detect(s, pose, pose_std_m=0.03)))
+    return out, np.array(person)
+
+
+def _on_pillar(xy: np.ndarray) -> bool:
+    return bool((np.hypot(*(PILLARS[:, :2] - xy).T) < PILLARS[:, 2] + 0.3).any())
+
+
+def test_mapped_round_pillars_are_never_tracked_and_the_walking_person_is():
+    tracks, person = walk_past_pillars(pillar_map(with_pillars=True))
+    reported = [(k, h) for k, hs in enumerate(tracks) for h in hs]
+    assert reported and not any(_on_pillar(h.position_xy) for _, h in reported)  # precision 1 on the pillars
+    on_person = [k for k, h in reported if np.linalg.norm(h.position_xy - person[k]) < 0.3]
+    assert len(on_person) == len(reported)  # every track is the person
+    assert len(set(on_person)) >= 0.85 * len(tracks)  # and it is tracked in nearly every scan
+
+
+def test_unmapped_pillars_become_static_memory_and_the_person_stays_tracked():
+    tracks, person = walk_past_pillars(pillar_map(with_pillars=False), n_scans=90)
+    # a track on a pillar is reported (the price, documented) only until it has stood still for
+    # static_after_s (a pillar hidden by the person for longer than max_coast_s gets a second track)
+    on: dict[int, list[int]] = {}
+    for k, hs in enumerate(tracks):
+        for h in hs:
+            if _on_pillar(h.position_xy):
+                on.setdefault(h.id, []).append(k)
+    assert len(on) >= len(PILLARS)
+    for ks in on.values():
+        assert 0.1 * (ks[-1] - ks[0]) <= TrackerConfig().static_after_s
+    assert sum(len(ks) for ks in on.values()) < 0.6 * len(PILLARS) * len(tracks)
+    seen = sum(any(np.linalg.norm(h.position_xy - person[k]) < 0.3 for h in hs) for k, hs in enumerate(tracks))
+    assert seen >= 0.85 * len(tracks)
+
+
+def test_a_person_who_stops_after_walking_stays_a_track():
+    trk = MultiTracker()
+    for k in range(100):  # walks 2 s at 1 m/s, then stands for 8 s
+        t = 0.1 * k
+        out = trk.update(dets([[min(t, 2.0), 0.0]], round(t * 1e9)))
+    assert [h.id for h in out] == [1] and len(trk.static_xyr) == 0
+
+
+def test_static_memory_forgets_a_disc_nothing_confirms():
+    cfg = TrackerConfig(static_after_s=1.0, static_forget_s=2.0)
+    trk = MultiTracker(cfg)
+    for k in range(15):
+        trk.update(dets([[1.0, 1.0]], k * 100_000_000))
+    assert len(trk.static_xyr) == 1 and trk.humans() == []
+    for k in range(15, 40):
+        trk.update(dets(np.zeros((0, 2)), k * 100_000_000))
+    assert len(trk.static_xyr) == 0
+
+
+def test_track_identity_kept_through_a_three_step_occlusion():
+    trk = MultiTracker()
+    v = np.array([1.0, 0.3])
+    ids = []
+    for k in range(30):
+        t = 0.1 * k
+        hidden = 12 <= k < 15  # three scans without a detection (walked behind someone)
+        out = trk.update(dets(np.zeros((0, 2)) if hidden else [v * t], round(t * 1e9)))
+        if k >= 3:
+            assert len(out) == 1
+            ids.append(out[0].id)
+            assert np.linalg.norm(out[0].position_xy - v * t) < 0.1  # coasting on the prediction
+    assert set(ids) == {1}
+
+
+def test_localisation_margin_widens_the_static_tolerance():
+    m = box_map()
+    robot = np.array([5.0, 5.0, 0.0])
+    s = synthetic_scan(m, robot, range_max_m=5.6)
+    off = robot + np.array([0.0, 0.0, math.radians(4.0)])  # walls 4.9 m away move by up to ~0.3 m
+    cfg = DetectorConfig(refine_pose=False, centre_clearance_m=0.0)
+    sure = HumanDetector(m, cfg).detect(s, off, pose_std_m=0.0)
+    unsure = HumanDetector(m, cfg).detect(s, off, pose_std_m=0.05)
+    assert unsure.n_dynamic_points < sure.n_dynamic_points
+
+
+def test_unknown_cells_explain_points_like_walls():
+    d = np.full((200, 200), -1, np.int8)  # a SLAM map: unknown outside a free room, no occupied border
+    d[20:180, 20:180] = 0
+    m = OccupancyMap(data=d, resolution_m=0.05, source="slam-like")
+    robot = np.array([5.0, 5.0, 0.0])
+    # the world's walls stand where the map's unknown region begins
+    inner = np.zeros((200, 200), np.int8)
+    inner[:21, :] = inner[179:, :] = 100
+    inner[:, :21] = inner[:, 179:] = 100
+    s = synthetic_scan(OccupancyMap(data=inner, resolution_m=0.05, source="inner"), robot, range_max_m=5.6)
+    cfg = DetectorConfig(refine_pose=False)
+    assert HumanDetector(m, cfg).detect(s, robot).n_dynamic_points == 0
+    assert HumanDetector(m, DetectorConfig(refine_pose=False, unknown_is_static=False)).detect(s, robot).n_dynamic_points > 0
