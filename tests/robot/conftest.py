@@ -11,8 +11,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 WATCHDOG_PKG = ROOT / "robot_side" / "mesa_cmd_watchdog"
-if str(WATCHDOG_PKG) not in sys.path:
-    sys.path.insert(0, str(WATCHDOG_PKG))
+for _p in (WATCHDOG_PKG, Path(__file__).resolve().parent):  # the watchdog package; helpers beside the tests
+    if str(_p) not in sys.path:
+        sys.path.insert(0, str(_p))
 
 
 def ros_env() -> dict[str, str]:
