@@ -1,4 +1,4 @@
-"""Last line of defence before ``cmd_vel``: limits, stale inputs, LiDAR proximity (DESIGN §8).
+"""Last line of defence before ``cmd_vel``: limits, stale inputs, swept-footprint collision check (DESIGN §8).
 
 Checks, in order (the first that fires decides the ``reason``):
 
@@ -11,10 +11,18 @@ Checks, in order (the first that fires decides the ``reason``):
    (NaN, negative, below ``range_min``) in an accepted scan count as "nothing seen" along them.
 4. Clamp ``v`` to [``min_linear_mps``, ``max_linear_mps``] and ``|ω|`` to ``max_angular_radps``
    (``clamped``).
-5. ``obstacle`` — a LiDAR return closer than ``footprint_radius_m + stop_margin_m`` to the robot
-   centre (``base_footprint``) lies within ``±ahead_half_angle_rad`` of the direction of travel
-   (forward for v > 0, backward for v < 0) → v = 0; rotating in place stays allowed (the footprint is
-   a circle), and driving away from the obstacle too.
+5. ``obstacle`` / ``slowed`` — a swept-footprint check of the commanded arc, as the APPROACH model of
+   Nav2's ``collision_monitor`` does (parameters named after its ``time_before_collision`` and
+   ``simulation_time_step``): the robot's footprint circle (``footprint_radius_m + stop_margin_m``) is
+   moved along the unicycle arc of (v, ω) for ``time_before_collision_s``, sampled every
+   ``simulation_time_step_s``; a LiDAR return that the footprint reaches *and approaches* (its distance
+   to the robot centre is smaller than it is now) is a predicted collision. The first collision-free
+   arc length ``s_free`` sets the command: ``s_free < min_approach_m`` → v = 0, ω kept (``obstacle``:
+   rotating in place cannot hit anything with a circular footprint); else (v, ω) are scaled by
+   ``s_free / (|v| · time_before_collision_s)`` when that is below 1 (``slowed``, the same arc at a
+   lower speed, so the collision stays ``time_before_collision_s`` away). A wall beside the robot, which
+   the footprint does not reach on the arc, does not stop it; a return it would hit does; driving away
+   from a return is never stopped.
 
 Whatever the inputs, the output satisfies ``min_linear ≤ v ≤ max_linear`` and ``|ω| ≤ max_angular``,
 both finite (property-tested with hypothesis).
@@ -28,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError
+from ..robot_description import BURGER
 from .scan import ScanData, classify_beams, scan_to_points
 
 
@@ -35,20 +44,23 @@ from .scan import ScanData, classify_beams, scan_to_points
 class SafetyConfig:
     """Safety filter limits (TurtleBot3 burger)."""
 
-    max_linear_mps: float = 0.22  # forward speed limit [m/s]
-    min_linear_mps: float = -0.22  # reverse speed limit (≤ 0) [m/s]
-    max_angular_radps: float = 2.84  # yaw rate limit [rad/s]
-    footprint_radius_m: float = 0.11  # robot footprint bounding circle [m]
-    stop_margin_m: float = 0.10  # extra distance at which a return stops the robot [m]
-    ahead_half_angle_rad: float = math.pi / 2  # half-width of the "ahead" sector [rad]
+    max_linear_mps: float = BURGER.max_linear_mps  # forward speed limit: the firmware's clamp (robot_description) [m/s]
+    min_linear_mps: float = -BURGER.max_linear_mps  # reverse speed limit (≤ 0) [m/s]
+    max_angular_radps: float = BURGER.max_angular_radps  # yaw rate limit: the firmware's clamp [rad/s]
+    footprint_radius_m: float = 0.105  # Nav2 TurtleBot3 burger robot_radius [m]
+    stop_margin_m: float = 0.02  # added to the footprint in the swept check (burger rear corners: 0.124 m) [m]
+    time_before_collision_s: float = 1.0  # collision_monitor APPROACH time_before_collision [s]
+    simulation_time_step_s: float = 0.05  # collision_monitor simulation_time_step [s]
+    min_approach_m: float = 0.02  # free arc length below which the robot stops instead of slowing [m]
     input_timeout_s: float = 0.5  # policy inputs older than this stop the robot [s]
     scan_timeout_s: float = 0.5  # scans older than this stop the robot [s]
-    sensor_offset_xy_yaw: tuple[float, float, float] = (-0.032, 0.0, 0.0)  # base_scan in base_footprint
+    sensor_offset_xy_yaw: tuple[float, float, float] = BURGER.scan_xy_yaw  # base_scan in base_footprint
 
     def __post_init__(self) -> None:
         vals = {k: getattr(self, k) for k in ("max_linear_mps", "min_linear_mps", "max_angular_radps",
-                                              "footprint_radius_m", "stop_margin_m", "ahead_half_angle_rad",
-                                              "input_timeout_s", "scan_timeout_s")}
+                                              "footprint_radius_m", "stop_margin_m", "time_before_collision_s",
+                                              "simulation_time_step_s", "min_approach_m", "input_timeout_s",
+                                              "scan_timeout_s")}
         for k, v in vals.items():
             if not math.isfinite(v):
                 raise ConfigError(f"SafetyConfig: field '{k}' must be finite, got {v!r}")
@@ -57,9 +69,12 @@ class SafetyConfig:
                 f"SafetyConfig: need max_linear_mps ≥ 0 ≥ min_linear_mps and max_angular_radps ≥ 0, got "
                 f"{self.max_linear_mps}, {self.min_linear_mps}, {self.max_angular_radps}"
             )
-        for k in ("footprint_radius_m", "stop_margin_m", "input_timeout_s", "scan_timeout_s"):
+        for k in ("footprint_radius_m", "stop_margin_m", "min_approach_m", "input_timeout_s", "scan_timeout_s"):
             if vals[k] < 0:
                 raise ConfigError(f"SafetyConfig: field '{k}' must be ≥ 0, got {vals[k]!r}")
+        for k in ("time_before_collision_s", "simulation_time_step_s"):
+            if vals[k] <= 0:
+                raise ConfigError(f"SafetyConfig: field '{k}' must be > 0, got {vals[k]!r}")
 
 
 class SafetyFilter:
@@ -68,17 +83,28 @@ class SafetyFilter:
     def __init__(self, config: SafetyConfig | None = None) -> None:
         self.config = config or SafetyConfig()
 
-    def nearest_ahead_m(self, scan: ScanData, direction: float) -> float:
-        """Distance [m] from the robot centre to the nearest return in the sector around ``direction``
-        (+1 forward, -1 backward); ``inf`` if none."""
+    def free_arc_m(self, points_xy: np.ndarray, v: float, w: float) -> float:
+        """Arc length [m] the footprint can travel along the (v, ω) arc before it reaches a point of
+        ``points_xy`` (N, 2, robot frame) that it approaches; ``inf`` if none within
+        ``time_before_collision_s`` (see module doc)."""
         cfg = self.config
-        pts = scan_to_points(scan, (0.0, 0.0, 0.0), cfg.sensor_offset_xy_yaw).points_xy
-        if len(pts) == 0:
+        pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+        if len(pts) == 0 or v == 0.0:
             return math.inf
-        d = np.hypot(pts[:, 0], pts[:, 1])
-        bearing = np.arctan2(pts[:, 1], pts[:, 0] * direction)
-        ahead = np.abs(bearing) <= cfg.ahead_half_angle_rad
-        return float(d[ahead].min()) if ahead.any() else math.inf
+        n = max(1, math.ceil(cfg.time_before_collision_s / cfg.simulation_time_step_s))
+        t = np.arange(1, n + 1) * cfg.simulation_time_step_s
+        th = w * t
+        if abs(w) > 1e-9:  # exact unicycle arc from the origin, heading +x
+            cx, cy = v / w * np.sin(th), v / w * (1.0 - np.cos(th))
+        else:
+            cx, cy = v * t, np.zeros_like(t)
+        r = cfg.footprint_radius_m + cfg.stop_margin_m
+        d0 = np.hypot(pts[:, 0], pts[:, 1])
+        d = np.hypot(pts[None, :, 0] - cx[:, None], pts[None, :, 1] - cy[:, None])  # (T, N)
+        hit = ((d < r) & (d < d0[None, :] - 1e-6)).any(axis=1)
+        if not hit.any():
+            return math.inf
+        return abs(v) * (int(np.argmax(hit)) * cfg.simulation_time_step_s)  # the last free sample
 
     def filter(self, cmd_v: float, cmd_w: float, scan: ScanData | None, now_ns: int,
                last_input_ns: int) -> tuple[float, float, str]:
@@ -91,7 +117,7 @@ class SafetyFilter:
             last_input_ns: stamp of the newest input the command was computed from [ns].
         Returns:
             (v [m/s], ω [rad/s], reason) — reason ∈ {'ok', 'clamped', 'invalid_command', 'stale_input',
-            'no_scan', 'stale_scan', 'bad_scan', 'obstacle'}.
+            'no_scan', 'stale_scan', 'bad_scan', 'obstacle', 'slowed'}.
         """
         cfg = self.config
         try:
@@ -113,7 +139,11 @@ class SafetyFilter:
         wc = min(max(w, -cfg.max_angular_radps), cfg.max_angular_radps)
         reason = "clamped" if (vc != v or wc != w) else "ok"
         if vc != 0.0:
-            near = self.nearest_ahead_m(scan, 1.0 if vc > 0 else -1.0)
-            if near < cfg.footprint_radius_m + cfg.stop_margin_m:
+            pts = scan_to_points(scan, (0.0, 0.0, 0.0), cfg.sensor_offset_xy_yaw).points_xy
+            free = self.free_arc_m(pts, vc, wc)
+            if free < cfg.min_approach_m:
                 return 0.0, wc, "obstacle"
+            scale = free / (abs(vc) * cfg.time_before_collision_s)
+            if scale < 1.0:
+                return vc * scale, wc * scale, "slowed"
         return vc, wc, reason
