@@ -10,13 +10,17 @@ newest decision is older than ``input_timeout_s − watchdog_period`` (the safet
 rule on wall time): it checks once per period, so the first stop leaves at most ``input_timeout_s``
 (0.5 s) after the last complete input set, not one period later. A robot whose pipeline stalls (a
 node killed, samples lost) stops within 0.5 s; measured in docs/reliability.md. In lockstep the sim
-waits for each command instead. If this node itself dies, the robot's own ``cmd_vel`` timeout stops
-it (the sim node's ``--cmd-vel-timeout``, as the TurtleBot3 firmware does).
+waits for each command instead. If this node itself dies, the robot-side watchdog stops the robot
+(``robot_side/mesa_cmd_watchdog``: no command for 0.3 s → zero; the sim models it, ``--watchdog``): the
+TurtleBot3 firmware alone keeps the last command. ``--cmd-topic`` names the topic the command goes
+on (robot mode: the watchdog's input, ``mesa/cmd_vel``).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import functools
 import sys
 import threading
 import time
@@ -24,7 +28,10 @@ import time
 import numpy as np
 
 from ..bus.messages import CmdVel, LaserScan, Odometry, PointStamped, PoseWithCovarianceStamped, TrackedHumans
+from ..bus.stamp_tag import stamp_attachment
+from ..bus.topics import Topic, key_for
 from ..nav.safety import SafetyConfig
+from ..robot_description import safety_limits
 from .convert import humans_arrays, pose_to_xy_yaw, scan_data
 from .policy_core import PolicyCore, crowd_state, load_policy_network
 from .runtime import NodeContext, run_node
@@ -49,6 +56,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="inputs older than this stop the robot [s]")  # fmt: skip
     p.add_argument("--threads", type=int, default=1,
                    help="torch intra-op threads for the network (default 1: the nodes share the cores)")  # fmt: skip
+    p.add_argument("--cmd-topic", default="cmd_vel",
+                   help="topic of the command (robot mode: the robot-side watchdog's input, mesa/cmd_vel)")  # fmt: skip
+
+
+def cmd_topic(row: Topic, name: str) -> Topic:
+    """The ``cmd_vel`` row (its type and QoS) under the name ``name`` (ConfigError for a bad name)."""
+    key_for(name)  # validates the ROS name
+    return dataclasses.replace(row, name=name.strip("/"))
 
 
 def setup(ctx: NodeContext) -> None:
@@ -58,12 +73,12 @@ def setup(ctx: NodeContext) -> None:
     core = PolicyCore(
         net,
         mode="head" if a.head else "lookahead",
-        safety=SafetyConfig(input_timeout_s=a.input_timeout, scan_timeout_s=a.input_timeout),
+        safety=SafetyConfig(input_timeout_s=a.input_timeout, scan_timeout_s=a.input_timeout, **safety_limits(a.robot)),
     )
     t0 = time.perf_counter()
     core.warm(range(1, a.warm_humans + 1))
     ctx.health.values["warm_ms"] = round((time.perf_counter() - t0) * 1e3)
-    pub = ctx.bus.publisher("cmd_vel")
+    pub = ctx.bus.publisher(cmd_topic(ctx.bus.topic("cmd_vel"), a.cmd_topic))
     join = StampJoin(("amcl_pose", "humans", "subgoal", "scan"))
     cache = AnswerCache()
     state = {"v": 0.0, "last_ns": time.monotonic_ns(), "decisions": 0, "stops": 0, "compute_ms": 0.0}
@@ -81,16 +96,18 @@ def setup(ctx: NodeContext) -> None:
             pose_to_xy_yaw(pose.pose), state["v"], np.array([sub.point_m.x, sub.point_m.y]), pos, vel, rad
         )
         stamp = pose.stamp_ns
+        # the answered scan's stamp rides along as an attachment (Humble's Twist has none): the
+        # lockstep sim pairs by it (mesa_deploy.bus.stamp_tag)
+        send = functools.partial(pub.publish, attachment=stamp_attachment(stamp))
         try:
             d = core.decide(cs, scan_data(scan), stamp, stamp)
         except Exception as exc:  # noqa: BLE001  # never leave the robot (or the lockstep sim) without an answer
-            pub.publish(CmdVel(0.0, 0.0, stamp))
-            cache.remember(stamp, [])
+            cache.remember(stamp, [(send, send(CmdVel(0.0, 0.0, stamp)))])
             reasons["error"] = reasons.get("error", 0) + 1
             ctx.health.error(f"policy error, stopping: {type(exc).__name__}: {exc}")
             return
         rec = CmdVel(v_mps=d.v_mps, w_radps=d.w_radps, stamp_ns=stamp)
-        cache.remember(stamp, [(pub.publish, pub.publish(rec))])
+        cache.remember(stamp, [(send, send(rec))])
         state["last_ns"] = time.monotonic_ns()
         state["decisions"] += 1
         state["compute_ms"] = round((time.perf_counter() - t0) * 1e3, 2)

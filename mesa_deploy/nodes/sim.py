@@ -69,6 +69,7 @@ from ..bus.stamp_tag import attachment_stamp
 from ..physics.scenario import load_sim
 from ..physics.types import StepResult
 from ..physics.world import PhysicsWorld
+from ..robot_description import BURGER, ROBOT_NAMES, robot_description
 from .convert import (
     odom_record,
     odom_transform,
@@ -82,16 +83,15 @@ from .runtime import NodeContext, run_node
 
 NS = 1_000_000_000
 EPISODE_GAP_NS = NS  # stamps of consecutive episodes are this far apart
-# TurtleBot3 burger fixed frames (robots/turtlebot3_urdf/burger.urdf): base_link 0.010 m above the
-# footprint, base_scan at (-0.032, 0, 0.172) in base_link.
-BASE_LINK_Z_M = 0.010
-SCAN_IN_BASE_LINK_M = (-0.032, 0.0, 0.172)
+# TurtleBot3 burger fixed frames (robots/turtlebot3_urdf/burger.urdf, mesa_deploy.robot_description): base_link
+# 0.010 m above the footprint, base_scan at (-0.032, 0, 0.172) in base_link; tf_static uses the scenario's model.
+BASE_LINK_Z_M = BURGER.base_link_z_m
+SCAN_IN_BASE_LINK_M = BURGER.scan_in_base_link[:3]
 # OpenCR turtlebot3_ros2 (turtlebot3.cpp, TurtleBot3Core::begin): max_linear = wheel_radius * 2 pi *
 # motor_rpm / 60, max_angular = max_linear / turning_radius; burger 0.033 m, 61 rpm, 0.080 m; waffle(_pi)
 # 0.033 m, 77 rpm, 0.1435 m. [m/s], [rad/s]
-FIRMWARE_LIMITS = {
-    "burger": (0.033 * 2 * np.pi * 61 / 60, 0.033 * 2 * np.pi * 61 / 60 / 0.080),  # 0.2108, 2.635
-    "waffle_pi": (0.033 * 2 * np.pi * 77 / 60, 0.033 * 2 * np.pi * 77 / 60 / 0.1435),  # 0.2661, 1.854
+FIRMWARE_LIMITS = {  # burger 0.2108, 2.635; waffle_pi 0.2661, 1.854 (from the URDFs' wheels)
+    n: (robot_description(n).max_linear_mps, robot_description(n).max_angular_radps) for n in ROBOT_NAMES
 }
 WATCHDOG_TIMEOUT_S = 0.3  # mesa_cmd_watchdog's default timeout_s
 INITIAL_POSE_COV = np.diag([0.05**2, 0.05**2, 0.05**2])
@@ -267,11 +267,12 @@ class SimPublisher:
     def publish(self, name: str, rec: Any) -> bytes:
         return self.pubs[name].publish(rec)  # type: ignore[no-any-return]
 
-    def static(self, stamp_ns: int) -> None:
-        x, y, z = SCAN_IN_BASE_LINK_M
+    def static(self, stamp_ns: int, model: str = "burger") -> None:
+        d = robot_description(model)
+        x, y, z, yaw = d.scan_in_base_link
         self.publish("tf_static", TFMessage((
-            TransformStamped(stamp_ns, "base_footprint", "base_link", Vec3(0.0, 0.0, BASE_LINK_Z_M), Quat()),
-            TransformStamped(stamp_ns, "base_link", "base_scan", Vec3(x, y, z), Quat()),
+            TransformStamped(stamp_ns, "base_footprint", "base_link", Vec3(0.0, 0.0, d.base_link_z_m), Quat()),
+            TransformStamped(stamp_ns, "base_link", "base_scan", Vec3(x, y, z), Quat.from_yaw(yaw)),
         )))  # fmt: skip
 
     def episode_start(self, world: PhysicsWorld, stamp_ns: int) -> None:
@@ -362,7 +363,7 @@ def setup(ctx: NodeContext) -> Any:
             while not Path(a.start_file).exists():
                 if ctx.stop.wait(0.05):
                     return
-        out.static(a.time_offset_ns)
+        out.static(a.time_offset_ns, sim_cfg.robot.model)
         offset = a.time_offset_ns
         total_resends = 0
         pub_times: list[float] = []  # wall time each scan was published (index = scan number)

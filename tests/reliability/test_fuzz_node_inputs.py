@@ -56,7 +56,7 @@ class _Pub(_Handle):
     def __init__(self, session: FakeSession, key: str) -> None:
         self.session, self.key = session, key
 
-    def put(self, payload: bytes) -> None:
+    def put(self, payload: bytes, attachment: bytes | None = None) -> None:
         self.session.published.append((self.key, bytes(payload)))
 
 
@@ -146,6 +146,8 @@ def good_payload(topic: str) -> bytes:
                                   radii_m=[0.3]),
         "subgoal": M.PointStamped(stamp_ns=stamp, point_m=M.Vec3(5.0, 0.0, 0.0)),
         "goal_pose": M.PoseStamped(stamp_ns=stamp, pose=M.Pose.from_xy_yaw(11.0, 0.0, 0.0)),
+        "diagnostics": M.DiagnosticArray(stamp, (M.DiagnosticStatus(0, "sim/episode", "start", "mesa-deploy",
+                                                                    (("episode", "0"),)),)),
         "map": None,
     }  # fmt: skip
     rec = samples[topic]
