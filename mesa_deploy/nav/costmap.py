@@ -40,9 +40,9 @@ NO_INFO_COST = 255
 class InflationConfig:
     """Inflation parameters (defaults sized for a TurtleBot3 burger)."""
 
-    robot_radius_m: float = 0.11  # circumscribed radius of the burger footprint (138 x 178 mm) [m]
+    robot_radius_m: float = 0.105  # Nav2 TurtleBot3 burger robot_radius [m]
     margin_m: float = 0.05  # extra clearance added to the robot radius → inscribed radius [m]
-    inflation_radius_m: float = 0.55  # cells farther than this from obstacles cost 0 (Nav2 default) [m]
+    inflation_radius_m: float = 1.0  # cells farther than this from obstacles cost 0 (Nav2 TB3 params) [m]
     cost_scaling_factor: float = 3.0  # exponential decay rate k [1/m] (Nav2 TurtleBot3 params)
     occupied_threshold: int = 65  # map values ≥ this are obstacles (map_server occupied_thresh 0.65)
 

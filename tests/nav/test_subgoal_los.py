@@ -60,18 +60,22 @@ def test_subgoal_never_cuts_the_door_jamb_along_the_whole_route():
 
 
 def test_plain_lookahead_would_cut_the_corner_but_the_los_subgoal_does_not():
-    cm = inflate(door_map())
-    nav = Navigator(cm, SubgoalConfig(lookahead_m=1.5))
-    nav.set_goal(np.array([1.0, 3.5]))
-    robot = np.array([3.4, 1.6])  # just before the door
-    step = nav.update(robot)
-    s = step.progress_m + 1.5
     from mesa_deploy.nav.subgoal import point_at
 
-    naive = point_at(step.plan.points_xy, s)
-    assert line_clearance(cm, robot, naive) < 0.16  # the straight line to the 1.5 m point grazes the jamb
-    assert line_clearance(cm, robot, step.subgoal_xy) >= 0.2
-    assert np.linalg.norm(step.subgoal_xy - robot) >= 0.3  # still a useful distance ahead
+    cm = inflate(door_map(), InflationConfig(inflation_radius_m=0.55))  # a path that turns close to the jamb
+    nav = Navigator(cm, SubgoalConfig(lookahead_m=1.5))
+    nav.set_goal(np.array([1.0, 3.5]))
+    path = nav.update(np.array([1.0, 1.0])).plan.points_xy
+    cuts = 0
+    for robot in path[(path[:, 1] > 1.2) & (path[:, 1] < 2.0)]:  # on the path, before the door
+        nav = Navigator(cm, SubgoalConfig(lookahead_m=1.5))
+        nav.set_goal(np.array([1.0, 3.5]))
+        step = nav.update(robot)
+        naive = point_at(step.plan.points_xy, step.progress_m + 1.5)
+        cuts += line_clearance(cm, robot, naive) < 0.16  # the straight line to the 1.5 m point grazes the jamb
+        assert line_clearance(cm, robot, step.subgoal_xy) >= 0.2
+        assert np.linalg.norm(step.subgoal_xy - robot) >= 0.3  # still a useful distance ahead
+    assert cuts >= 3
 
 
 def test_start_in_the_inscribed_band_does_not_replan_every_step():
