@@ -88,14 +88,14 @@ def test_wall_beside_passes_but_anything_in_the_swept_footprint_stops():
     scan = points_scan(wall)
     assert f.filter(0.22, 0.0, scan, NOW, NOW) == (0.22, 0.0, "ok")  # the footprint never reaches it
     assert f.filter(0.22, -0.5, scan, NOW, NOW)[2] == "ok"  # turning away from it
-    v, w, reason = f.filter(0.22, 1.5, scan, NOW, NOW)  # turning into it
+    v, _w, reason = f.filter(0.22, 1.5, scan, NOW, NOW)  # turning into it
     assert reason in ("obstacle", "slowed") and v < 0.22
     # the same wall plus a box on the arc: 0.14 m ahead stops, 0.20 m ahead slows to ≤ 0.075 m / 1 s
     box = [(0.14, 0.0), (0.14, 0.03), (0.14, -0.03)]
-    v, w, reason = f.filter(0.22, 0.0, points_scan(wall + box), NOW, NOW)
+    v, _w, reason = f.filter(0.22, 0.0, points_scan(wall + box), NOW, NOW)
     assert reason == "obstacle" and v == 0.0
     box = [(0.20, 0.0), (0.2, 0.03), (0.2, -0.03)]
-    v, w, reason = f.filter(0.22, 0.0, points_scan(wall + box), NOW, NOW)
+    v, _w, reason = f.filter(0.22, 0.0, points_scan(wall + box), NOW, NOW)
     assert reason == "slowed" and 0.0 < v <= 0.075 + 1e-9
     # the old ±90° half-plane rule would stop here: a return at 0.19 m, 80° off the heading, beside the arc
     assert f.filter(0.22, 0.0, obstacle_at(math.radians(80), 0.19), NOW, NOW) == (0.22, 0.0, "ok")
@@ -105,7 +105,7 @@ def test_approach_slows_to_keep_the_collision_time_before_collision_away():
     cfg = SafetyConfig()
     f = SafetyFilter(cfg)
     box = [(0.3, y) for y in np.arange(-0.1, 0.11, 0.01)]  # a box face 0.3 m ahead
-    v, w, reason = f.filter(0.22, 0.0, points_scan(box), NOW, NOW)
+    v, _w, reason = f.filter(0.22, 0.0, points_scan(box), NOW, NOW)
     assert reason == "slowed"
     free = 0.3 - (cfg.footprint_radius_m + cfg.stop_margin_m)  # 0.175 m, to one simulation step
     assert v == pytest.approx(free / cfg.time_before_collision_s, abs=0.22 * cfg.simulation_time_step_s + 1e-9)
