@@ -76,14 +76,24 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from ..errors import ConfigError
-from .global_loc import GlobalLocConfig
+from ..robot_description import BURGER
+from .global_loc import GlobalLocConfig, candidate_poses, coarse_scores, coarse_table, see_through, suppress
 from .laser_model import BeamScore, LaserModelConfig, LikelihoodField
+from .loc_health import (
+    Health,
+    HealthConfig,
+    HealthMonitor,
+    HealthSample,
+    hit_score,
+    local_candidates,
+    reject_beams,
+)
 from .map_file import OccupancyMap
 from .mixture import Mixture, MixturePhase
 from .motion_model import MotionModelConfig, sample, wrap
 from .resampling import kld_bound, low_variance_resample
-from .scan import ScanData, compose
-from .scan_match import DistanceField
+from .scan import ScanData, compose, scan_to_points
+from .scan_match import DistanceField, refine_poses
 
 
 @dataclass(frozen=True)
@@ -108,8 +118,9 @@ class AmclConfig:
     global_max_particles: int = 10000  # particles of global_localise, kept as the cap while annealing [-]
     global_init: Literal["uniform", "scan_match"] = "scan_match"  # how the first scan after global_localise seeds [-]
     global_loc: GlobalLocConfig = field(default_factory=GlobalLocConfig)  # scan_match seeding, mixture, consistency
+    health: HealthConfig = field(default_factory=HealthConfig)  # beam rejection, health states, local relocalisation
     non_free_weight: float = 1e-6  # weight factor of a particle outside free space (wall / unknown cell; 1 = off) [-]
-    sensor_offset_xy_yaw: tuple[float, float, float] = (-0.032, 0.0, 0.0)  # base_scan in base_footprint (TB3 burger)
+    sensor_offset_xy_yaw: tuple[float, float, float] = BURGER.scan_xy_yaw  # base_scan in base_footprint (robot_description)
     motion: MotionModelConfig = field(default_factory=MotionModelConfig)
     laser: LaserModelConfig = field(default_factory=LaserModelConfig)
 
@@ -201,9 +212,29 @@ class ParticleFilter(MixturePhase):
         self._mixture: Mixture | None = None
         self.hypotheses = None  # global_loc.Hypotheses of the last scan-matched seeding (None: none yet)
         self.see_through_fraction = float("nan")  # share of checked beams through walls at the last estimate
-        self.n_relocalisations = 0  # re-seedings triggered by the wrong-convergence check
+        self.n_relocalisations = 0  # global re-seedings (lost, no local candidate)
+        self.n_local_relocalisations = 0  # clouds moved to a confirmed local scan-match candidate
+        self.n_skipped = 0  # updates without a measurement (fewer than min_scored_beams left)
+        self.beams_on_people = 0  # beams not scored: on a detected person (total)
+        self.beams_on_unknown = 0  # beams not scored: on an unknown cell (total)
+        self.monitor = HealthMonitor(self.config.health)
         self._n_suspect = 0
+        self._suspect_m = 0.0  # odometry distance over the current run of suspect updates [m]
+        self._step_m = 0.0  # odometry distance of the last update [m]
+        self._track_label: int | None = None  # mixture phase: label of the odometry-track hypothesis
         self._reseed_extra = False
+        self._good: tuple[np.ndarray, np.ndarray] | None = None  # (pose, odom) of the last OK update
+        self._driven_m = 0.0  # odometry distance since the last OK update [m]
+        self._cand: tuple[np.ndarray, np.ndarray, int] | None = None  # (pose, odom, confirmations)
+
+    def reseed(self, seed: int | np.random.SeedSequence) -> None:
+        """Restart the random generator (every later draw is a function of ``seed``; per episode)."""
+        self.rng = np.random.default_rng(seed)
+
+    @property
+    def health(self) -> Health:
+        """Current localisation health (:mod:`.loc_health`)."""
+        return self.monitor.state
 
     # ------------------------------------------------------------------ setup
     def set_map(self, grid: OccupancyMap) -> None:
@@ -236,6 +267,11 @@ class ParticleFilter(MixturePhase):
         self._seed_pending = False
         self._mixture = None
         self._n_suspect = 0
+        self._suspect_m = 0.0
+        self.monitor.reset()
+        self._good = None
+        self._driven_m = 0.0
+        self._cand = None
         self.see_through_fraction = float("nan")
         self.particles = particles
         self.weights = np.full(len(particles), 1.0 / len(particles))
@@ -261,11 +297,17 @@ class ParticleFilter(MixturePhase):
         self._reset(self._uniform_poses(self.config.global_max_particles), self.config.global_anneal_start)
         self._global_phase = True
         self._seed_pending = self.config.global_init == "scan_match"
+        self.monitor.state = Health.LOST
 
     # ------------------------------------------------------------------ update
-    def update(self, odom_xy_yaw: np.ndarray, scan: ScanData) -> bool:
+    def update(self, odom_xy_yaw: np.ndarray, scan: ScanData, people: np.ndarray | None = None) -> bool:
         """Feed one odometry pose (odom frame) and the scan taken there.
 
+        Args:
+            odom_xy_yaw: (3,) odometry pose.
+            scan: the sweep.
+            people: optional (K, 3) detected people (x, y, radius [m], map frame, at the scan time):
+                beams ending on them are not scored (:func:`.loc_health.reject_beams`).
         Returns:
             True when the filter was updated (gating passed), False when the motion was too small.
         Raises:
@@ -280,19 +322,146 @@ class ParticleFilter(MixturePhase):
             if d < self.config.update_min_d_m and a < self.config.update_min_a_rad:
                 return False
             self.particles = sample(self.particles, self._odom_last, odom, self.config.motion, self.rng)
+            self._driven_m += d
+            self._step_m = d
         self._force = False
+        predicted = self.pose_at(odom) if self._estimate is not None else self._mean_pose()
         self._odom_last = odom.copy()
+        scan, n_people, n_unknown = reject_beams(self.grid, self.field.distance_m, scan, predicted,
+                                                 np.asarray(self.config.sensor_offset_xy_yaw), people,
+                                                 self.config.health)
+        self.beams_on_people += n_people
+        self.beams_on_unknown += n_unknown
+        if n_people + n_unknown and int(np.count_nonzero(np.isfinite(scan.ranges) & (scan.ranges >= scan.range_min_m)
+                                                         & (scan.ranges <= scan.range_max_m))) < \
+                self.config.health.min_scored_beams:
+            self.n_skipped += 1  # too few beams left to trust: odometry only
+            self._estimate = self._compute_estimate(odom)
+            self._n_updates += 1
+            return True
         if self._seed_pending:
             self._seed_pending = False
-            extra = self.pose_at(odom) if self._reseed_extra and self._estimate is not None else None
+            extra = self._track_pose(odom) if self._reseed_extra else None
             self._reseed_extra = False
             self._seed_from_scan(scan, extra)
         self._sensor_update(scan)
         self._estimate = self._compute_estimate(odom)
         self._n_updates += 1
-        self._check_consistency(scan)
+        self._check_health(scan, odom)
         if self._n_updates % self.config.resample_interval == 0:
             self._resample()
+        return True
+
+    def _mean_pose(self) -> np.ndarray:
+        w = self.weights
+        p = self.particles
+        yaw = math.atan2(float(w @ np.sin(p[:, 2])), float(w @ np.cos(p[:, 2])))
+        return np.array([float(w @ p[:, 0]), float(w @ p[:, 1]), yaw])
+
+    def _track_pose(self, odom: np.ndarray) -> np.ndarray | None:
+        """The last OK estimate carried by the odometry since (None before the first OK update)."""
+        if self._good is None:
+            return self._estimate.pose_xy_yaw.copy() if self._estimate is not None else None
+        pose, odom_then = self._good
+        return compose(pose, compose(inverse(odom_then), odom))
+
+    # ------------------------------------------------------------------ health and recovery
+    def _check_health(self, scan: ScanData, odom: np.ndarray) -> None:
+        """Health sample at the estimate, local relocalisation while it is bad, global when lost
+        (module doc of :mod:`.loc_health`)."""
+        if self._mixture is not None or self._estimate is None:
+            return
+        hc, g = self.config.health, self.config.global_loc
+        off = np.asarray(self.config.sensor_offset_xy_yaw)
+        est = self._estimate.pose_xy_yaw
+        through, checked = see_through(self.field, est, scan, off, g)
+        frac = float(through[0] / checked[0]) if checked[0] >= g.min_checked_beams else float("nan")
+        self.see_through_fraction = frac
+        score, _ = hit_score(self.field.distance_at, scan, est, off, hc.hit_m)
+        std = math.sqrt(max(float(np.linalg.eigvalsh(self._estimate.covariance[:2, :2]).max()), 0.0))
+        sample_ = HealthSample(score, frac, std)
+        state = self.monitor.update(sample_)
+        if state == Health.OK and not self.monitor.bad(sample_):
+            self._good = (est.copy(), odom.copy())
+            self._driven_m = 0.0
+            self._cand = None
+            self._n_suspect = 0
+            return
+        found = self._local_relocalise(scan, odom)
+        suspect = frac > hc.degraded_through or self.monitor.lost_evidence(sample_)
+        if found or not suspect:
+            self._n_suspect, self._suspect_m = 0, 0.0
+        else:
+            self._n_suspect += 1
+            self._suspect_m += self._step_m
+        go = (self._n_suspect >= hc.global_after_updates and self._suspect_m >= hc.global_after_m) or \
+            self._n_suspect >= hc.global_max_updates
+        if go and self.config.global_init == "scan_match":
+            self._n_suspect, self._suspect_m = 0, 0.0
+            self.n_relocalisations += 1
+            self._seed_pending = True
+            self._reseed_extra = True
+            self._force = True  # re-seed at the next scan, whatever the motion
+
+    def _local_relocalise(self, scan: ScanData, odom: np.ndarray) -> bool:
+        """Scan matching around the track pose; moves the cloud to a candidate confirmed on
+        ``confirm_updates`` consecutive updates. True when it moved the cloud."""
+        hc, g = self.config.health, self.config.global_loc
+        off = np.asarray(self.config.sensor_offset_xy_yaw)
+        est = self._estimate.pose_xy_yaw
+        track = self._track_pose(odom)
+        if track is None:
+            return False
+        pts = scan_to_points(scan, np.zeros(3), off).points_xy
+        if len(pts) < hc.min_scored_beams:
+            return False
+        radius = min(hc.local_max_m, hc.local_radius_m + hc.local_growth * self._driven_m)
+        yaw_half = hc.local_yaw_rad + hc.local_yaw_growth * self._driven_m
+        cand = local_candidates(track, radius, yaw_half, hc, self.in_free_space)
+        if self._candidates is None:
+            self._candidates = candidate_poses(self.grid, self.field.distance_m, g)
+            self._coarse_table = coarse_table(self.field, g)
+        q = pts[np.unique(np.linspace(0, len(pts) - 1, g.coarse_beams).round().astype(np.int64))]
+        if len(cand):
+            coarse = coarse_scores(self.field, q, cand, g, self._coarse_table)
+            order = np.argsort(-coarse, kind="stable")
+            top = cand[suppress(cand, order, hc.local_refine, 0.5 * g.nms_xy_m, 0.5 * g.nms_yaw_rad)]
+        else:
+            top = np.zeros((0, 3))
+        refined = refine_poses(self._dfield, pts, np.vstack([est[None], top]), g.match).poses_xy_yaw
+        poses = np.vstack([est[None], refined])  # index 0: the estimate itself, unrefined
+        sc = self.field.score(poses, scan, off, allow_skip=False)
+        through, _ = see_through(self.field, poses, scan, off, g)
+        ll = sc.loglik_all + g.see_through_loglik * through
+        # the candidate must stay in the window around the track (refinement may walk out of it)
+        inside = np.hypot(poses[:, 0] - track[0], poses[:, 1] - track[1]) <= radius + hc.local_step_m
+        inside[0] = True
+        ll = np.where(inside, ll, -np.inf)
+        best = int(np.argmax(ll))
+        margin = hc.local_margin_nats * max(sc.n_all, 1)
+        moved = math.hypot(*(poses[best, :2] - est[:2])) > 0.05 or abs(float(wrap(poses[best, 2] - est[2]))) > 0.02
+        if best == 0 or ll[best] < ll[0] + margin or not moved:
+            self._cand = None
+            return False
+        pose = poses[best]
+        n = 1
+        if self._cand is not None:
+            prev_pose, prev_odom, k = self._cand
+            carried = compose(prev_pose, compose(inverse(prev_odom), odom))
+            if math.hypot(*(carried[:2] - pose[:2])) <= hc.confirm_xy_m:
+                n = k + 1
+        if n < hc.confirm_updates:
+            self._cand = (pose.copy(), odom.copy(), n)
+            return False
+        self._cand = None
+        self.n_local_relocalisations += 1
+        z = self.rng.standard_normal((self.config.max_particles, 3))
+        p = pose + z * [g.spread_xy_m, g.spread_xy_m, g.spread_yaw_rad]
+        p[:, 2] = wrap(p[:, 2])
+        self.particles = p
+        self.weights = np.full(len(p), 1.0 / len(p))
+        self.w_fast = self.w_slow
+        self._estimate = self._compute_estimate(odom)
         return True
 
     def _sensor_update(self, scan: ScanData) -> None:
@@ -368,13 +537,29 @@ class ParticleFilter(MixturePhase):
         ok = np.flatnonzero(count >= need)
         n = int(count[ok[0]]) if len(ok) else cap
         new = self.particles[low_variance_resample(self.weights, n, self.rng)]
-        p_random = max(0.0, 1.0 - self.w_fast / self.w_slow) if self.w_slow > 0 else 0.0
+        p_random = self.random_fraction if self.monitor.state != Health.OK else 0.0
         if p_random > 0:
             swap = self.rng.random(n) < p_random
             if swap.any():
-                new[swap] = self._uniform_poses(int(swap.sum()))
+                new[swap] = self._random_poses(int(swap.sum()))
         self.particles = new
         self.weights = np.full(n, 1.0 / n)
+
+    def _random_poses(self, n: int) -> np.ndarray:
+        """Augmented MCL's random particles: in the local window around the track while DEGRADED
+        (a symmetric look-alike far away cannot enter), uniform over free space when LOST."""
+        track = self._track_pose(self._odom_last) if self._odom_last is not None else None
+        if self.monitor.state == Health.LOST or track is None:
+            return self._uniform_poses(n)
+        hc = self.config.health
+        radius = min(hc.local_max_m, hc.local_radius_m + hc.local_growth * self._driven_m)
+        yaw_half = hc.local_yaw_rad + hc.local_yaw_growth * self._driven_m
+        rho = radius * np.sqrt(self.rng.random(n))
+        phi = self.rng.uniform(-math.pi, math.pi, n)
+        out = np.column_stack([track[0] + rho * np.cos(phi), track[1] + rho * np.sin(phi),
+                               track[2] + self.rng.uniform(-yaw_half, yaw_half, n)])
+        out[:, 2] = wrap(out[:, 2])
+        return out
 
     @property
     def random_fraction(self) -> float:
@@ -402,14 +587,16 @@ class ParticleFilter(MixturePhase):
         return label[inv.ravel()], int(n_comp)
 
     def _compute_estimate(self, odom: np.ndarray) -> PoseEstimate:
-        if self._mixture is not None:  # mixture phase: the heaviest hypothesis
+        if self._mixture is not None:  # mixture phase: the heaviest hypothesis (the track unless clearly beaten)
             label = self._mixture.labels
             wsum = np.bincount(label, weights=self.weights)
             n_comp = int(np.count_nonzero(wsum))
+            pick = self.mixture_choice(wsum)
         else:
             label, n_comp = self.clusters()
             wsum = np.bincount(label, weights=self.weights, minlength=n_comp)
-        best = label == int(np.argmax(wsum))
+            pick = int(np.argmax(wsum))
+        best = label == pick
         p = self.particles[best]
         w = self.weights[best] / self.weights[best].sum()
         mean_xy = w @ p[:, :2]
@@ -418,6 +605,15 @@ class ParticleFilter(MixturePhase):
         cov = (dev * w[:, None]).T @ dev
         return PoseEstimate(pose_xy_yaw=np.array([mean_xy[0], mean_xy[1], yaw]), covariance=cov,
                             n_particles=len(self.particles), n_clusters=n_comp, odom_xy_yaw=odom.copy())
+
+    def mixture_choice(self, mass: np.ndarray) -> int:
+        """Hypothesis the estimate follows: the heaviest, but the odometry track's (if alive) unless
+        another out-weighs it by ``switch_nats`` (a look-alike must be clearly better, not just lucky)."""
+        best = int(np.argmax(mass))
+        t = self._track_label
+        if t is None or t >= len(mass) or mass[t] <= 0:
+            return best
+        return best if math.log(mass[best]) - math.log(mass[t]) > self.config.health.switch_nats else t
 
     @property
     def estimate(self) -> PoseEstimate | None:

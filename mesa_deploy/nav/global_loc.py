@@ -271,7 +271,8 @@ def see_through(field_: LikelihoodField, poses_xy_yaw: np.ndarray, scan: ScanDat
     """Beams that pass through a mapped wall at each of (P, 3) robot poses (module doc).
 
     Beams used: ``see_through_beams`` evenly over the scan, ray-cast with :func:`cast_rays`. A beam
-    *can be checked* when the map's ray hits a wall within ``range_max − see_through_margin_m`` and
+    *can be checked* when the map's ray hits a wall between ``range_min`` and ``range_max −
+    see_through_margin_m`` (a shorter map ray — the sensor pose at or in a wall cell — says nothing) and
     the measurement is a valid return or a no-return (beyond ``range_max``; NaN and too-short beams
     are ignored); it *went through* when it is a no-return or longer than the map's ray by more than
     the margin.
@@ -293,7 +294,8 @@ def see_through(field_: LikelihoodField, poses_xy_yaw: np.ndarray, scan: ScanDat
     sensor = compose(poses, np.asarray(sensor_offset, dtype=np.float64))
     expect = cast_rays(field_, sensor, angles, scan.range_max_m)
     with np.errstate(invalid="ignore"):
-        hit = usable[None] & np.isfinite(expect) & (expect < scan.range_max_m - cfg.see_through_margin_m)
+        hit = usable[None] & np.isfinite(expect) & (expect >= scan.range_min_m) \
+            & (expect < scan.range_max_m - cfg.see_through_margin_m)
         through = hit & (no_return[None] | (meas[None] > expect + cfg.see_through_margin_m))
     return through.sum(axis=1).astype(np.int64), hit.sum(axis=1).astype(np.int64)
 

@@ -4,8 +4,9 @@ After a scan-matched seeding (:func:`.global_loc.scan_hypotheses`) every particl
 of its hypothesis. Within a hypothesis the weights follow MCL; between hypotheses the masses follow
 the profile likelihood and the see-through evidence; resampling is per hypothesis with a floor —
 the "maintaining multimodality" idea of Vermaak, Doucet & Pérez 2003's mixture particle filter
-(per-component resampling with component weights), own implementation. The wrong-convergence check
-(see-through share at the estimate while tracking) lives here too because it re-enters this phase.
+(per-component resampling with component weights), own implementation. A re-seeding while tracking
+(:mod:`.loc_health`: lost, no local candidate) keeps the odometry track as one more hypothesis with a
+prior log-mass bonus ``HealthConfig.track_prior_nats``.
 :class:`MixturePhase` is a mixin: it uses the filter's ``config``, ``field``, ``grid``, ``rng``,
 ``particles``, ``weights`` and the private state ``ParticleFilter.__init__`` sets up.
 """
@@ -77,7 +78,7 @@ def mixture_allocation(weights: np.ndarray, labels: np.ndarray, config: GlobalLo
 
 
 class MixturePhase:
-    """Mixin of :class:`.amcl.ParticleFilter`: seeding, mixture weights and resampling, wrong-convergence check."""
+    """Mixin of :class:`.amcl.ParticleFilter`: seeding, mixture weights and resampling."""
 
     def _seed_from_scan(self, scan: ScanData, extra: np.ndarray | None = None) -> None:
         """Replace the cloud by Gaussian clouds around scan-matched hypotheses (and the (3,) pose
@@ -96,33 +97,18 @@ class MixturePhase:
         around = np.repeat(poses, k, axis=0)
         around += self.rng.standard_normal(around.shape) * [g.spread_xy_m, g.spread_xy_m, g.spread_yaw_rad]
         around[:, 2] = wrap(around[:, 2])
+        labels = np.repeat(np.arange(len(poses)), k)
+        logw = np.zeros(len(around))
+        self._track_label = None
+        if extra is not None:  # the odometry track: a prior bonus, so a look-alike must be clearly better
+            self._track_label = len(poses) - 1
+            logw[labels == self._track_label] = self.config.health.track_prior_nats
+        w = np.exp(logw - logw.max())
         self.particles = around
-        self.weights = np.full(len(around), 1.0 / len(around))
-        self._mixture = Mixture(labels=np.repeat(np.arange(len(poses)), k))
+        self.weights = w / w.sum()
+        self._mixture = Mixture(labels=labels)
         self._anneal = 1.0  # the hypotheses are already matched: no annealing
         self._global_phase = False
-
-    def _check_consistency(self, scan: ScanData) -> None:
-        """Wrong-convergence check (tracking only): the share of beams that pass through mapped walls
-        at the estimate (:func:`.global_loc.see_through`). Above ``wrong_fraction`` for
-        ``wrong_updates`` updates in a row, the next update re-seeds from its scan with the current
-        estimate kept as one more hypothesis (so a map change cannot throw a right pose away)."""
-        g = self.config.global_loc
-        if self._mixture is not None or self._estimate is None or g.wrong_fraction > 1.0:
-            return
-        through, checked = see_through(self.field, self._estimate.pose_xy_yaw, scan,
-                                       np.asarray(self.config.sensor_offset_xy_yaw), g)
-        if checked[0] < g.min_checked_beams:
-            self.see_through_fraction = float("nan")
-            return
-        self.see_through_fraction = float(through[0] / checked[0])
-        self._n_suspect = self._n_suspect + 1 if self.see_through_fraction > g.wrong_fraction else 0
-        if self._n_suspect >= g.wrong_updates and self.config.global_init == "scan_match":
-            self._n_suspect = 0
-            self.n_relocalisations += 1
-            self._seed_pending = True
-            self._reseed_extra = True
-            self._force = True  # re-seed at the next scan, whatever the motion
 
     def _refined_hypotheses(self, scan: ScanData) -> tuple[np.ndarray, np.ndarray]:
         """(L, 3) live hypotheses' mean poses polished by scan matching (:func:`.scan_match.refine_poses`)
@@ -185,7 +171,7 @@ class MixturePhase:
         mass, counts = mixture_allocation(self.weights, mix.labels, g)
         mix.n_updates += 1
         if mix.n_updates >= g.max_mixture_updates:
-            counts = np.where(np.arange(len(counts)) == int(np.argmax(mass)), counts, 0)
+            counts = np.where(np.arange(len(counts)) == self.mixture_choice(mass), counts, 0)
         parts, labels, weights = [], [], []
         for h in np.flatnonzero(counts):
             idx = np.flatnonzero(mix.labels == h)

@@ -1,15 +1,37 @@
 """localization node: AMCL-like particle filter (mesa_deploy.nav.amcl) on ``scan`` + ``odom``.
 
 Subscribes ``map`` (fetched once at start), ``initialpose`` (re-initialises the filter), ``odom``,
-``scan``. For every scan it publishes ``amcl_pose`` (map frame, stamped with the scan's stamp) and the
-``map → odom`` transform on ``tf``; after a filter update (gated by motion, as AMCL) also
-``particle_cloud``. Unlike ROS AMCL, which publishes only after an update, a pose comes for *every*
-scan (the last ``map → odom`` composed with the current odometry) so the pipeline has a pose for each
-control step.
+``scan``, ``humans`` (the detector's tracks: beams ending on people are not scored) and
+``diagnostics`` (the sim's ``sim/episode`` start: the episode seed). For every scan it publishes
+``amcl_pose`` (map frame, stamped with the scan's stamp) and the ``map → odom`` transform on ``tf``;
+after a filter update (gated by motion, as AMCL) also ``particle_cloud``. Unlike ROS AMCL, which
+publishes only after an update, a pose comes for *every* scan (the last ``map → odom`` composed with
+the current odometry) so the pipeline has a pose for each control step.
 
 Pairing: ``--lockstep`` joins scan and odom on equal stamps (the sim publishes both per step);
 otherwise the odometry is interpolated to the scan's stamp (:func:`odom_at`; a real robot's stamps
 never match).
+
+People: the update for scan k uses the tracks stamped with the previous scan k-1 (the detector needs
+``amcl_pose`` of k before it can track k), predicted to scan k's time. In ``--lockstep`` the pose of
+scan k goes out first and the filter update waits for those tracks (they are published before the
+sim's next step, so this cannot dead-lock; if the next scan comes first the update runs without them
+and ``humans_missing`` counts it); in real time the newest tracks are used. ``--no-humans`` turns
+this off.
+
+Seeds: every episode is a function of its own seed. ``initialpose`` and the sim's ``sim/episode``
+status with ``event = start`` carry the same stamp; when both are in, the filter's generator is
+restarted from the episode seed (:func:`episode_rng_seed`) and the cloud drawn again at the initial
+pose, whichever of the two came first. Without a sim (a robot), ``--seed`` seeds the filter once.
+
+Health, for other nodes (the behaviour layer gives up with ``localisation lost`` on LOST): the node's
+diagnostics status ``localization`` (published at once when the health changes, stamped with the
+scan, and with the periodic heartbeat) has level OK / WARN / ERROR for health OK / DEGRADED / LOST
+and the values ``health`` (``OK``, ``DEGRADED``, ``LOST``), ``score`` (share of scored beams
+ending on the map at the estimate), ``through`` (share of beams passing through mapped walls),
+``std_xy_m``, ``local_relocalisations``, ``global_relocalisations``, ``skipped`` (updates without a
+measurement), ``beams_people`` / ``beams_unknown`` (beams not scored, totals), ``humans_missing``
+(see :mod:`mesa_deploy.nav.loc_health`).
 """
 
 from __future__ import annotations
@@ -24,18 +46,23 @@ from typing import Any
 import numpy as np
 
 from ..bus.messages import (
+    DiagnosticArray,
+    DiagnosticStatus,
     LaserScan,
     Odometry,
     PoseArray,
     PoseWithCovarianceStamped,
     Quat,
     TFMessage,
+    TrackedHumans,
     TransformStamped,
     Vec3,
 )
 from ..nav.amcl import AmclConfig, ParticleFilter
 from ..nav.global_loc import cast_rays
+from ..nav.loc_health import Health, people_xy_r
 from ..nav.scan import ScanGuard, compose
+from ..robot_description import robot_description
 from .convert import (
     OdomGuard,
     cov3_from_ros,
@@ -64,6 +91,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--global", dest="global_loc", action="store_true",
                    help="start with global localisation (unknown pose)")  # fmt: skip
+    p.add_argument("--no-humans", action="store_true", help="do not reject beams on the detector's tracks")
+
+
+LOC_STREAM = 0x4C4F43  # mixed into the episode seed: the filter's stream differs from the sim's own
+
+
+def episode_rng_seed(seed: int) -> np.random.SeedSequence:
+    """The filter's generator seed for an episode seed (a function of that seed alone)."""
+    return np.random.SeedSequence([int(seed) & 0xFFFFFFFF, LOC_STREAM])
 
 
 def particles_to_poses(particles: np.ndarray) -> np.ndarray:
@@ -111,6 +147,10 @@ class Localizer:
         self.predictions = 0  # scans answered before the filter update (Localizer.predicted)
         self.scan_guard = ScanGuard()
         self.odom_guard = OdomGuard()
+        self.previous_stamp_ns: int | None = None  # last scan the filter processed (its tracks go to the next)
+        self.humans_missing = 0  # lockstep updates run without the previous scan's tracks
+        self._init: tuple[int, np.ndarray, np.ndarray] | None = None  # last initialpose (stamp, pose, cov)
+        self._seeds: dict[int, int] = {}  # episode seed by the stamp of its start
 
     def _reset_guards(self) -> None:
         self.scan_guard.reset()
@@ -120,7 +160,33 @@ class Localizer:
         self.pf.set_pose(xy_yaw, cov3)
         self.initial_cov = np.asarray(cov3, dtype=np.float64)
         self.initialised = True
+        self.previous_stamp_ns = None
         self._reset_guards()
+
+    def initial_pose(self, stamp_ns: int, xy_yaw: np.ndarray, cov3: np.ndarray) -> None:
+        """``initialpose``: re-initialise; with the episode seed of the same stamp known, from that seed."""
+        self._init = (int(stamp_ns), np.asarray(xy_yaw, dtype=np.float64), np.asarray(cov3, dtype=np.float64))
+        if int(stamp_ns) in self._seeds:
+            self.pf.reseed(episode_rng_seed(self._seeds[int(stamp_ns)]))
+        self.set_pose(self._init[1], self._init[2])
+
+    def episode_seed(self, stamp_ns: int, seed: int) -> None:
+        """The sim's episode start (stamp, seed): if its ``initialpose`` already came, draw the cloud
+        again from the episode seed (the episode's first scan comes after both)."""
+        self._seeds = {k: v for k, v in self._seeds.items() if k >= int(stamp_ns)}
+        self._seeds[int(stamp_ns)] = int(seed)
+        if self._init is not None and self._init[0] == int(stamp_ns):
+            self.pf.reseed(episode_rng_seed(seed))
+            self.set_pose(self._init[1], self._init[2])
+
+    def health_values(self) -> dict[str, Any]:
+        """Localisation health for diagnostics (node docstring: the keys other nodes read)."""
+        pf, last = self.pf, self.pf.monitor.last
+        return {"health": pf.health.value, "score": round(last.score, 3), "through": round(last.through, 3),
+                "std_xy_m": round(last.std_xy_m, 3), "local_relocalisations": pf.n_local_relocalisations,
+                "global_relocalisations": pf.n_relocalisations, "skipped": pf.n_skipped,
+                "beams_people": pf.beams_on_people, "beams_unknown": pf.beams_on_unknown,
+                "humans_missing": self.humans_missing}
 
     def global_localise(self) -> None:
         self.pf.global_localise()
@@ -171,10 +237,19 @@ class Localizer:
         self.predictions += 1
         return self._pose_records(pending)
 
-    def finish(self, pending: _Pending) -> list[tuple[str, Any]]:
-        """Run the (gated) filter update; amcl_pose + tf unless :meth:`predicted` already answered,
-        and particle_cloud after an update."""
-        updated = self.pf.update(pending.odom_xy_yaw, pending.data) if pending.good_scan else False
+    def people(self, tracks: TrackedHumans | None, stamp_ns: int) -> np.ndarray | None:
+        """(K, 3) people (x, y, radius) of ``tracks`` predicted to ``stamp_ns`` (None without tracks)."""
+        if tracks is None:
+            return None
+        return people_xy_r(tracks.positions_m, tracks.velocities_mps, tracks.radii_m,
+                           (stamp_ns - tracks.stamp_ns) * 1e-9, self.pf.config.health)
+
+    def finish(self, pending: _Pending, tracks: TrackedHumans | None = None) -> list[tuple[str, Any]]:
+        """Run the (gated) filter update (``tracks``: the detector's people, their beams not scored);
+        amcl_pose + tf unless :meth:`predicted` already answered, and particle_cloud after an update."""
+        people = self.people(tracks, pending.stamp_ns)
+        updated = self.pf.update(pending.odom_xy_yaw, pending.data, people) if pending.good_scan else False
+        self.previous_stamp_ns = pending.stamp_ns
         self.updates += int(updated)
         out = [] if pending.answered else self._pose_records(pending)
         if updated:
@@ -208,7 +283,8 @@ class _Pending:
 def setup(ctx: NodeContext) -> None:
     a = ctx.args
     grid = grid_from_record(ctx.wait_for_map())
-    cfg = AmclConfig(min_particles=a.min_particles, max_particles=a.max_particles)
+    cfg = AmclConfig(min_particles=a.min_particles, max_particles=a.max_particles,
+                     sensor_offset_xy_yaw=robot_description(a.robot).scan_xy_yaw)
     loc = Localizer(ParticleFilter(grid, cfg, seed=a.seed))
     # the numba kernels (see-through check, beam endpoints), once, now: a process's first numba call loads
     # numba's typing registries (~130 ms), which would otherwise delay the first scan's answer
@@ -222,25 +298,63 @@ def setup(ctx: NodeContext) -> None:
     join = StampJoin(("scan", "odom"))
     cache = AnswerCache()
     odoms: deque[Odometry] = deque(maxlen=64)
+    humans: dict[int, TrackedHumans] = {}  # the detector's tracks by stamp (newest few)
+    waiting: list[_Pending] = []  # lockstep: a predicted scan whose update waits for the previous tracks
+    levels = {Health.OK: DiagnosticStatus.OK, Health.DEGRADED: DiagnosticStatus.WARN,
+              Health.LOST: DiagnosticStatus.ERROR}
+
+    def report(stamp_ns: int | None) -> None:
+        est = loc.pf.estimate
+        before = ctx.health.values.get("health")
+        ctx.health.values.update(updates=loc.updates, predicted=loc.predictions, particles=len(loc.pf.particles),
+                                 replays=cache.replays,
+                                 clusters=est.n_clusters if est is not None else 0, **loc.counters(),
+                                 **loc.health_values())  # fmt: skip
+        if not loc.initialised:
+            ctx.health.warn("waiting for initialpose")
+            return
+        h = loc.pf.health
+        ctx.health.set(levels[h], "tracking" if h == Health.OK else f"localisation {h.value.lower()}")
+        if stamp_ns is not None and before is not None and before != h.value:
+            ctx.publish_diagnostics(stamp_ns)  # a change of health goes out at once
+
+    def run_update(pending: _Pending, tracks: TrackedHumans | None) -> None:
+        for topic, rec in loc.finish(pending, tracks):
+            pubs[topic].publish(rec)
+        report(pending.stamp_ns)
+
+    def newest_tracks(stamp_ns: int) -> TrackedHumans | None:
+        older = [s for s in humans if s <= stamp_ns]
+        return humans[max(older)] if older and not a.no_humans else None
+
+    def flush() -> None:
+        """Run a waiting update now (its tracks did not come before the next scan)."""
+        while waiting:
+            pending = waiting.pop(0)
+            loc.humans_missing += 1
+            run_update(pending, None)
 
     def process(scan: LaserScan, odom: Odometry) -> None:
+        flush()
         answers = []
         pending = loc.prepare(scan, odom)
         if pending is not None:
             # the pose goes out before the filter update (Localizer.predicted), so the detector,
             # planner and policy work while the particle filter runs
-            for phase in (loc.predicted, loc.finish):
-                for topic, rec in phase(pending):
-                    answers.append((pubs[topic].publish, pubs[topic].publish(rec)))
+            for topic, rec in loc.predicted(pending):
+                answers.append((pubs[topic].publish, pubs[topic].publish(rec)))
+            need = loc.previous_stamp_ns
+            if not pending.answered or a.no_humans or need is None:
+                answers += [(pubs[t].publish, pubs[t].publish(r)) for t, r in loc.finish(pending)]
+            elif not a.lockstep:
+                answers += [(pubs[t].publish, pubs[t].publish(r))
+                            for t, r in loc.finish(pending, newest_tracks(pending.stamp_ns))]
+            elif need in humans:
+                answers += [(pubs[t].publish, pubs[t].publish(r)) for t, r in loc.finish(pending, humans[need])]
+            else:
+                waiting.append(pending)
         cache.remember(scan.stamp_ns, answers)
-        est = loc.pf.estimate
-        ctx.health.values.update(updates=loc.updates, predicted=loc.predictions, particles=len(loc.pf.particles),
-                                 replays=cache.replays,
-                                 clusters=est.n_clusters if est is not None else 0, **loc.counters())  # fmt: skip
-        if loc.initialised:
-            ctx.health.ok("tracking")
-        else:
-            ctx.health.warn("waiting for initialpose")
+        report(scan.stamp_ns)
 
     def on_scan(scan: LaserScan) -> None:
         state = cache.check(scan.stamp_ns)
@@ -262,12 +376,32 @@ def setup(ctx: NodeContext) -> None:
             if got:
                 process(got["scan"], got["odom"])
 
+    def on_humans(rec: TrackedHumans) -> None:
+        if a.no_humans:
+            return
+        humans[rec.stamp_ns] = rec
+        for s in sorted(humans)[:-8]:
+            del humans[s]
+        if waiting and waiting[0] is not None and loc.previous_stamp_ns == rec.stamp_ns:
+            run_update(waiting.pop(0), rec)
+
     def on_initialpose(p: PoseWithCovarianceStamped) -> None:
-        loc.set_pose(pose_to_xy_yaw(p.pose), cov3_from_ros(p.covariance))
+        waiting.clear()
+        loc.initial_pose(p.stamp_ns, pose_to_xy_yaw(p.pose), cov3_from_ros(p.covariance))
         join.reset()
         cache.reset()
+        report(None)
+
+    def on_diagnostics(d: DiagnosticArray) -> None:
+        for st in d.statuses:
+            if st.name == "sim/episode":
+                v = dict(st.values)
+                if v.get("event") == "start" and "seed" in v:
+                    loc.episode_seed(d.stamp_ns, int(v["seed"]))
 
     ctx.subscribe("initialpose", on_initialpose)
+    ctx.subscribe("diagnostics", on_diagnostics)
+    ctx.subscribe("humans", on_humans)
     ctx.subscribe("odom", on_odom)
     ctx.subscribe("scan", on_scan)
     if not loc.initialised:

@@ -183,7 +183,7 @@ def test_wrong_convergence_is_detected_and_recovered(twins):
     pf = ParticleFilter(twins, AmclConfig(sensor_offset_xy_yaw=OFFSET), seed=4)
     pf.set_pose(true - [0.0, ROOM_B_DY, 0.0], np.diag([0.05**2, 0.05**2, 0.03**2]))
     odom = np.zeros(3)
-    for _ in range(14):
+    for _ in range(16):  # to x = 7.7 m, past A's pillar
         true = compose(true, np.array([0.2, 0.0, 0.0]))
         odom = compose(odom, np.array([0.2, 0.0, 0.0]))
         pf.update(odom, scan_at(twins, true, rng))

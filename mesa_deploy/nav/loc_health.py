@@ -1,0 +1,252 @@
+"""Localisation health (OK / DEGRADED / LOST), beam rejection and local relocalisation for the particle filter.
+
+**Beam rejection** (:func:`reject_beams`): before a filter update the scan's beams are projected from
+the predicted pose (last ``map → odom`` composed with the odometry). A beam is not scored when its
+endpoint lies on a detected person (within the person's radius + ``person_margin_m`` of a track
+centre predicted to the scan time) or on an unknown map cell (value -1, 205 in a trinary PGM) farther
+than ``unknown_margin_m`` from an occupied cell (an endpoint on the unknown rim right behind a wall is
+a wall hit and is kept). Rejected beams become NaN, i.e. invalid for every later stage (likelihood
+field, see-through check, scan matching). With fewer than ``min_scored_beams`` valid beams left the
+filter skips the measurement update (odometry only) instead of trusting a handful of beams.
+
+**Health** (:class:`HealthMonitor`): after every update three numbers at the estimate:
+
+* ``score`` — the share of the scored beams whose endpoint lies within ``hit_m`` of the map (the
+  scan-match score of the mean pose; people not rejected lower it, so it alone never declares LOST);
+* ``through`` — the share of checkable beams that pass *through* mapped walls
+  (:func:`.global_loc.see_through`; people only shorten beams, so a crowd cannot raise it);
+* ``std_xy_m`` — the position standard deviation of the estimate's cluster (√ of the largest
+  eigenvalue of the x/y covariance).
+
+An update is *bad* when ``score < degraded_score`` or ``through > degraded_through`` or
+``std_xy_m > degraded_std_m``, and carries *lost evidence* when ``score < lost_score`` or
+``through > lost_through``. The state is DEGRADED after ``degraded_updates`` bad updates in a row,
+LOST after ``lost_updates`` updates with lost evidence in a row, and OK again after
+``recover_updates`` good updates in a row (hysteresis both ways).
+
+**Local relocalisation** (:func:`local_candidates`, used by :class:`.amcl.ParticleFilter` while not
+OK): scan matching in a window around the *track pose* — the last OK estimate composed with the
+odometry since — whose radius grows with the distance driven since (``local_radius_m`` +
+``local_growth`` · d, at most ``local_max_m``; yaw likewise). A candidate replaces the estimate only
+when it beats the estimate's own (refined) score by ``local_margin_nats`` per beam on
+``confirm_updates`` consecutive updates, each time within ``confirm_xy_m`` of the previous candidate
+carried by odometry. A look-alike place far from the track (the 180°-rotated twin of a
+point-symmetric room) is never inside the window, so it cannot win on one lucky scan.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from enum import Enum
+
+import numpy as np
+
+from ..errors import ConfigError
+from .map_file import OccupancyMap
+from .scan import ScanData, compose
+
+
+class Health(str, Enum):
+    """Localisation health states (the node publishes the value as diagnostics value ``health``)."""
+
+    OK = "OK"
+    DEGRADED = "DEGRADED"
+    LOST = "LOST"
+
+
+@dataclass(frozen=True)
+class HealthConfig:
+    """Health thresholds, beam rejection and local relocalisation parameters."""
+
+    hit_m: float = 0.2  # a scored beam "hits" the map when its endpoint is this close to it at the estimate [m]
+    degraded_score: float = 0.5  # bad update below this hit share [-]
+    degraded_through: float = 0.08  # ... or above this see-through share [-]
+    degraded_std_m: float = 0.5  # ... or above this position std [m]
+    lost_score: float = 0.2  # lost evidence below this hit share [-]
+    lost_through: float = 0.2  # ... or above this see-through share [-]
+    degraded_updates: int = 2  # bad updates in a row → DEGRADED [-]
+    lost_updates: int = 5  # updates with lost evidence in a row → LOST [-]
+    recover_updates: int = 3  # good updates in a row → OK [-]
+    person_margin_m: float = 0.15  # beams ending within a person's radius + this are not scored [m]
+    person_radius_m: float = 0.3  # radius used for a track without one [m]
+    max_track_age_s: float = 1.0  # tracks older than this (at the scan time) are ignored [s]
+    unknown_margin_m: float = 0.1  # an endpoint on an unknown cell farther than this from a wall is not scored [m]
+    min_scored_beams: int = 40  # fewer valid beams left after rejection: odometry-only update [-]
+    local_radius_m: float = 0.5  # local relocalisation window: radius at the track pose [m]
+    local_growth: float = 0.1  # ... plus this per metre driven since the last OK estimate [m/m]
+    local_max_m: float = 1.5  # ... at most [m]
+    local_yaw_rad: float = math.radians(20.0)  # yaw half-window [rad]
+    local_yaw_growth: float = math.radians(5.0)  # ... plus this per metre driven [rad/m]
+    local_step_m: float = 0.1  # candidate grid spacing [m]
+    local_yaw_n: int = 9  # candidate headings over the yaw window [-]
+    local_refine: int = 12  # candidates polished by Gauss–Newton [-]
+    local_margin_nats: float = 0.1  # candidate must beat the estimate by this per scored beam [nat]
+    confirm_updates: int = 2  # ... on this many consecutive updates [-]
+    confirm_xy_m: float = 0.2  # consecutive candidates agree within this (odometry carried) [m]
+    global_after_updates: int = 4  # suspect this many updates in a row with no local candidate ... [-]
+    global_after_m: float = 1.0  # ... and over this much driving → global relocalisation [m]
+    global_max_updates: int = 30  # ... or suspect this many updates whatever the driving [-]
+    switch_nats: float = 10.0  # global relocalisation: another hypothesis must out-weigh the track by this [nat]
+    track_prior_nats: float = 15.0  # global relocalisation: prior log-mass bonus of the odometry track [nat]
+
+    def __post_init__(self) -> None:
+        for name in ("hit_m", "degraded_score", "degraded_through", "degraded_std_m", "lost_score", "lost_through",
+                     "person_margin_m", "person_radius_m", "max_track_age_s", "unknown_margin_m", "local_radius_m",
+                     "local_growth", "local_max_m", "local_yaw_rad", "local_yaw_growth", "local_step_m",
+                     "local_margin_nats", "confirm_xy_m", "track_prior_nats", "global_after_m", "switch_nats"):
+            v = getattr(self, name)
+            if not math.isfinite(v) or v < 0:
+                raise ConfigError(f"HealthConfig: field '{name}' must be finite and ≥ 0, got {v!r}")
+        if self.local_step_m <= 0:
+            raise ConfigError(f"HealthConfig: field 'local_step_m' must be > 0, got {self.local_step_m!r}")
+        for name in ("degraded_updates", "lost_updates", "recover_updates", "local_yaw_n", "local_refine",
+                     "confirm_updates", "global_after_updates", "global_max_updates"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"HealthConfig: field '{name}' must be ≥ 1, got {getattr(self, name)!r}")
+        if self.min_scored_beams < 0:
+            raise ConfigError(f"HealthConfig: field 'min_scored_beams' must be ≥ 0, got {self.min_scored_beams!r}")
+
+
+@dataclass(frozen=True)
+class HealthSample:
+    """The numbers of one update (see module doc); NaN where not computable."""
+
+    score: float
+    through: float
+    std_xy_m: float
+
+
+class HealthMonitor:
+    """Counts bad / lost / good updates and keeps the state (module doc)."""
+
+    def __init__(self, config: HealthConfig | None = None) -> None:
+        self.config = config or HealthConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        self.state = Health.OK
+        self.n_bad = self.n_lost = self.n_good = 0
+        self.last = HealthSample(float("nan"), float("nan"), float("nan"))
+
+    def bad(self, s: HealthSample) -> bool:
+        c = self.config
+        return bool(s.score < c.degraded_score or s.through > c.degraded_through or s.std_xy_m > c.degraded_std_m)
+
+    def lost_evidence(self, s: HealthSample) -> bool:
+        c = self.config
+        return bool(s.score < c.lost_score or s.through > c.lost_through)
+
+    def update(self, sample: HealthSample) -> Health:
+        """Feed one update's numbers (NaN compares False: no verdict from that number)."""
+        c = self.config
+        self.last = sample
+        bad = self.bad(sample)
+        self.n_bad, self.n_good = (self.n_bad + 1, 0) if bad else (0, self.n_good + 1)
+        self.n_lost = self.n_lost + 1 if self.lost_evidence(sample) else 0
+        if self.n_lost >= c.lost_updates:
+            self.state = Health.LOST
+        elif self.n_bad >= c.degraded_updates and self.state == Health.OK:
+            self.state = Health.DEGRADED
+        elif self.n_good >= c.recover_updates:
+            self.state = Health.OK
+        elif self.state == Health.LOST and self.n_lost == 0:
+            self.state = Health.DEGRADED
+        return self.state
+
+
+def people_xy_r(tracks_xy: np.ndarray, tracks_v: np.ndarray | None, radii: np.ndarray | None, dt_s: float,
+                config: HealthConfig) -> np.ndarray:
+    """(K, 3) people (x, y, radius) at the scan time: positions + velocity · ``dt_s`` (constant velocity).
+
+    Empty when the tracks are older than ``max_track_age_s`` or ``dt_s`` is negative beyond it.
+    """
+    xy = np.asarray(tracks_xy, dtype=np.float64).reshape(-1, 2)
+    if len(xy) == 0 or not abs(dt_s) <= config.max_track_age_s:
+        return np.zeros((0, 3))
+    if tracks_v is not None:
+        xy = xy + np.asarray(tracks_v, dtype=np.float64).reshape(-1, 2) * dt_s
+    r = np.full(len(xy), config.person_radius_m) if radii is None else np.asarray(radii, dtype=np.float64).reshape(-1)
+    r = np.where(np.isfinite(r) & (r > 0), r, config.person_radius_m)
+    return np.column_stack([xy, r])
+
+
+def reject_beams(grid: OccupancyMap, distance_m: np.ndarray, scan: ScanData, pose_xy_yaw: np.ndarray,
+                 sensor_offset: np.ndarray, people: np.ndarray | None, config: HealthConfig
+                 ) -> tuple[ScanData, int, int]:
+    """Scan with the beams on people or unknown cells set to NaN (module doc).
+
+    Args:
+        grid: the static map.
+        distance_m: (H, W) distance of every cell to the nearest occupied cell [m] (the likelihood field's).
+        scan: the sweep.
+        pose_xy_yaw: (3,) predicted robot pose (map frame).
+        sensor_offset: (3,) ``base_scan`` pose in the robot frame.
+        people: (K, 3) x, y, radius [m] in the map frame at the scan time (None or empty: none).
+        config: parameters.
+    Returns:
+        (masked scan, beams rejected on people, beams rejected on unknown cells).
+    """
+    r = np.asarray(scan.ranges, dtype=np.float64).reshape(-1)
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(r) & (r >= scan.range_min_m) & (r <= scan.range_max_m)
+    idx = np.flatnonzero(valid)
+    if len(idx) == 0:
+        return scan, 0, 0
+    sensor = compose(np.asarray(pose_xy_yaw, dtype=np.float64), np.asarray(sensor_offset, dtype=np.float64))
+    a = sensor[2] + scan.angle_min_rad + scan.angle_increment_rad * idx
+    pts = np.column_stack([sensor[0] + r[idx] * np.cos(a), sensor[1] + r[idx] * np.sin(a)])
+    on_person = np.zeros(len(idx), bool)
+    if people is not None and len(people):
+        p = np.asarray(people, dtype=np.float64).reshape(-1, 3)
+        d2 = ((pts[:, None, :] - p[None, :, :2]) ** 2).sum(axis=-1)
+        on_person = (d2 <= (p[None, :, 2] + config.person_margin_m) ** 2).any(axis=1)
+    rc = grid.world_to_cell(pts)
+    inside = grid.in_bounds(rc)
+    on_unknown = np.zeros(len(idx), bool)
+    rr, cc = rc[inside, 0], rc[inside, 1]
+    on_unknown[inside] = (grid.data[rr, cc] < 0) & (distance_m[rr, cc] > config.unknown_margin_m)
+    on_unknown &= ~on_person
+    drop = on_person | on_unknown
+    if not drop.any():
+        return scan, 0, 0
+    out = r.astype(np.float32, copy=True)
+    out[idx[drop]] = np.nan
+    return replace(scan, ranges=out), int(on_person.sum()), int(on_unknown.sum())
+
+
+def hit_score(distance_at, scan: ScanData, pose_xy_yaw: np.ndarray, sensor_offset: np.ndarray, hit_m: float,
+              max_beams: int = 90) -> tuple[float, int]:
+    """(share of valid beams ending within ``hit_m`` of the map at the pose, beams used); NaN without beams.
+
+    ``distance_at``: callable (M, 2) map points → (M,) distance to the nearest obstacle [m].
+    """
+    r = np.asarray(scan.ranges, dtype=np.float64).reshape(-1)
+    with np.errstate(invalid="ignore"):
+        idx = np.flatnonzero(np.isfinite(r) & (r >= scan.range_min_m) & (r <= scan.range_max_m))
+    if len(idx) == 0:
+        return float("nan"), 0
+    if len(idx) > max_beams:
+        idx = idx[np.unique(np.linspace(0, len(idx) - 1, max_beams).round().astype(np.int64))]
+    sensor = compose(np.asarray(pose_xy_yaw, dtype=np.float64), np.asarray(sensor_offset, dtype=np.float64))
+    a = sensor[2] + scan.angle_min_rad + scan.angle_increment_rad * idx
+    pts = np.column_stack([sensor[0] + r[idx] * np.cos(a), sensor[1] + r[idx] * np.sin(a)])
+    return float(np.mean(distance_at(pts) <= hit_m)), len(idx)
+
+
+def local_candidates(center_xy_yaw: np.ndarray, radius_m: float, yaw_half_rad: float, config: HealthConfig,
+                     free: np.ndarray | None = None) -> np.ndarray:
+    """(K, 3) poses on a grid (``local_step_m``) within ``radius_m`` of the centre × ``local_yaw_n``
+    headings within ± ``yaw_half_rad``; ``free``: optional callable (K, 3) → (K,) bool filter."""
+    c = np.asarray(center_xy_yaw, dtype=np.float64).reshape(3)
+    n = math.floor(radius_m / config.local_step_m)
+    g = np.arange(-n, n + 1) * config.local_step_m
+    gx, gy = np.meshgrid(g, g, indexing="ij")
+    keep = gx**2 + gy**2 <= radius_m**2 + 1e-12
+    xy = np.column_stack([gx[keep], gy[keep]]) + c[:2]
+    yaw = c[2] + np.linspace(-yaw_half_rad, yaw_half_rad, config.local_yaw_n)
+    poses = np.column_stack([np.repeat(xy, len(yaw), axis=0), np.tile(yaw, len(xy))])
+    poses[:, 2] = np.arctan2(np.sin(poses[:, 2]), np.cos(poses[:, 2]))
+    if free is not None and len(poses):
+        poses = poses[free(poses)]
+    return poses
