@@ -121,7 +121,14 @@ def visible_humans(grid: OccupancyMap | None, sensor_xy_yaw: np.ndarray, angles_
     if len(hp) == 0:
         return np.zeros(0, bool)
     sensor = np.asarray(sensor_xy_yaw, dtype=np.float64).reshape(3)
-    hits, free = human_beam_counts(grid, sensor, angles_rad, range_max_m, hp, radii_m, cfg.occupied_threshold,
+    hr = np.asarray(radii_m, dtype=np.float64).reshape(-1)
+    dist = np.hypot(hp[:, 0] - sensor[0], hp[:, 1] - sensor[1])
+    out = np.zeros(len(hp), bool)
+    if not (dist <= cfg.max_range_m).any():
+        return out
+    # a human whose near surface lies beyond every candidate's centre hides none of them: not cast
+    cast = dist - hr <= cfg.max_range_m
+    hits, free = human_beam_counts(grid, sensor, angles_rad, range_max_m, hp[cast], hr[cast], cfg.occupied_threshold,
                                    cfg.unknown_blocks, solid)  # fmt: skip
-    near = np.hypot(hp[:, 0] - sensor[0], hp[:, 1] - sensor[1]) <= cfg.max_range_m
-    return near & (hits >= cfg.min_beams) & (hits >= cfg.min_visible_fraction * np.maximum(free, 1))
+    out[cast] = (hits >= cfg.min_beams) & (hits >= cfg.min_visible_fraction * np.maximum(free, 1))
+    return out & (dist <= cfg.max_range_m)

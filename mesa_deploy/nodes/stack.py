@@ -28,7 +28,15 @@ import numpy as np
 from ..bus import Bus, ZenohSettings, free_loopback_port, hub_settings, node_settings, settings_to_argv
 from ..bus.messages import DiagnosticArray, PoseStamped, PoseWithCovarianceStamped, TrackedHumans
 from .convert import humans_arrays, pose_cov_record, pose_to_xy_yaw
-from .metrics import HEADER, EpisodeMeter, EpisodeResult, MetricsConfig, format_row, format_total
+from .metrics import (
+    HEADER,
+    EpisodeMeter,
+    EpisodeResult,
+    MetricsConfig,
+    format_row,
+    format_total,
+    scene_for_scenario,
+)
 from .supervisor import NodeSpec, Supervisor
 
 NS_PER_S = 1_000_000_000
@@ -62,6 +70,7 @@ class StackConfig:
     score_wait_s: float = 2.0  # longest wait for an ended episode's last estimates before it is scored [s wall]
     extra_args: dict[str, list[str]] = field(default_factory=dict)  # per-node extra flags (tests, tuning)
     foxglove_port: int | None = None  # live view: Foxglove WebSocket server on 127.0.0.1:PORT (None: off)
+    robot: str = "burger"  # TurtleBot3 model, every node's --robot (mesa_deploy.robot_description); sim: the scenario's
 
 
 def _module(name: str) -> list[str]:
@@ -80,7 +89,8 @@ class StackRun:
         self._lock = threading.Lock()
         # every truth/estimate sample by stamp (the meter scores in any arrival order); an episode is
         # the stamp window from its 'start' to its 'end' status, scored once its last estimates are in
-        self._meter = meter if meter is not None else EpisodeMeter(MetricsConfig())
+        self._meter = meter if meter is not None else EpisodeMeter(
+            MetricsConfig(), scene=scene_for_scenario(cfg.scenario) if cfg.scenario is not None else None)
         self._episode_start_ns: int | None = None
         self._pending: list[tuple[dict[str, str], int, int, float]] = []  # (end status, first, last ns, deadline)
         self._episodes_done = 0
@@ -100,7 +110,7 @@ class StackRun:
         node = node_settings(self.port, cfg.zenoh)  # a client of the hub (robot mode: the bridge endpoint is a fallback)
         bus_argv = settings_to_argv(
             node.replace(connect=node.connect + cfg.zenoh.connect, allow_non_loopback=True)
-        )
+        ) + ["--robot", cfg.robot]
         lock = ["--lockstep"] if cfg.scenario is not None and cfg.mode in ("lockstep", "pipelined") else []
         args: dict[str, list[str]] = {
             "map": ["--map", cfg.map] + (["--republish-period", "0"] if lock else []),

@@ -6,7 +6,17 @@ import math
 
 import numpy as np
 
-from mesa_deploy.nodes.metrics import EpisodeMeter, MetricsConfig, format_row, format_total, match_detections
+from mesa_deploy.nav.map_file import OccupancyMap
+from mesa_deploy.nodes.metrics import (
+    EpisodeMeter,
+    MeterScene,
+    MetricsConfig,
+    contact_mover,
+    footprint_gap,
+    format_row,
+    format_total,
+    match_detections,
+)
 
 
 def test_path_length_and_localisation_error_closed_form():
@@ -58,7 +68,8 @@ def test_warning_zone_intrusion_steps_and_events():
         m.truth_humans(k, human, np.zeros((1, 2)), np.array([0.25]))
     r = m.finish(0, 0, "success", 1.0, 0, 0)
     assert r.wz_intrusion_steps == 3 and r.wz_intrusion_events == 2
-    assert math.isclose(r.min_gap_m, 0.3 - 0.25 - 0.1)
+    # the gap is to the burger's box, not the warning-zone disc: its rear face is 0.102 m behind the centre
+    assert math.isclose(r.min_gap_m, 0.3 - 0.102 - 0.25)
 
 
 def test_summary_formatting_mentions_every_metric():
@@ -126,3 +137,56 @@ def test_a_window_scores_only_its_stamps_and_discard_frees_them():
     m.discard_through(4_900)
     assert m.finish(0, 0, "success", 4.0, 0, 0, window=(1_000, 4_900)).steps == 0
     assert m.finish(1, 0, "success", 4.0, 0, 0, window=(101_000, 104_900)) == second
+
+
+def test_footprint_gap_closed_form_on_the_burger_box_and_wheels():
+    r = np.array([0.2])
+    pose = np.zeros(3)
+    assert math.isclose(footprint_gap(pose, [[1.0, 0.0]], r)[0], 1.0 - 0.038 - 0.2)  # ahead: front face
+    assert math.isclose(footprint_gap(pose, [[-1.0, 0.0]], r)[0], 1.0 - 0.102 - 0.2)  # behind: rear face
+    assert math.isclose(footprint_gap(pose, [[0.0, 1.0]], r)[0], 1.0 - 0.113 - 0.2)  # beside: the wheel
+    corner = np.array([-0.102, 0.070])  # rear corner, 0.1237 m from the centre (the 0.105 m disc misses it)
+    u = corner / np.linalg.norm(corner)
+    h = corner + 0.5 * u
+    assert math.isclose(footprint_gap(pose, [h], r)[0], 0.5 - 0.2)
+    assert footprint_gap(pose, [u * (0.105 + 0.2 + 0.01)], r)[0] < 0  # the disc would say 1 cm apart
+    # the pose turns the box: the same human in front of a robot facing away meets the rear face
+    assert math.isclose(footprint_gap(np.array([0.0, 0.0, math.pi]), [[1.0, 0.0]], r)[0], 1.0 - 0.102 - 0.2)
+    assert math.isclose(footprint_gap(np.array([2.0, 1.0, 0.0]), [[3.0, 1.0]], r)[0], 1.0 - 0.038 - 0.2)
+
+
+def test_contacts_say_who_moved_into_whom():
+    assert contact_mover(np.array([0.2, 0.0]), np.zeros(2), np.zeros(2), np.array([0.4, 0.0]))[0] == "robot"
+    who, v_r, v_h = contact_mover(np.zeros(2), np.array([0.0, -0.8]), np.zeros(2), np.array([0.0, 0.4]))
+    assert who == "human" and v_r == 0.0 and math.isclose(v_h, 0.8)
+    # a standing robot is walked into from behind: one contact, the human's
+    m = EpisodeMeter()
+    for k in range(12):
+        t = 0.1 * k
+        m.truth_pose(round(t * 1e9), np.array([0.0, 0.0, 0.0]))
+        m.truth_humans(round(t * 1e9), np.array([[-0.8 + 0.6 * t, 0.0]]), np.array([[0.6, 0.0]]), np.array([0.25]))
+    r = m.finish(0, 0, "success", 0.8, 1, 0)
+    assert (r.contacts_robot, r.contacts_human) == (0, 1) and r.min_gap_m < 0
+    assert math.isclose(r.contact_speeds[0][1], 0.6)
+    assert "robot moved into the human 0, human into the robot 1" in format_total([r])
+
+
+def test_recall_over_visible_humans_leaves_out_a_human_behind_a_wall():
+    d = np.zeros((100, 100), np.int8)  # 5 m x 5 m, a wall across x = 2.0-2.1 m
+    d[:, 40:42] = 100
+    scene = MeterScene(OccupancyMap(data=d, resolution_m=0.05, source="wall"), np.radians(np.arange(360.0)), 5.6,
+                       (0.0, 0.0, 0.0))
+    m = EpisodeMeter(scene=scene)
+    m.truth_pose(1, np.array([1.0, 2.5, 0.0]))
+    humans = np.array([[1.0, 1.5], [3.0, 2.5]])  # one in the open, one behind the wall
+    m.truth_humans(1, humans, np.zeros((2, 2)), np.full(2, 0.25))
+    m.tracked_humans(1, np.array([[1.05, 1.5], [3.0, 2.55]]))  # a coasting track on the hidden one: no FP
+    r = m.finish(0, 0, "success", 0.1, 0, 0)
+    assert (r.det_tp, r.det_fn) == (1, 0) and r.recall == 1.0
+    assert (r.det_tp_all, r.det_fn_all, r.det_fp) == (2, 0, 0) and r.precision == 1.0
+    m.tracked_humans(1, np.array([[1.05, 1.5]]))
+    r = m.finish(0, 0, "success", 0.1, 0, 0)
+    assert r.recall == 1.0 and r.recall_all == 0.5
+    m.tracked_humans(1, np.zeros((0, 2)))
+    r = m.finish(0, 0, "success", 0.1, 0, 0)
+    assert r.recall == 0.0 and r.det_fn == 1 and r.det_fn_all == 2
