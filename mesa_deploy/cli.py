@@ -16,7 +16,7 @@ from .errors import MesaError
 
 # (command, module, one-line help). Add a row to expose a new subcommand.
 COMMANDS: list[tuple[str, str, str]] = [
-    ("crowd", "mesa_deploy.crowd.cli", "2D crowd world: render an episode"),
+    ("crowd", "mesa_deploy.policy.cli", "2D crowd world: render an episode"),
     ("train", "mesa_deploy.learn.cli", "imitation + value RL for a crowd policy"),
     ("eval", "mesa_deploy.evaluate.cli", "benchmark: every method on the same seeded test episodes"),
     ("report", "mesa_deploy.evaluate.cli_report", "benchmark report: docs/benchmark.md and docs/figures from results"),

@@ -131,11 +131,6 @@ def load_yaml(path: str | Path) -> Any:
         raise ConfigError(f"{path}: invalid YAML: {exc}") from exc
 
 
-def load_config(cls: type[T], path: str | Path) -> T:
-    """Load dataclass ``cls`` from a YAML file (see :func:`from_mapping`)."""
-    return from_mapping(cls, load_yaml(path), source=str(path))
-
-
 def to_dict(obj: Any) -> dict[str, Any]:
     """Dataclass → plain dict (tuples become lists) suitable for YAML/JSON."""
 

@@ -15,9 +15,9 @@ import shlex
 import sys
 from pathlib import Path
 
+from ..crowd.presets import TEST_SEED_BASE
 from ..crowd.scenarios import ScenarioConfig
 from ..errors import ConfigError
-from ..learn.config import TEST_SEED_BASE
 from .methods import DEFAULT_MODELS_DIR, LEARNED, METHODS, MethodSpec, default_checkpoint, network_of
 from .results import save_results, summary_dict
 from .runner import EvalSpec, evaluate

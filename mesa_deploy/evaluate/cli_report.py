@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..learn.config import TEST_SEED_BASE
+from ..crowd.presets import TEST_SEED_BASE
 from .cli import add_backend_arguments, command_line, resolve_methods
 from .report import REPORT_SCENARIOS, ensure_results, one_episode, write_report
 

@@ -12,7 +12,7 @@ Work unit: one method × one chunk of consecutive seeds, run as *one* batched ro
 An episode's numbers depend on its seed only (see :mod:`.methods`), so every backend, chunk size and
 worker count gives the same per-episode table, which :func:`evaluate` returns in seed order.
 Test seeds are ``[seed_base, seed_base + episodes)`` and must stay below the validation stream
-(:data:`~mesa_deploy.learn.config.VAL_SEED_BASE`), so they never overlap training or validation episodes.
+(:data:`~mesa_deploy.crowd.presets.VAL_SEED_BASE`), so they never overlap training or validation episodes.
 """
 
 from __future__ import annotations
@@ -33,11 +33,11 @@ import numpy as np
 from tqdm import tqdm
 
 from ..config import to_dict
+from ..crowd.presets import TEST_SEED_BASE, VAL_SEED_BASE
 from ..crowd.rollout import rollout
 from ..crowd.scenarios import ScenarioConfig, make_episode
 from ..crowd.world import WorldConfig
 from ..errors import ConfigError
-from ..learn.config import TEST_SEED_BASE, VAL_SEED_BASE
 from .methods import AliveOnly, MethodSpec, build_policy
 from .metrics import MetricConfig, episode_metrics
 

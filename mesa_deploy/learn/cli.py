@@ -9,8 +9,9 @@ import sys
 from pathlib import Path
 
 from ..config import from_mapping, load_yaml
+from ..crowd.presets import tb3_scenario, tb3_world
 from ..errors import ConfigError
-from .config import TrainConfig, tb3_scenario, tb3_world
+from .config import TrainConfig
 
 PRESETS = {
     "paper": "holonomic robot, 1 m/s, the paper's simulation setting (default)",

@@ -28,10 +28,6 @@ class Collected(NamedTuple):
     ret: np.ndarray  # (E,) discounted return from the start
 
 
-def _cat(parts: list[JointState]) -> JointState:
-    return JointState(*(np.concatenate([getattr(p, f) for p in parts]) for f in JointState._fields))
-
-
 def collect(
     cfg: WorldConfig, scenario: ScenarioConfig, seeds: list[int], policy, label_fn: LabelFn
 ) -> Collected:

@@ -1,17 +1,18 @@
-"""Training configuration: one frozen dataclass, loadable from YAML (unknown keys / wrong types rejected)."""
+"""Training configuration: one frozen dataclass, loadable from YAML (unknown keys / wrong types rejected).
+
+Episode seeds come from the disjoint streams of :mod:`mesa_deploy.crowd.presets`.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import Literal
 
+from ..crowd.presets import TRAIN_SEED_BASE
 from ..crowd.scenarios import ScenarioConfig
-from ..crowd.world import RobotConfig, WorldConfig
+from ..crowd.world import WorldConfig
 
-# Seed streams (DESIGN.md §6: training, validation and test seeds are disjoint).
-TEST_SEED_BASE = 0  # benchmark episodes use seeds [0, 100 000)
-VAL_SEED_BASE = 100_000  # validation episodes use [100 000, 100 000 + val_episodes)
-TRAIN_SEED_BASE = 1_000_000  # run seed S draws IL seeds from 1e6·(S+1) and RL seeds from 1e6·(S+1) + 5e5
+__all__ = ["TrainConfig"]
 
 
 @dataclass(frozen=True)
@@ -79,21 +80,3 @@ class TrainConfig:
 
     def rl_seed(self, i: int) -> int:
         return TRAIN_SEED_BASE * (self.seed + 1) + 500_000 + i
-
-
-def tb3_world() -> WorldConfig:
-    """TurtleBot3 burger in the crowd world: unicycle, 0.22 m/s, 2.84 rad/s, robot radius 0.2 m (the burger's
-    footprint circle is ≈ 0.105 m; 0.2 m adds a safety margin). Humans see the robot (as people in a real
-    corridor do): a 0.22 m/s robot cannot escape humans walking at up to 0.8 m/s who ignore it."""
-    return WorldConfig(
-        robot=RobotConfig(radius_m=0.2, v_pref_mps=0.22, kinematics="unicycle", w_max_radps=2.84, visible=True)
-    )
-
-
-def tb3_scenario() -> ScenarioConfig:
-    """Walking-speed groups for a 0.22 m/s robot: 8 m crossing (the paper's real run), 60 s limit, 0–10 humans
-    per episode (deployment sees anything from an empty corridor to a crowd)."""
-    return ScenarioConfig(
-        name="grouped-10", n_humans_min=0, human_radius_m=(0.2, 0.35), human_speed_mps=(0.3, 0.8), time_limit_s=60.0,
-        robot_start=(0.0, -4.0), robot_goal=(0.0, 4.0), robot_radius_m=0.2,
-    )

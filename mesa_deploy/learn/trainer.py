@@ -35,6 +35,7 @@ import torch
 from tqdm import tqdm
 
 from ..config import to_dict
+from ..crowd.presets import VAL_SEED_BASE
 from ..crowd.world import WorldConfig
 from ..policy.baselines import OrcaRobot
 from ..policy.joint_state import HUMAN_DIM, robot_dim
@@ -42,7 +43,7 @@ from ..policy.lookahead import current_joint_state
 from ..policy.networks import make_network
 from ..policy.value_policy import ValuePolicy, action_space_for, to_tensors
 from .collect import collect, monte_carlo_returns, n_step_transitions, outcome_rates
-from .config import VAL_SEED_BASE, TrainConfig
+from .config import TrainConfig
 from .memory import Batch, ReplayMemory, concat_batches
 
 LOG_FIELDS = [

@@ -1,1 +1,13 @@
-"""nodes subpackage."""
+"""The deployment stack's nodes: one process each, wiring the pure packages to the zenoh bus.
+
+``map``, ``sim``, ``localization``, ``detector``, ``planner``, ``policy``, ``recorder`` and ``live_view``
+each run as ``python -m mesa_deploy.nodes.<name>``; :mod:`.stack` and :mod:`.supervisor` launch, watch and
+restart them, and :mod:`.cli_sim` / :mod:`.cli_robot` are ``mesa-deploy sim`` / ``mesa-deploy robot``.
+:mod:`.runtime` is what every node shares (flags, signals, health). See ``docs/architecture.md`` and
+``docs/stack.md``.
+"""
+
+__all__ = [
+    "cli_robot", "cli_sim", "convert", "detector", "live_view", "localization", "lockstep", "map", "metrics",
+    "planner", "policy", "policy_core", "recorder", "runtime", "sim", "stack", "supervisor", "sync",
+]

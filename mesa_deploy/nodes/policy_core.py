@@ -24,9 +24,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..crowd.presets import tb3_world
 from ..crowd.world import CrowdState, WorldConfig
 from ..errors import CheckpointError
-from ..learn.config import tb3_world
 from ..nav.safety import SafetyConfig, SafetyFilter
 from ..nav.scan import ScanData
 from ..policy.joint_state import JointState
@@ -112,7 +112,7 @@ class PolicyCore:
 
     Args:
         network: a crowd value network (unicycle robot state, 6 features) or :class:`StraightLineValue`.
-        world: the world config the network was trained in (TurtleBot3: :func:`~mesa_deploy.learn.config.tb3_world`).
+        world: the world config the network was trained in (TurtleBot3: :func:`~mesa_deploy.crowd.presets.tb3_world`).
         mode: ``"lookahead"`` or ``"head"`` (MeSA's one-pass policy head).
     Raises:
         CheckpointError: the world is not unicycle (the deployment robot is a differential drive).

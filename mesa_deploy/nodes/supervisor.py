@@ -24,7 +24,6 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -76,7 +75,6 @@ class Supervisor:
         self.log = log
         self.finished = False  # a final node exited 0
         self.failed: str = ""  # why the run failed ('' = it did not)
-        self._lock = threading.Lock()
 
     @property
     def done(self) -> bool:

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 import torch
 
+from mesa_deploy.crowd.presets import tb3_scenario, tb3_world
 from mesa_deploy.learn.collect import Collected, monte_carlo_returns
-from mesa_deploy.learn.config import TrainConfig, tb3_scenario, tb3_world
+from mesa_deploy.learn.config import TrainConfig
 from mesa_deploy.learn.memory import ReplayMemory
 from mesa_deploy.learn.trainer import Trainer, validate
 from mesa_deploy.policy.checkpoint import load_checkpoint
@@ -119,7 +120,8 @@ def test_keep_validated_saves_every_validated_state(tmp_path):
 
 
 def test_select_scores_checkpoints_with_the_paper_reward(tmp_path, capsys):
-    from mesa_deploy.learn.select import main as select_main, score
+    from mesa_deploy.learn.select import main as select_main
+    from mesa_deploy.learn.select import score
 
     world = TrainConfig().world
     cfg = TrainConfig(scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3),

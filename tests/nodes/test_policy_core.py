@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import torch
 
+from mesa_deploy.crowd.presets import tb3_world
 from mesa_deploy.errors import CheckpointError
-from mesa_deploy.learn.config import tb3_world
 from mesa_deploy.nav.scan import ScanData
 from mesa_deploy.nodes.policy_core import PolicyCore, StraightLineValue, crowd_state, load_policy_network
 from mesa_deploy.policy.checkpoint import save_checkpoint

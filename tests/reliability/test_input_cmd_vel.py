@@ -15,7 +15,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mesa_deploy.learn.config import tb3_world
+from mesa_deploy.crowd.presets import tb3_world
 from mesa_deploy.nav.safety import SafetyFilter
 from mesa_deploy.nav.scan import ScanData
 from mesa_deploy.nodes.policy_core import (

@@ -81,7 +81,7 @@ def measure(cfg: WorldConfig, n_humans: int, batch: int, steps: int, repeats: in
 
 
 def gym_rate(steps: int) -> float:
-    from mesa_deploy.crowd.gym_env import CrowdNavEnv
+    from mesa_deploy.policy.gym_env import CrowdNavEnv
 
     env = CrowdNavEnv("grouped-10")
     env.reset(seed=0)

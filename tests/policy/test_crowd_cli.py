@@ -9,12 +9,12 @@ from matplotlib.colors import to_rgb
 from PIL import Image
 
 from mesa_deploy.cli import main
-from mesa_deploy.crowd import cli as crowd_cli
 from mesa_deploy.crowd.render import EpisodeCanvas, Frame, Scene, group_colour, scene_from_trajectory
 from mesa_deploy.crowd.rollout import rollout
 from mesa_deploy.crowd.scenarios import ScenarioConfig, make_episode
 from mesa_deploy.crowd.warning_zone import WarningZoneConfig
 from mesa_deploy.crowd.world import RobotConfig, WorldConfig
+from mesa_deploy.policy import cli as crowd_cli
 from mesa_deploy.errors import ConfigError
 from mesa_deploy.policy.baselines import OrcaRobot
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from mesa_deploy.crowd.gym_env import ENV_ID, CrowdNavEnv
+from mesa_deploy.policy.gym_env import ENV_ID, CrowdNavEnv
 from mesa_deploy.crowd.scenarios import ScenarioConfig, make_episode
 from mesa_deploy.crowd.world import RobotConfig, WorldConfig, reset, step
 from mesa_deploy.errors import ConfigError, ScenarioError

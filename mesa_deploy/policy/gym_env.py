@@ -1,7 +1,7 @@
 """Gymnasium adapter: one episode of the batched crowd world (B = 1) as a ``gymnasium.Env``.
 
-The world itself stays functional (:func:`~mesa_deploy.crowd.world.reset` / :func:`~.world.step` on an
-explicit :class:`~.world.CrowdState`); this class only holds the current state and translates:
+The world itself stays functional (:func:`~mesa_deploy.crowd.world.reset` / :func:`~mesa_deploy.crowd.world.step`
+on an explicit :class:`~mesa_deploy.crowd.world.CrowdState`); this class only holds the current state and translates:
 
 * action: ``Discrete(81)``, an index into :class:`~mesa_deploy.policy.actions.ActionSpace` (holonomic:
   stop + 5 speeds × 16 headings relative to the goal direction; unicycle: stop + 5 speeds × 16 rotations);
@@ -27,12 +27,12 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from ..crowd.scenarios import ScenarioConfig, make_episode
+from ..crowd.world import COLLISION, OUTCOME_NAMES, SUCCESS, TIMEOUT, CrowdState, WorldConfig, reset, step
 from ..errors import ConfigError, ScenarioError
-from ..policy.actions import ActionSpace
-from ..policy.joint_state import HUMAN_DIM, robot_dim
-from ..policy.lookahead import current_joint_state
-from .scenarios import ScenarioConfig, make_episode
-from .world import COLLISION, OUTCOME_NAMES, SUCCESS, TIMEOUT, CrowdState, WorldConfig, reset, step
+from .actions import ActionSpace
+from .joint_state import HUMAN_DIM, robot_dim
+from .lookahead import current_joint_state
 
 ENV_ID = "MesaDeploy/CrowdNav-v0"
 OBS_BOUND = 1.0e3  # |feature| bound of the observation Boxes (m, m/s) [-]
@@ -164,7 +164,7 @@ class CrowdNavEnv(gymnasium.Env):
             return None
         if self.state is None:
             raise gymnasium.error.ResetNeeded("call reset() before render()")
-        from .render import arena_extent, frame_rgb, scene_from_state
+        from ..crowd.render import arena_extent, frame_rgb, scene_from_state
 
         scene, frame = scene_from_state(self.state, 0, self.world.robot.radius_m, self.world.warning_zone,
                                         np.asarray(self._path), label=f"{self.scenario.name}")
@@ -175,4 +175,4 @@ class CrowdNavEnv(gymnasium.Env):
 
 
 if ENV_ID not in gymnasium.registry:
-    gymnasium.register(ENV_ID, entry_point="mesa_deploy.crowd.gym_env:CrowdNavEnv")
+    gymnasium.register(ENV_ID, entry_point="mesa_deploy.policy.gym_env:CrowdNavEnv")

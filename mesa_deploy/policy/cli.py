@@ -9,6 +9,9 @@ one row whose factory loads ``--checkpoint`` (e.g. ``"mesa": PolicyEntry(_load_m
 needs_checkpoint=True)``); until then an unknown name is a :class:`~mesa_deploy.errors.ConfigError`
 listing the valid ones. Every user-input problem surfaces as a ConfigError/ScenarioError, which the
 top-level CLI prints as ``error: ...`` with exit code 2.
+
+The command lives in :mod:`mesa_deploy.policy` because its registry builds robot policies; the crowd world
+(:mod:`mesa_deploy.crowd`) knows nothing of policies.
 """
 
 from __future__ import annotations
@@ -21,10 +24,10 @@ from typing import Any
 
 import numpy as np
 
+from ..crowd.rollout import RobotPolicy, Trajectory, rollout
+from ..crowd.scenarios import SCENARIOS, ScenarioConfig, make_episode
+from ..crowd.world import OUTCOME_NAMES, RobotConfig, WorldConfig
 from ..errors import ConfigError, MesaError
-from .rollout import RobotPolicy, Trajectory, rollout
-from .scenarios import SCENARIOS, ScenarioConfig, make_episode
-from .world import OUTCOME_NAMES, RobotConfig, WorldConfig
 
 # --------------------------------------------------------------------------------------------------
 # Robot policy registry
@@ -47,19 +50,19 @@ class PolicyEntry:
 
 
 def _orca(req: PolicyRequest) -> RobotPolicy:
-    from ..policy.baselines import OrcaRobot
+    from .baselines import OrcaRobot
 
     return OrcaRobot()
 
 
 def _social_force(req: PolicyRequest) -> RobotPolicy:
-    from ..policy.baselines import SocialForceRobot
+    from .baselines import SocialForceRobot
 
     return SocialForceRobot()
 
 
 def _goal_seeker(req: PolicyRequest) -> RobotPolicy:
-    from ..policy.baselines import GoalSeeker
+    from .baselines import GoalSeeker
 
     return GoalSeeker()
 
@@ -197,7 +200,7 @@ def episode_summary(traj: Trajectory, b: int = 0) -> dict[str, Any]:
 def _run_render(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from .render import RenderConfig, check_out_path, render_episode, scene_from_trajectory
+    from ..crowd.render import RenderConfig, check_out_path, render_episode, scene_from_trajectory
 
     out = check_out_path(args.out)  # fail before simulating
     world = world_from_args(args)
