@@ -44,9 +44,9 @@ from .scan import ScanData, classify_beams, scan_to_points
 class SafetyConfig:
     """Safety filter limits (TurtleBot3 burger)."""
 
-    max_linear_mps: float = BURGER.max_linear_mps  # forward speed limit: the firmware's clamp (robot_description) [m/s]
-    min_linear_mps: float = -BURGER.max_linear_mps  # reverse speed limit (≤ 0) [m/s]
-    max_angular_radps: float = BURGER.max_angular_radps  # yaw rate limit: the firmware's clamp [rad/s]
+    max_linear_mps: float = 0.22  # forward speed limit [m/s]
+    min_linear_mps: float = -0.22  # reverse speed limit (≤ 0) [m/s]
+    max_angular_radps: float = 2.84  # yaw rate limit [rad/s]
     footprint_radius_m: float = 0.105  # Nav2 TurtleBot3 burger robot_radius [m]
     stop_margin_m: float = 0.02  # added to the footprint in the swept check (burger rear corners: 0.124 m) [m]
     time_before_collision_s: float = 1.0  # collision_monitor APPROACH time_before_collision [s]

@@ -5,7 +5,9 @@ listening on ``tcp/HOST:7447``; see docs/hardware.md. Every node connects to the
 launcher's loopback hub). ``--start X Y YAW`` initialises localisation (otherwise set the pose with
 RViz's "2D Pose Estimate", or ``--global-localisation``); ``--goal X Y`` sets the goal (or RViz's
 "2D Goal Pose" through the bridge). Runs until ctrl-C; the policy's watchdog stops the robot when its
-inputs go stale, and stopping the stack sends a final stop.
+inputs go stale, and stopping the stack sends a final stop. The command goes on ``--cmd-topic``
+(``mesa/cmd_vel``), which the robot-side watchdog (``robot_side/mesa_cmd_watchdog``) relays to
+``cmd_vel``, clamped, and replaces by a stop after 0.3 s of silence (link loss, a dead stack).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from pathlib import Path
 from ..bus import ZenohSettings
 from ..bus.live_view import check_available
 from ..errors import ConfigError
+from ..robot_description import ROBOT_NAMES
 from .stack import StackConfig, StackRun
 
 
@@ -29,6 +32,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="the robot's zenoh-bridge-ros2dds endpoint, e.g. tcp/192.168.1.20:7447",
     )
     p.add_argument("--namespace", default="", help="ROS namespace of the robot's topics (bridge side)")
+    p.add_argument("--cmd-topic", default="mesa/cmd_vel",
+                   help="topic the command goes on: the robot-side watchdog's input (default mesa/cmd_vel; "
+                   "'cmd_vel' drives the robot directly, without the watchdog's stop on link loss)")  # fmt: skip
+    p.add_argument("--robot", choices=ROBOT_NAMES, default="burger",
+                   help="TurtleBot3 model: LiDAR pose and firmware speed limits from its URDF (default burger)")
     p.add_argument(
         "--ros-distro",
         choices=("humble", "jazzy"),
@@ -68,7 +76,7 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
         checkpoint=args.checkpoint, head=args.head, run_dir=Path(args.run_dir or f"runs/robot-{stamp}"),
         zenoh=settings, start_pose=tuple(args.start) if args.start else None,
         goal=tuple(args.goal) if args.goal else None,
-        foxglove_port=args.foxglove,
+        foxglove_port=args.foxglove, robot=args.robot, extra_args={"policy": ["--cmd-topic", args.cmd_topic]},
     )  # fmt: skip
 
 

@@ -27,11 +27,12 @@ from ..bus.messages import (
 from ..nav.detection import DetectorConfig, HumanDetector
 from ..nav.scan import ScanGuard
 from ..nav.tracking import MultiTracker, TrackedHuman, TrackerConfig
+from ..robot_description import BURGER, robot_description
 from .convert import grid_from_record, pose_to_xy_yaw, scan_data
 from .runtime import NodeContext, run_node
 from .sync import AnswerCache, StampJoin
 
-SENSOR_OFFSET = (-0.032, 0.0, 0.0)  # base_scan in base_footprint, TurtleBot3 burger URDF [m, rad]
+SENSOR_OFFSET = BURGER.scan_xy_yaw  # base_scan in base_footprint, TurtleBot3 burger URDF [m, rad]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -88,6 +89,7 @@ def setup(ctx: NodeContext) -> None:
     join = StampJoin(("scan", "amcl_pose"))
     cache = AnswerCache()
     guard = ScanGuard()  # counts bad scans; a rejected scan yields no detections (the tracks coast)
+    sensor_offset = np.array(robot_description(ctx.args.robot).scan_xy_yaw)  # --robot (runtime.base_parser)
 
     def handle(name: str, stamp_ns: int, item: object) -> None:
         st = cache.check(stamp_ns)
@@ -103,7 +105,7 @@ def setup(ctx: NodeContext) -> None:
         data = scan_data(scan)
         if guard.check(data) == "stamp_backwards":
             return
-        dets = detector.detect(data, pose, np.array(SENSOR_OFFSET))
+        dets = detector.detect(data, pose, sensor_offset)
         tracks = state["tracker"].update(dets)
         answers = [(pub_h.publish, pub_h.publish(humans_record(stamp_ns, tracks))),
                    (pub_m.publish, pub_m.publish(markers_record(stamp_ns, tracks)))]  # fmt: skip

@@ -39,6 +39,7 @@ from ..bus import Bus, add_zenoh_arguments, settings_from_args
 from ..bus.faults import DEFAULT_FAULT_TOPICS, FaultConfig, parse_topics
 from ..bus.messages import DiagnosticArray, DiagnosticStatus, OccupancyGrid
 from ..errors import MesaError
+from ..robot_description import ROBOT_NAMES
 
 SUPERVISOR_ENV = "MESA_DEPLOY_SUPERVISOR_PID"  # set by the supervisor; a node whose parent changes stops
 Spin = Callable[["NodeContext"], None]
@@ -132,6 +133,8 @@ def base_parser(prog: str, description: str) -> argparse.ArgumentParser:
     p.add_argument("--diag-period", type=float, default=1.0, help="seconds between diagnostics [s]")
     p.add_argument("--lockstep", action="store_true",
                    help="deterministic lockstep with the sim node (no wall-clock watchdogs)")  # fmt: skip
+    p.add_argument("--robot", choices=ROBOT_NAMES, default="burger",
+                   help="TurtleBot3 model: LiDAR pose and firmware limits from its URDF (mesa_deploy.robot_description)")
     add_fault_arguments(p)
     add_zenoh_arguments(p)
     return p
