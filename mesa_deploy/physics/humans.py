@@ -7,12 +7,21 @@ keeps a loose formation. Velocities come from :func:`mesa_deploy.crowd.orca.orca
 (B = 1) with the map's wall outline segments and, optionally, the robot as an extra agent. After
 integration, :func:`~.walls.push_out_of_walls` guarantees no disc overlaps a wall (counted in
 ``wall_pushes``). A human leaves at its goal or when stuck for ``stuck_timeout_s``.
+
+The robot as the humans see it (``robot_visible``): a disc of the radius the world passes — the
+bounding circle of the robot's collision geometry around ``base_footprint`` (burger: 0.124 m, reaching
+the rear corners of its box), not Nav2's 0.105 m ``robot_radius`` — moving with the robot's velocity.
+The robot does not run ORCA: it does not take its half of a reciprocal avoidance (a stopped or
+turning robot takes none), so ORCA's ½ would leave half of every conflict unresolved and humans walk
+into a standing robot. Humans therefore take ``humans.robot_responsibility`` of it, by default all of
+it (1.0, RVO2's treatment of a non-cooperating agent); ORCA's own ``extra_responsibility`` is not used
+for the robot.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -192,7 +201,9 @@ class HumanCrowd:
         pref = preferred_velocities(self.pos, self.targets, self.speed, dt)
         pref[~act] = 0.0
         extra: dict[str, np.ndarray] = {}
+        orca_cfg = cfg.orca
         if cfg.robot_visible:
+            orca_cfg = replace(cfg.orca, extra_responsibility=cfg.robot_responsibility)
             extra = {
                 "extra_pos": np.asarray(robot_xy, dtype=np.float64).reshape(1, 1, 2),
                 "extra_vel": np.asarray(robot_vel, dtype=np.float64).reshape(1, 1, 2),
@@ -200,7 +211,7 @@ class HumanCrowd:
             }
         new_vel = orca_velocities(
             self.pos[None], self.vel[None], pref[None], self.radius[None], self.speed[None], act[None], dt,
-            cfg.orca, walls=self.walls if self.walls.shape[0] else None, **extra,
+            orca_cfg, walls=self.walls if self.walls.shape[0] else None, **extra,
         )[0]  # fmt: skip
         new_vel[~act] = 0.0
         nxt = self.pos + new_vel * dt

@@ -54,7 +54,9 @@ class RobotModel:
         return URDF_DIR / self.urdf_file
 
 
-BURGER = RobotModel("burger", "burger.urdf", 0.033, 0.160, 0.22, 2.84, 0.105, 1.0)
+# burger radius_m: the collision box's rear corners (-0.102, ±0.070) are 0.124 m from base_footprint
+# (robot_description.BURGER.footprint_radius_m); Nav2's 0.105 m robot_radius leaves them out
+BURGER = RobotModel("burger", "burger.urdf", 0.033, 0.160, 0.22, 2.84, 0.124, 1.0)
 WAFFLE_PI = RobotModel("waffle_pi", "waffle_pi.urdf", 0.033, 0.287, 0.26, 1.82, 0.22, 1.8)
 ROBOT_MODELS: dict[str, RobotModel] = {m.name: m for m in (BURGER, WAFFLE_PI)}
 

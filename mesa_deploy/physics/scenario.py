@@ -83,6 +83,7 @@ class HumansConfig:
 
     max_humans: int = 15  # at most this many humans at once (spawns wait while full)
     robot_visible: bool = False  # humans avoid the robot (as an ORCA "extra" agent)
+    robot_responsibility: float = 1.0  # share (0, 1] of the avoidance humans take w.r.t. the robot [-]
     flows: tuple[FlowConfig, ...] = ()
     crowd_dt_s: float = 0.1  # ORCA update period; positions are interpolated in between [s]
     height_m: float = 1.7  # cylinder height (only needs to reach the scan plane) [m]
@@ -98,6 +99,8 @@ class HumansConfig:
         for name in ("crowd_dt_s", "height_m", "waypoint_tolerance_m", "stuck_timeout_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"field 'humans.{name}' must be > 0, got {getattr(self, name)!r}")
+        if not 0 < self.robot_responsibility <= 1:
+            raise ValueError(f"field 'humans.robot_responsibility' must be in (0, 1], got {self.robot_responsibility!r}")
         names = [f.name for f in self.flows]
         if len(set(names)) != len(names):
             raise ValueError(f"field 'humans.flows': flow names must be unique, got {names}")
