@@ -217,6 +217,7 @@ class ParticleFilter(MixturePhase):
         self.n_skipped = 0  # updates without a measurement (fewer than min_scored_beams left)
         self.beams_on_people = 0  # beams not scored: on a detected person (total)
         self.beams_on_unknown = 0  # beams not scored: on an unknown cell (total)
+        self.beams_unmapped = 0  # beams not scored: far from the map at a trusted predicted pose (total)
         self.monitor = HealthMonitor(self.config.health)
         self._n_suspect = 0
         self._suspect_m = 0.0  # odometry distance over the current run of suspect updates [m]
@@ -327,12 +328,14 @@ class ParticleFilter(MixturePhase):
         self._force = False
         predicted = self.pose_at(odom) if self._estimate is not None else self._mean_pose()
         self._odom_last = odom.copy()
-        scan, n_people, n_unknown = reject_beams(self.grid, self.field.distance_m, scan, predicted,
-                                                 np.asarray(self.config.sensor_offset_xy_yaw), people,
-                                                 self.config.health)
+        trusted = self._estimate is not None and self._mixture is None and self.monitor.state == Health.OK
+        scan, n_people, n_unknown, n_far = reject_beams(self.grid, self.field.distance_m, scan, predicted,
+                                                        np.asarray(self.config.sensor_offset_xy_yaw), people,
+                                                        self.config.health, unmapped=trusted)
         self.beams_on_people += n_people
         self.beams_on_unknown += n_unknown
-        if n_people + n_unknown and int(np.count_nonzero(np.isfinite(scan.ranges) & (scan.ranges >= scan.range_min_m)
+        self.beams_unmapped += n_far
+        if n_people + n_unknown + n_far and int(np.count_nonzero(np.isfinite(scan.ranges) & (scan.ranges >= scan.range_min_m)
                                                          & (scan.ranges <= scan.range_max_m))) < \
                 self.config.health.min_scored_beams:
             self.n_skipped += 1  # too few beams left to trust: odometry only

@@ -73,6 +73,8 @@ class HealthConfig:
     max_track_age_s: float = 1.0  # tracks older than this (at the scan time) are ignored [s]
     unknown_margin_m: float = 0.1  # an endpoint on an unknown cell farther than this from a wall is not scored [m]
     min_scored_beams: int = 40  # fewer valid beams left after rejection: odometry-only update [-]
+    unmapped_m: float = 0.3  # while OK: an endpoint this far from the map at the predicted pose is not scored (0 off) [m]
+    unmapped_max_fraction: float = 0.5  # ... unless more than this share of the beams would go (then none go) [-]
     local_radius_m: float = 0.5  # local relocalisation window: radius at the track pose [m]
     local_growth: float = 0.1  # ... plus this per metre driven since the last OK estimate [m/m]
     local_max_m: float = 1.5  # ... at most [m]
@@ -92,7 +94,7 @@ class HealthConfig:
 
     def __post_init__(self) -> None:
         for name in ("hit_m", "degraded_score", "degraded_through", "degraded_std_m", "lost_score", "lost_through",
-                     "person_margin_m", "person_radius_m", "max_track_age_s", "unknown_margin_m", "local_radius_m",
+                     "person_margin_m", "person_radius_m", "max_track_age_s", "unknown_margin_m", "unmapped_m", "local_radius_m",
                      "local_growth", "local_max_m", "local_yaw_rad", "local_yaw_growth", "local_step_m",
                      "local_margin_nats", "confirm_xy_m", "track_prior_nats", "global_after_m", "switch_nats"):
             v = getattr(self, name)
@@ -104,6 +106,9 @@ class HealthConfig:
                      "confirm_updates", "global_after_updates", "global_max_updates"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"HealthConfig: field '{name}' must be ≥ 1, got {getattr(self, name)!r}")
+        if not 0.0 <= self.unmapped_max_fraction <= 1.0:
+            raise ConfigError(f"HealthConfig: field 'unmapped_max_fraction' must be in [0, 1], got "
+                              f"{self.unmapped_max_fraction!r}")
         if self.min_scored_beams < 0:
             raise ConfigError(f"HealthConfig: field 'min_scored_beams' must be ≥ 0, got {self.min_scored_beams!r}")
 
@@ -172,8 +177,8 @@ def people_xy_r(tracks_xy: np.ndarray, tracks_v: np.ndarray | None, radii: np.nd
 
 
 def reject_beams(grid: OccupancyMap, distance_m: np.ndarray, scan: ScanData, pose_xy_yaw: np.ndarray,
-                 sensor_offset: np.ndarray, people: np.ndarray | None, config: HealthConfig
-                 ) -> tuple[ScanData, int, int]:
+                 sensor_offset: np.ndarray, people: np.ndarray | None, config: HealthConfig,
+                 unmapped: bool = False) -> tuple[ScanData, int, int, int]:
     """Scan with the beams on people or unknown cells set to NaN (module doc).
 
     Args:
@@ -184,15 +189,18 @@ def reject_beams(grid: OccupancyMap, distance_m: np.ndarray, scan: ScanData, pos
         sensor_offset: (3,) ``base_scan`` pose in the robot frame.
         people: (K, 3) x, y, radius [m] in the map frame at the scan time (None or empty: none).
         config: parameters.
+        unmapped: also reject beams ending ``unmapped_m`` or more from the map (people the detector
+            missed; only while the pose is trusted — at a wrong pose every beam would look unmapped),
+            unless more than ``unmapped_max_fraction`` of the valid beams would go.
     Returns:
-        (masked scan, beams rejected on people, beams rejected on unknown cells).
+        (masked scan, beams rejected on people, on unknown cells, as unmapped).
     """
     r = np.asarray(scan.ranges, dtype=np.float64).reshape(-1)
     with np.errstate(invalid="ignore"):
         valid = np.isfinite(r) & (r >= scan.range_min_m) & (r <= scan.range_max_m)
     idx = np.flatnonzero(valid)
     if len(idx) == 0:
-        return scan, 0, 0
+        return scan, 0, 0, 0
     sensor = compose(np.asarray(pose_xy_yaw, dtype=np.float64), np.asarray(sensor_offset, dtype=np.float64))
     a = sensor[2] + scan.angle_min_rad + scan.angle_increment_rad * idx
     pts = np.column_stack([sensor[0] + r[idx] * np.cos(a), sensor[1] + r[idx] * np.sin(a)])
@@ -207,12 +215,19 @@ def reject_beams(grid: OccupancyMap, distance_m: np.ndarray, scan: ScanData, pos
     rr, cc = rc[inside, 0], rc[inside, 1]
     on_unknown[inside] = (grid.data[rr, cc] < 0) & (distance_m[rr, cc] > config.unknown_margin_m)
     on_unknown &= ~on_person
-    drop = on_person | on_unknown
+    far = np.zeros(len(idx), bool)
+    if unmapped and config.unmapped_m > 0:
+        d = np.full(len(idx), np.inf)
+        d[inside] = distance_m[rr, cc]
+        far = (d >= config.unmapped_m) & ~on_person & ~on_unknown
+        if far.sum() > config.unmapped_max_fraction * len(idx):
+            far[:] = False
+    drop = on_person | on_unknown | far
     if not drop.any():
-        return scan, 0, 0
+        return scan, 0, 0, 0
     out = r.astype(np.float32, copy=True)
     out[idx[drop]] = np.nan
-    return replace(scan, ranges=out), int(on_person.sum()), int(on_unknown.sum())
+    return replace(scan, ranges=out), int(on_person.sum()), int(on_unknown.sum()), int(far.sum())
 
 
 def hit_score(distance_at, scan: ScanData, pose_xy_yaw: np.ndarray, sensor_offset: np.ndarray, hit_m: float,

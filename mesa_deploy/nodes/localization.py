@@ -30,7 +30,7 @@ scan, and with the periodic heartbeat) has level OK / WARN / ERROR for health OK
 and the values ``health`` (``OK``, ``DEGRADED``, ``LOST``), ``score`` (share of scored beams
 ending on the map at the estimate), ``through`` (share of beams passing through mapped walls),
 ``std_xy_m``, ``local_relocalisations``, ``global_relocalisations``, ``skipped`` (updates without a
-measurement), ``beams_people`` / ``beams_unknown`` (beams not scored, totals), ``humans_missing``
+measurement), ``beams_people`` / ``beams_unknown`` / ``beams_unmapped`` (beams not scored, totals), ``humans_missing``
 (see :mod:`mesa_deploy.nav.loc_health`).
 """
 
@@ -186,6 +186,7 @@ class Localizer:
                 "std_xy_m": round(last.std_xy_m, 3), "local_relocalisations": pf.n_local_relocalisations,
                 "global_relocalisations": pf.n_relocalisations, "skipped": pf.n_skipped,
                 "beams_people": pf.beams_on_people, "beams_unknown": pf.beams_on_unknown,
+                "beams_unmapped": pf.beams_unmapped,
                 "humans_missing": self.humans_missing}
 
     def global_localise(self) -> None:

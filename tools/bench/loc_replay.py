@@ -13,7 +13,7 @@ Prints per episode: mean / max position error [m], max yaw error [deg], updates,
 measurement, local / global relocalisations, beams rejected on people / unknown cells and the number
 of scans in each health state.
 
-    .venv/bin/python tools/bench/loc_replay.py RUN.mcap [--no-people] [--max-particles N]
+    .venv/bin/python tools/bench/loc_replay.py RUN.mcap [--people tracks|none|truth] [--max-particles N]
 
 The robot's trajectory is the recorded one (driven by the recorded run's poses), so this measures the
 filter alone on those inputs; a closed-loop run can differ once the poses differ.
@@ -25,6 +25,7 @@ import argparse
 import math
 import sys
 from collections import defaultdict
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -34,12 +35,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from mesa_deploy.bus import messages as msg
 from mesa_deploy.bus.codec import get_codec
 from mesa_deploy.nav.amcl import AmclConfig, ParticleFilter
+from mesa_deploy.nav.motion_model import MotionModelConfig
 from mesa_deploy.nodes.convert import cov3_from_ros, grid_from_record, odom_xy_yaw, pose_to_xy_yaw
 from mesa_deploy.nodes.localization import Localizer
 
 TOPICS = {"/map": msg.OccupancyGrid, "/initialpose": msg.PoseWithCovarianceStamped, "/scan": msg.LaserScan,
           "/odom": msg.Odometry, "/humans": msg.TrackedHumans, "/ground_truth/pose": msg.Odometry,
-          "/amcl_pose": msg.PoseWithCovarianceStamped, "/diagnostics": msg.DiagnosticArray}
+          "/amcl_pose": msg.PoseWithCovarianceStamped, "/ground_truth/humans": msg.TrackedHumans, "/diagnostics": msg.DiagnosticArray}
 
 
 def read(path: Path) -> list[tuple[str, object]]:
@@ -51,13 +53,13 @@ def read(path: Path) -> list[tuple[str, object]]:
     return out
 
 
-def replay(path: Path, people: bool, max_particles: int, trace: int | None = None) -> list[dict]:
+def replay(path: Path, people: str, config: AmclConfig, trace: int | None = None) -> list[dict]:
     records = read(path)
     grid = next(r for t, r in records if t == "/map")
-    loc = Localizer(ParticleFilter(grid_from_record(grid), AmclConfig(max_particles=max_particles)))
+    loc = Localizer(ParticleFilter(grid_from_record(grid), config))
     by_stamp: dict[str, dict[int, object]] = defaultdict(dict)
     for t, r in records:
-        if t in ("/odom", "/ground_truth/pose", "/amcl_pose", "/humans"):
+        if t in ("/odom", "/ground_truth/pose", "/amcl_pose", "/humans", "/ground_truth/humans"):
             by_stamp[t][r.stamp_ns] = r
     episodes: list[dict] = []
     ep: dict | None = None
@@ -80,7 +82,10 @@ def replay(path: Path, people: bool, max_particles: int, trace: int | None = Non
             if pending is None:
                 continue
             out = loc.predicted(pending)
-            tracks = by_stamp["/humans"].get(loc.previous_stamp_ns) if people else None
+            if people == "truth":  # upper bound: the true humans at the scan time
+                tracks = by_stamp["/ground_truth/humans"].get(r.stamp_ns)
+            else:
+                tracks = by_stamp["/humans"].get(loc.previous_stamp_ns) if people == "tracks" else None
             out += loc.finish(pending, tracks)
             pose = pose_to_xy_yaw(next(rec for topic, rec in out if topic == "amcl_pose").pose)
             gt = odom_xy_yaw(truth)
@@ -103,19 +108,25 @@ def replay(path: Path, people: bool, max_particles: int, trace: int | None = Non
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("mcap", type=Path)
-    ap.add_argument("--no-people", action="store_true", help="do not reject beams on the detector's tracks")
+    ap.add_argument("--people", choices=("tracks", "none", "truth"), default="tracks",
+                    help="beams rejected on: the detector's tracks (as the node), nothing, the true humans")
     ap.add_argument("--max-particles", type=int, default=AmclConfig.max_particles)
+    ap.add_argument("--motion", type=float, nargs=4, default=None, metavar=("A1", "A2", "A3", "A4"),
+                    help="motion model alpha1..alpha4 (default: MotionModelConfig's)")
     ap.add_argument("--trace", type=int, default=None, metavar="SEED", help="print every scan of this episode")
     a = ap.parse_args()
     if not a.mcap.is_file():
         print(f"error: {a.mcap}: no such file", file=sys.stderr)
         return 2
+    config = AmclConfig(max_particles=a.max_particles)
+    if a.motion is not None:
+        config = replace(config, motion=MotionModelConfig(*a.motion))
     print(" seed  loc mean[m]  max[m]  yaw max[deg]  recorded mean/max[m]  stats")
-    for e in replay(a.mcap, not a.no_people, a.max_particles, a.trace):
+    for e in replay(a.mcap, a.people, config, a.trace):
         err, rec = np.array(e["err"]), np.array(e["rec"] or [np.nan])
         st = e.get("stats", {})
         keys = ("updates", "skipped", "local_relocalisations", "global_relocalisations", "beams_people",
-                "beams_unknown")
+                "beams_unknown", "beams_unmapped")
         print(f" {e['seed']:4d}  {err.mean():10.3f}  {err.max():6.3f}  {math.degrees(max(e['yaw'])):12.2f}  "
               f"{np.nanmean(rec):9.3f} / {np.nanmax(rec):6.3f}  "
               + " ".join(f"{k}={st.get(k)}" for k in keys) + " " + dict(e["states"]).__repr__())
