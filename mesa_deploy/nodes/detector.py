@@ -1,9 +1,11 @@
 """detector node: humans from LiDAR (mesa_deploy.nav.detection) tracked over time (mesa_deploy.nav.tracking).
 
 Subscribes ``map`` (once), ``scan``, ``amcl_pose`` and ``initialpose`` (a new episode or a re-localised
-robot: the tracker starts afresh). A scan and the pose the localization node computed for it carry the
-same stamp and are joined on it; the result is published on ``humans`` (mesa_msgs/TrackedHumans, map
-frame, confirmed tracks only) and ``humans/markers`` (a disc and a velocity arrow per human).
+robot: the tracker, with its static-obstacle memory, starts afresh). A scan and the pose the
+localization node computed for it carry the same stamp and are joined on it; the pose's covariance
+widens the static-map tolerance (``HumanDetector.detect``'s ``pose_std_m``). The result is published on
+``humans`` (mesa_msgs/TrackedHumans, map frame, confirmed tracks only) and ``humans/markers`` (a disc
+and a velocity arrow per human).
 """
 
 from __future__ import annotations
@@ -39,6 +41,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--max-range", type=float, default=DetectorConfig.max_range_m, help="ignore returns beyond [m]"
     )
+
+
+def position_std(p: PoseWithCovarianceStamped) -> float:
+    """Largest position standard deviation [m] of a pose's covariance (0 when absent or invalid)."""
+    cov = np.asarray(p.covariance, dtype=np.float64).reshape(-1)
+    if cov.size != 36 or not np.isfinite(cov).all():
+        return 0.0
+    xy = cov.reshape(6, 6)[:2, :2]
+    return float(math.sqrt(max(np.linalg.eigvalsh(0.5 * (xy + xy.T)).max(), 0.0)))
 
 
 def humans_record(stamp_ns: int, tracks: list[TrackedHuman]) -> TrackedHumans:
@@ -105,7 +116,7 @@ def setup(ctx: NodeContext) -> None:
         data = scan_data(scan)
         if guard.check(data) == "stamp_backwards":
             return
-        dets = detector.detect(data, pose, sensor_offset)
+        dets = detector.detect(data, pose, sensor_offset, pose_std_m=position_std(got["amcl_pose"]))
         tracks = state["tracker"].update(dets)
         answers = [(pub_h.publish, pub_h.publish(humans_record(stamp_ns, tracks))),
                    (pub_m.publish, pub_m.publish(markers_record(stamp_ns, tracks)))]  # fmt: skip
