@@ -4,9 +4,10 @@
   SLAM map is unknown outside its walls and in the shadows of obstacles; a robot (or a human) must not
   drive into space nobody has seen, so the simulated world is solid there.
 - :func:`merge_cells` covers a mask exactly with few disjoint axis-aligned boxes by greedy maximal
-  rectangles (numba, one pass in scan order; at every uncovered cell the larger of "widest run, then
-  as many rows as fit" and "tallest run, then as many columns as fit" is taken). Ragged SLAM walls and
-  unknown regions merge into a few boxes per jag instead of one box per cell.
+  rectangles (numba, a pass in scan order; at every uncovered cell the larger of "widest run, then
+  as many rows as fit" and "tallest run, then as many columns as fit" is taken; the pass is made from
+  each of the four corners and the fewest boxes kept). Ragged SLAM walls and unknown regions merge
+  into a few boxes per jag instead of one box per cell.
 - :func:`boundary_boxes`: the boxes that touch a passable cell. A ray or a body starting in passable
   space meets a box enclosed by other boxes only after one of these, so the physics needs no other.
 - :func:`outline_segments` returns the boundary between blocked and passable cells (and the grid's
@@ -91,12 +92,26 @@ def merge_cells(mask: np.ndarray) -> np.ndarray:
 
     Returns:
         (K, 4) int64 ``[row0, col0, row1, col1]``, half-open (cells ``row0 ≤ r < row1``,
-        ``col0 ≤ c < col1``), in scan order of their first cell.
+        ``col0 ≤ c < col1``), sorted by ``(row0, col0)``.
     """
-    mask = np.ascontiguousarray(np.asarray(mask, dtype=bool))
+    mask = np.asarray(mask, dtype=bool)
     if mask.ndim != 2 or mask.size == 0:
         return np.zeros((0, 4), dtype=np.int64)
-    return _greedy_rectangles(mask).reshape(-1, 4)
+    h, w = mask.shape
+    best = None
+    for flip_r in (False, True):  # the greedy pass from each corner; the fewest boxes win
+        for flip_c in (False, True):
+            m = mask[::-1] if flip_r else mask
+            m = m[:, ::-1] if flip_c else m
+            b = _greedy_rectangles(np.ascontiguousarray(m)).reshape(-1, 4)
+            if flip_r:
+                b = np.stack([h - b[:, 2], b[:, 1], h - b[:, 0], b[:, 3]], axis=1)
+            if flip_c:
+                b = np.stack([b[:, 0], w - b[:, 3], b[:, 2], w - b[:, 1]], axis=1)
+            if best is None or len(b) < len(best):
+                best = b
+    order = np.lexsort((best[:, 1], best[:, 0]))
+    return np.ascontiguousarray(best[order])
 
 
 def boundary_boxes(boxes: np.ndarray, blocked: np.ndarray) -> np.ndarray:

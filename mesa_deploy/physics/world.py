@@ -40,6 +40,9 @@ PARK_Z = -50.0  # height [m] at which humans far from the robot wait (out of con
 # per sub-step (~100 µs of a ~120 µs sub-step). RAY_GROUP in the mask keeps them visible to the
 # LiDAR's ray batch (walls, and humans in "bullet" mode).
 STATIC_MASK = ROBOT_GROUP | RAY_GROUP  # ground, walls and humans: touched by the robot and by rays only
+ALL_BOXES_UP_TO = 1000  # maps with at most this many wall boxes get a body for every box [-]
+NEAR_WALLS_M = 1.5  # larger maps: bodies for the boxes this close to the robot ... [m]
+REFRESH_WALLS_M = 0.5  # ... chosen again when the robot has moved this far [m]
 
 
 def wall_boxes(occ_map: OccupancyMap) -> tuple[np.ndarray, np.ndarray]:
@@ -94,6 +97,8 @@ class PhysicsWorld:
             prof = replace(prof, noise_std_m=sim.physics.lidar_noise_std_m)
         self.lidar_profile = prof
         self.wall_boxes, self.solid_boxes = wall_boxes(self.map)
+        self._box_centres, self._box_half, grid_yaw = boxes_to_world(self.map, self.solid_boxes)
+        self._box_orn = p.getQuaternionFromEuler([0, 0, grid_yaw])
         self.wall_segments = outline_segments(self.map)
         self.gui = gui
         self.client = p.connect(p.GUI if gui else p.DIRECT)
@@ -142,21 +147,54 @@ class PhysicsWorld:
         p.setCollisionFilterGroupMask(ground, -1, WORLD_GROUP, STATIC_MASK, physicsClientId=c)
         self.ground = ground
         self.wall_bodies: set[int] = set()
-        if self.solid_boxes.shape[0]:
-            # one static box body per merged box (a compound shape misses rays in pybullet 3.2.7)
-            centres, half, yaw = boxes_to_world(self.map, self.solid_boxes)
-            h = self.sim.physics.wall_height_m
-            orn = p.getQuaternionFromEuler([0, 0, yaw])
-            for (x, y), (hx, hy) in zip(centres, half):
-                col = p.createCollisionShape(p.GEOM_BOX, halfExtents=[hx, hy, h / 2], physicsClientId=c)
-                vis = -1
-                if self.gui:
-                    vis = p.createVisualShape(
-                        p.GEOM_BOX, halfExtents=[hx, hy, h / 2], rgbaColor=[0.7, 0.7, 0.75, 1.0], physicsClientId=c
-                    )
-                body = p.createMultiBody(0, col, vis, basePosition=[x, y, h / 2], baseOrientation=orn, physicsClientId=c)
-                p.setCollisionFilterGroupMask(body, -1, WORLD_GROUP, STATIC_MASK, physicsClientId=c)
-                self.wall_bodies.add(body)
+        self._box_bodies: dict[int, int] = {}  # index into solid_boxes -> body id
+        self._walls_at: tuple[float, float] | None = None
+        self._walls_all = self.gui or self.sim.physics.wall_rays == "bullet" or len(self.solid_boxes) <= ALL_BOXES_UP_TO
+        if self._walls_all:
+            for i in range(len(self.solid_boxes)):
+                self._add_box(i)
+
+    def _add_box(self, i: int) -> None:
+        """One static box body per merged box (a compound shape misses rays in pybullet 3.2.7)."""
+        c = self.client
+        (x, y), (hx, hy) = self._box_centres[i], self._box_half[i]
+        h = self.sim.physics.wall_height_m
+        col = p.createCollisionShape(p.GEOM_BOX, halfExtents=[hx, hy, h / 2], physicsClientId=c)
+        vis = -1
+        if self.gui:
+            vis = p.createVisualShape(
+                p.GEOM_BOX, halfExtents=[hx, hy, h / 2], rgbaColor=[0.7, 0.7, 0.75, 1.0], physicsClientId=c
+            )
+        body = p.createMultiBody(0, col, vis, basePosition=[x, y, h / 2], baseOrientation=self._box_orn, physicsClientId=c)
+        p.setCollisionFilterGroupMask(body, -1, WORLD_GROUP, STATIC_MASK, physicsClientId=c)
+        self.wall_bodies.add(body)
+        self._box_bodies[i] = body
+
+    def _near_walls(self, x: float, y: float) -> None:
+        """On large maps keep bodies only for the boxes within ``NEAR_WALLS_M`` of the robot.
+
+        Bullet's cost per sub-step grows with the number of bodies (~28 ms for 3 200 static boxes,
+        every box's bounding box is updated), while only boxes the robot can touch matter for contacts
+        (the LiDAR meets walls in closed form against every box). The set is refreshed whenever the
+        robot has moved ``REFRESH_WALLS_M`` from where it was last chosen, so every box within
+        ``NEAR_WALLS_M - REFRESH_WALLS_M`` (1.0 m, far beyond any footprint) always has its body.
+        """
+        if self._walls_all:
+            return
+        if self._walls_at is not None and math.hypot(x - self._walls_at[0], y - self._walls_at[1]) < REFRESH_WALLS_M:
+            return
+        self._walls_at = (x, y)
+        g = self.map._to_grid_frame(np.array([x, y])) / self.map.resolution_m  # (col, row) in cells
+        b = self.solid_boxes
+        dx = np.maximum(np.maximum(b[:, 1] - g[0], g[0] - b[:, 3]), 0.0)
+        dy = np.maximum(np.maximum(b[:, 0] - g[1], g[1] - b[:, 2]), 0.0)
+        want = set(np.flatnonzero(np.hypot(dx, dy) * self.map.resolution_m < NEAR_WALLS_M).tolist())
+        for i in [i for i in self._box_bodies if i not in want]:
+            body = self._box_bodies.pop(i)
+            self.wall_bodies.discard(body)
+            p.removeBody(body, physicsClientId=self.client)
+        for i in sorted(want - self._box_bodies.keys()):
+            self._add_box(i)
 
     def _human_shape(self, radius: float) -> tuple[int, int]:
         """Capsule of ``radius`` whose straight part spans z ∈ [0, height_m] (cached per mm).
@@ -206,6 +244,7 @@ class PhysicsWorld:
         self._human_bodies.clear()
         self._build_static()
         sx, sy, syaw = self.sim.robot.start
+        self._near_walls(sx, sy)
         self.robot = RobotBody(self.client, self.model, self.sim.robot.drive, (sx, sy, syaw))
         p.changeDynamics(
             self.robot.body, -1, activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=self.client
@@ -339,6 +378,8 @@ class PhysicsWorld:
         wall_contact = False
         scan: LaserScan | None = None
         body_to_id = {}
+        rx, ry, _, _ = self.robot.pose()
+        self._near_walls(rx, ry)
         for _ in range(self.substeps):
             t = self.time_s
             self._crowd_update(t)

@@ -1,0 +1,7 @@
+image: clutter.pgm
+mode: trinary
+resolution: 0.05
+origin: [-2.15, -1.45, 0.0]
+negate: 0
+occupied_thresh: 0.65
+free_thresh: 0.196
