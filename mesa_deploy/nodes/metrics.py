@@ -137,6 +137,7 @@ class EpisodeResult:
     contacts_robot: int = 0  # contacts where the robot moved into the human
     contacts_human: int = 0  # contacts where the human moved into the robot
     contact_speeds: tuple[tuple[float, float], ...] = ()  # (robot, human) approach speeds per contact [m/s]
+    reason: str = ""  # why a failed episode failed: the behaviour's give-up, what it was doing at a timeout, ...
 
     @property
     def success(self) -> bool:
@@ -304,7 +305,7 @@ def format_row(r: EpisodeResult) -> str:
     return (f"{r.episode:>3} {r.seed:>5} {r.outcome:<9} {r.time_s:>8.2f} {r.path_length_m:>8.2f} {r.collisions:>4} "
             f"{_fmt(r.loc_error_mean_m, 3):>7} {_fmt(r.loc_error_max_m, 3):>7} {_fmt(r.precision):>5} "
             f"{_fmt(r.recall):>5} {_fmt(r.recall_all):>6} {r.wz_intrusion_steps:>8} {r.wz_intrusion_events:>5} "
-            f"{_fmt(r.min_gap_m):>6} {hits:>7}")  # fmt: skip
+            f"{_fmt(r.min_gap_m):>6} {hits:>7}" + (f"  {r.reason}" if r.reason and not r.success else ""))  # fmt: skip
 
 
 def format_total(results: list[EpisodeResult]) -> str:
@@ -341,4 +342,6 @@ def format_total(results: list[EpisodeResult]) -> str:
          f"{_fmt(min(gaps, default=math.nan))} m (successes {_fmt(min(gaps_succ, default=math.nan))} m); "
          f"contacts {c_r + c_h}: robot moved into the human {c_r}, human into the robot {c_h}"),
     ]  # fmt: skip
+    lines += [f"failure: episode {r.episode} (seed {r.seed}) {r.outcome}: {r.reason or '-'}"
+              for r in results if not r.success]  # fmt: skip
     return "\n".join(lines)

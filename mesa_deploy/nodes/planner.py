@@ -5,7 +5,15 @@ the path (:class:`mesa_deploy.nav.subgoal.Navigator`, replanning on a new goal, 
 path) and publishes ``subgoal`` (PointStamped, map frame, the pose's stamp) and, whenever the path was
 (re)computed, ``plan``. When planning fails (:class:`~mesa_deploy.errors.PlanningError`) the node reports
 it in its diagnostics and publishes the robot's own position as the sub-goal, so the robot stops there
-instead of following a stale path.
+instead of following a stale path; the value ``plan_error`` of its diagnostics status (published at once
+when it changes) names the failure for the behaviour layer: ``goal in an obstacle``, ``no path to
+goal``, ``goal outside the map``, ``start in an obstacle`` (usually a lost localisation) or
+``start outside the map``.
+
+Replan requests come from the behaviour layer (:mod:`.behavior_node`): a ``policy/behavior`` status on
+``diagnostics`` with ``replan`` = ``clear`` makes the next pose replan with its ``people`` as temporary
+cost (:meth:`~mesa_deploy.nav.subgoal.Navigator.request_replan`). Every replan and every change of the
+planning error is one line in the node's log.
 """
 
 from __future__ import annotations
@@ -15,17 +23,20 @@ import sys
 
 import numpy as np
 
-from ..bus.messages import Path, PointStamped, PoseStamped, PoseWithCovarianceStamped, Vec3
+from ..bus.messages import DiagnosticArray, Path, PointStamped, PoseStamped, PoseWithCovarianceStamped, Vec3
 from ..errors import PlanningError
 from ..nav.costmap import InflationConfig, inflate
+from ..nav.planner import GoalOccupied, GoalOutsideMap, StartOccupied, StartOutsideMap, Unreachable
 from ..nav.subgoal import Navigator, SubgoalConfig
+from .behavior_node import STATUS_NAME, parse_people
 from .convert import grid_from_record, pose_to_xy_yaw
 from .runtime import NodeContext, run_node
 from .sync import AnswerCache
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--lookahead", type=float, default=1.5, help="sub-goal distance along the path [m]")
+    p.add_argument("--lookahead", type=float, default=SubgoalConfig.lookahead_m,
+                   help="longest sub-goal distance along the path (shorter when the line of sight needs it) [m]")  # fmt: skip
     p.add_argument("--robot-radius", type=float, default=InflationConfig.robot_radius_m,
                    help="footprint radius for inflation [m]")  # fmt: skip
     p.add_argument("--goal", type=float, nargs=2, default=None, metavar=("X", "Y"),
@@ -46,6 +57,19 @@ def path_record(stamp_ns: int, points_xy: np.ndarray) -> Path:
     return Path(stamp_ns=stamp_ns, frame_id="map", poses=rows)
 
 
+PLAN_ERRORS = ((GoalOccupied, "goal in an obstacle"), (Unreachable, "no path to goal"),
+               (GoalOutsideMap, "goal outside the map"), (StartOccupied, "start in an obstacle"),
+               (StartOutsideMap, "start outside the map"))  # fmt: skip
+
+
+def plan_error_reason(exc: PlanningError) -> str:
+    """The behaviour layer's give-up reason for a planning failure."""
+    for cls, reason in PLAN_ERRORS:
+        if isinstance(exc, cls):
+            return reason
+    return f"planning failed: {exc}"
+
+
 def setup(ctx: NodeContext) -> None:
     grid = grid_from_record(ctx.wait_for_map())
     costmap = inflate(grid, InflationConfig(robot_radius_m=ctx.args.robot_radius))
@@ -56,6 +80,15 @@ def setup(ctx: NodeContext) -> None:
     cache = AnswerCache()
     counts = {"replans": 0, "failures": 0}
     last: dict[str, np.ndarray | None] = {"subgoal": None}
+    state = {"plan_error": "", "request_ns": 0}
+    ctx.health.values["plan_error"] = ""
+
+    def set_plan_error(reason: str, detail: str, stamp_ns: int) -> None:
+        if reason != state["plan_error"]:
+            state["plan_error"] = reason
+            ctx.health.values["plan_error"] = reason
+            ctx.log(f"planning failed at stamp {stamp_ns}: {detail}" if reason else "planning works again")
+            ctx.publish_diagnostics(stamp_ns)  # at once: the behaviour layer gives up on a persistent error
 
     def on_pose(p: PoseWithCovarianceStamped) -> None:
         st = cache.check(p.stamp_ns)
@@ -70,6 +103,7 @@ def setup(ctx: NodeContext) -> None:
         except PlanningError as exc:
             counts["failures"] += 1
             ctx.health.error(f"planning failed: {exc}")
+            set_plan_error(plan_error_reason(exc), str(exc), p.stamp_ns)
             sub = xy
         except Exception as exc:  # noqa: BLE001  # a bug must not stall the pipeline: keep the last sub-goal
             counts["failures"] += 1
@@ -77,8 +111,11 @@ def setup(ctx: NodeContext) -> None:
             sub = last["subgoal"] if last["subgoal"] is not None else xy
         else:
             sub = step.subgoal_xy
+            set_plan_error("", "", p.stamp_ns)
             if step.replanned:
                 counts["replans"] += 1
+                ctx.log(f"replanned ({step.replanned}) at stamp {p.stamp_ns} from ({xy[0]:.2f}, {xy[1]:.2f}): "
+                        f"{step.plan.length_m:.2f} m")  # fmt: skip
                 answers.append(
                     (pub_plan.publish, pub_plan.publish(path_record(p.stamp_ns, step.plan.points_xy)))
                 )
@@ -97,8 +134,22 @@ def setup(ctx: NodeContext) -> None:
         nav.set_goal(np.array([g.pose.position_m.x, g.pose.position_m.y]))
         cache.reset()
         ctx.health.values["goal"] = f"{g.pose.position_m.x:.2f},{g.pose.position_m.y:.2f}"
+        ctx.log(f"new goal ({g.pose.position_m.x:.2f}, {g.pose.position_m.y:.2f})")
+
+    def on_diag(d: DiagnosticArray) -> None:
+        for st in d.statuses:
+            if st.name != STATUS_NAME:
+                continue
+            v = dict(st.values)
+            stamp = int(v.get("stamp_ns", "0") or 0)
+            if v.get("replan") and stamp > state["request_ns"]:  # each request once (retries re-send it)
+                state["request_ns"] = stamp
+                people, radius = parse_people(v.get("people", ""))
+                nav.request_replan(people, radius, reason=v["replan"])
+                ctx.log(f"replan '{v['replan']}' requested at stamp {stamp} with {len(people)} people as cost")
 
     ctx.subscribe("goal_pose", on_goal)
+    ctx.subscribe("diagnostics", on_diag)
     ctx.subscribe("amcl_pose", on_pose)
     if nav.goal_xy is None:
         ctx.health.warn("waiting for goal_pose")

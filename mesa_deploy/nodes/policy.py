@@ -27,11 +27,21 @@ import time
 
 import numpy as np
 
-from ..bus.messages import CmdVel, LaserScan, Odometry, PointStamped, PoseWithCovarianceStamped, TrackedHumans
+from ..bus.messages import (
+    CmdVel,
+    DiagnosticArray,
+    LaserScan,
+    Odometry,
+    PointStamped,
+    PoseStamped,
+    PoseWithCovarianceStamped,
+    TrackedHumans,
+)
 from ..bus.stamp_tag import stamp_attachment
 from ..bus.topics import Topic, key_for
 from ..nav.safety import SafetyConfig
 from ..robot_description import safety_limits
+from .behavior_node import BehaviorWiring
 from .convert import humans_arrays, pose_to_xy_yaw, scan_data
 from .policy_core import PolicyCore, crowd_state, load_policy_network
 from .runtime import NodeContext, run_node
@@ -84,6 +94,8 @@ def setup(ctx: NodeContext) -> None:
     state = {"v": 0.0, "last_ns": time.monotonic_ns(), "decisions": 0, "stops": 0, "compute_ms": 0.0}
     reasons: dict[str, int] = {}
     ctx.health.values["policy"] = desc
+    behavior = BehaviorWiring(ctx.publish_diag, ctx.log, core.safety.config.sensor_offset_xy_yaw)
+    ctx.log(f"policy {desc}; behaviour layer on (nav.behavior)")
 
     def decide(got: dict) -> None:
         pose: PoseWithCovarianceStamped = got["amcl_pose"]
@@ -100,21 +112,37 @@ def setup(ctx: NodeContext) -> None:
         # lockstep sim pairs by it (mesa_deploy.bus.stamp_tag)
         send = functools.partial(pub.publish, attachment=stamp_attachment(stamp))
         try:
-            d = core.decide(cs, scan_data(scan), stamp, stamp)
+            sd = scan_data(scan)
+            d = core.decide(cs, sd, stamp, stamp)
+            # the behaviour layer (nodes/behavior_node.py): a recovery overrides the policy's command,
+            # through the same safety filter
+            b = behavior.step(stamp, pose_to_xy_yaw(pose.pose), np.array([sub.point_m.x, sub.point_m.y]),
+                              (d.v_raw_mps, d.w_raw_radps), d.v_mps, d.reason, pos, rad, sd)  # fmt: skip
+            v_out, w_out = d.v_mps, d.w_radps
+            if b.command is not None and d.reason != "invalid_input":
+                v_out, w_out, _ = core.safety.filter(b.command[0], b.command[1], sd, stamp, stamp)
         except Exception as exc:  # noqa: BLE001  # never leave the robot (or the lockstep sim) without an answer
             cache.remember(stamp, [(send, send(CmdVel(0.0, 0.0, stamp)))])
             reasons["error"] = reasons.get("error", 0) + 1
             ctx.health.error(f"policy error, stopping: {type(exc).__name__}: {exc}")
+            ctx.log(f"policy error at stamp {stamp}, stopping: {type(exc).__name__}: {exc}")
             return
-        rec = CmdVel(v_mps=d.v_mps, w_radps=d.w_radps, stamp_ns=stamp)
+        rec = CmdVel(v_mps=v_out, w_radps=w_out, stamp_ns=stamp)
         cache.remember(stamp, [(send, send(rec))])
         state["last_ns"] = time.monotonic_ns()
         state["decisions"] += 1
         state["compute_ms"] = round((time.perf_counter() - t0) * 1e3, 2)
         reasons[d.reason] = reasons.get(d.reason, 0) + 1
         ctx.health.values.update(decisions=state["decisions"], compute_ms=state["compute_ms"], replays=cache.replays,
-                                 stops=state["stops"], **{f"safety/{k}": v for k, v in reasons.items()})  # fmt: skip
-        ctx.health.ok("driving")
+                                 stops=state["stops"], behavior=b.mode.name,
+                                 behavior_transitions=len(behavior.machine.transitions),
+                                 **{f"safety/{k}": v for k, v in reasons.items()})  # fmt: skip
+        if b.give_up:
+            ctx.health.error(f"gave up: {b.give_up}")
+        elif b.command is not None:
+            ctx.health.warn(f"recovering: {behavior.machine.status()}")
+        else:
+            ctx.health.ok("driving")
 
     def handle(name: str, stamp_ns: int, item: object) -> None:
         st = cache.check(stamp_ns)
@@ -130,7 +158,15 @@ def setup(ctx: NodeContext) -> None:
         state["v"] = float(o.linear_mps.x)
 
     ctx.at_exit.append(lambda: pub.publish(CmdVel(0.0, 0.0, time.time_ns())))  # leave the robot stopped
+    def on_goal(g: PoseStamped) -> None:
+        behavior.reset(f"new goal ({g.pose.position_m.x:.2f}, {g.pose.position_m.y:.2f})")
+
+    def on_diag(d: DiagnosticArray) -> None:
+        behavior.on_diagnostics(d)
+
     ctx.subscribe("odom", on_odom)
+    ctx.subscribe("goal_pose", on_goal)
+    ctx.subscribe("diagnostics", on_diag)
     for topic in ("scan", "amcl_pose", "humans", "subgoal"):
         ctx.subscribe(topic, lambda rec, topic=topic: handle(topic, rec.stamp_ns, rec))
 

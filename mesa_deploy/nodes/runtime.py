@@ -16,6 +16,13 @@ exits 1) and the supervisor restarts the node. A node started by the supervisor 
 ``MESA_DEPLOY_SUPERVISOR_PID``) stops by itself within ``--diag-period`` when that process disappears
 (e.g. killed with SIGKILL), so no node outlives its launcher.
 
+Logging: every node writes one line per event to standard error, which the supervisor sends to
+``RUN_DIR/logs/NAME.log``: start-up (pid, flags), set-up time, the first message seen on each subscribed
+topic, every change of the node's health (level and message, checked at each diagnostics period, so at
+most one line per period), callback errors (the first 5, then every 100th), a summary of the health
+values every ``--log-summary-period`` seconds (60 s) and at exit. Nodes add their own events with
+:meth:`NodeContext.log` (the behaviour's transitions, planning failures, ...).
+
 Fault injection (docs/reliability.md): ``--fault-drop P --fault-delay-ms MS --fault-jitter-ms MS
 --fault-seed N --fault-topics 'scan,odom'`` make the node's own subscriptions lossy and late
 (:mod:`mesa_deploy.bus.faults`, seeded per node name); the counters go out with the diagnostics.
@@ -41,6 +48,8 @@ from ..bus.messages import DiagnosticArray, DiagnosticStatus, OccupancyGrid
 from ..errors import MesaError
 from ..robot_description import ROBOT_NAMES
 
+_LEVEL_NAMES = {DiagnosticStatus.OK: "OK", DiagnosticStatus.WARN: "WARN", DiagnosticStatus.ERROR: "ERROR",
+                DiagnosticStatus.STALE: "STALE"}
 SUPERVISOR_ENV = "MESA_DEPLOY_SUPERVISOR_PID"  # set by the supervisor; a node whose parent changes stops
 Spin = Callable[["NodeContext"], None]
 Setup = Callable[["NodeContext"], "Spin | None"]
@@ -89,23 +98,59 @@ class NodeContext:
         self.callback_errors = 0
         self.at_exit: list[Callable[[], None]] = []  # run after spin ends, before the session closes
         self._diag = bus.publisher("diagnostics")
+        self._seen_topics: set[str] = set()
+        self._logged_status: tuple[int, str] | None = None
+
+    def log(self, message: str) -> None:
+        """One line to the node's log (standard error): ``HH:MM:SS.mmm NAME: message``."""
+        t = time.time()
+        stamp = time.strftime("%H:%M:%S", time.gmtime(t)) + f".{int(t % 1 * 1000):03d}"
+        print(f"{stamp} {self.name}: {message}", file=sys.stderr, flush=True)
+
+    def publish_diag(self, array: DiagnosticArray) -> None:
+        """Publish an extra DiagnosticArray at once (an event other nodes react to, e.g. a transition)."""
+        self._diag.publish(array)
+
+    def log_status_change(self) -> None:
+        """Log the health's level and message if they changed since the last logged ones."""
+        with self.health._lock:
+            now = (self.health.level, self.health.message)
+        if now != self._logged_status:
+            self._logged_status = now
+            self.log(f"{_LEVEL_NAMES.get(now[0], str(now[0]))}: {now[1]}")
+
+    def log_summary(self, what: str = "summary") -> None:
+        with self.health._lock:
+            values = ", ".join(f"{k}={v}" for k, v in sorted(self.health.values.items()))
+            msg = self.health.message
+        self.log(f"{what}: {msg}; {values}")
 
     def subscribe(self, topic: str, callback: Callable[[Any], None]) -> Any:
         """Subscribe with ``callback`` run under :attr:`lock`; exceptions are counted and reported."""
 
         def locked(record: Any) -> None:
             with self.lock:
+                if topic not in self._seen_topics:
+                    self._seen_topics.add(topic)
+                    self.log(f"first '{topic}' received")
                 try:
                     callback(record)
                 except MesaError as exc:
                     self.callback_errors += 1
                     self.health.error(f"{topic}: {exc}")
+                    self._log_error(topic, str(exc))
                 except Exception as exc:
                     self.callback_errors += 1
                     self.health.error(f"{topic}: {type(exc).__name__}: {exc}")
+                    self._log_error(topic, f"{type(exc).__name__}: {exc}")
                     raise
 
         return self.bus.subscribe(topic, locked)
+
+    def _log_error(self, topic: str, text: str) -> None:
+        n = self.callback_errors
+        if n <= 5 or n % 100 == 0:
+            self.log(f"callback error #{n} on '{topic}': {text}")
 
     def publish_diagnostics(self, stamp_ns: int | None = None) -> None:
         self.health.values["callback_errors"] = self.callback_errors
@@ -131,6 +176,8 @@ def base_parser(prog: str, description: str) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=prog, description=description)
     p.add_argument("--ready-file", default=None, help="touch this file once subscribed (for the supervisor)")
     p.add_argument("--diag-period", type=float, default=1.0, help="seconds between diagnostics [s]")
+    p.add_argument("--log-summary-period", type=float, default=60.0,
+                   help="seconds between health summaries in the node's log [s]")  # fmt: skip
     p.add_argument("--lockstep", action="store_true",
                    help="deterministic lockstep with the sim node (no wall-clock watchdogs)")  # fmt: skip
     p.add_argument("--robot", choices=ROBOT_NAMES, default="burger",
@@ -184,7 +231,10 @@ def run_node(name: str, argv: list[str] | None, add_arguments: Callable[[argpars
             ctx = NodeContext(name, args, bus)
             for sig in (signal.SIGINT, signal.SIGTERM):
                 signal.signal(sig, lambda *_: ctx.stop.set())
+            ctx.log(f"starting (pid {os.getpid()}): {' '.join(sys.argv[1:] if argv is None else argv)}")
+            t_setup = time.monotonic()
             spin = setup(ctx)
+            ctx.log(f"set up in {time.monotonic() - t_setup:.1f} s")
             # Everything set up so far (imports, network, maps: ~210k objects in the policy node) goes to
             # the collector's permanent generation, so a full collection during the run walks only what the
             # run allocated. Without this, localization and the sim each paused 27-33 ms once per corridor
@@ -202,14 +252,20 @@ def run_node(name: str, argv: list[str] | None, add_arguments: Callable[[argpars
             supervisor = os.environ.get(SUPERVISOR_ENV)
 
             def heartbeat() -> None:
+                next_summary = time.monotonic() + args.log_summary_period
                 while not ctx.stop.wait(max(0.05, args.diag_period)):
                     if supervisor and os.getppid() != int(supervisor):  # orphaned: the supervisor died
-                        print(f"{name}: supervisor {supervisor} is gone; stopping", file=sys.stderr)
+                        ctx.log(f"supervisor {supervisor} is gone; stopping")
                         ctx.stop.set()
                         return
                     ctx.publish_diagnostics()
+                    ctx.log_status_change()
+                    if time.monotonic() >= next_summary:
+                        next_summary = time.monotonic() + args.log_summary_period
+                        ctx.log_summary()
 
             ctx.publish_diagnostics()
+            ctx.log_status_change()
             threading.Thread(target=heartbeat, name=f"{name}-diag", daemon=True).start()
             if spin is not None:
                 spin(ctx)
@@ -217,6 +273,7 @@ def run_node(name: str, argv: list[str] | None, add_arguments: Callable[[argpars
                 while not ctx.stop.wait(0.2):
                     pass
             ctx.stop.set()
+            ctx.log_summary("stopping")
             with ctx.lock:
                 for fn in ctx.at_exit:
                     fn()

@@ -149,6 +149,7 @@ class EpisodeStats:
         self.cmd_age_max_s = 0.0  # realtime: oldest moving command applied, at the end of its step [s sim]
         self.last_scan_ns = 0  # stamp of the episode's last scan: the last stamp the pipeline answers
         self.mismatch: dict[str, int] = {}  # lockstep: commands dropped (AnswerBook.counters, this episode)
+        self.reason = ""  # why the episode ended early: the behaviour layer's give-up (nodes/behavior_node.py)
 
     def add(self, res: StepResult) -> None:
         self.steps += 1
@@ -168,7 +169,7 @@ class EpisodeStats:
                   ("contact_steps", str(self.contact_steps)), ("wall_contact_steps", str(self.wall_contact_steps)),
                   ("steps", str(self.steps)), ("resends", str(self.resends)),
                   ("cmd_timeout_steps", str(self.cmd_timeout_steps)), ("cmd_age_max_s", f"{self.cmd_age_max_s:.3f}"),
-                  ("last_scan_ns", str(self.last_scan_ns)))  # fmt: skip
+                  ("last_scan_ns", str(self.last_scan_ns)), ("reason", self.reason))  # fmt: skip
         values += tuple((k, str(v)) for k, v in self.mismatch.items())
         if self.latency_s:
             p50, p99 = np.percentile(np.asarray(self.latency_s) * 1e3, [50, 99])
@@ -351,6 +352,15 @@ def setup(ctx: NodeContext) -> Any:
         book.add(c.v_mps, c.w_radps, stamp if stamp is not None else (c.stamp_ns or None))  # Jazzy: the header
 
     ctx.bus.subscribe("cmd_vel", on_cmd, with_attachment=True)
+    gave_up: dict[int, str] = {}  # scan stamp -> the behaviour layer's give-up reason
+
+    def on_diag(d: DiagnosticArray) -> None:  # the policy's GIVE_UP ends the episode (nodes/behavior_node.py)
+        for st in d.statuses:
+            if st.name == "policy/behavior" and dict(st.values).get("give_up"):
+                v = dict(st.values)
+                gave_up[int(v.get("stamp_ns", "0") or 0)] = v["give_up"]
+
+    ctx.bus.subscribe("diagnostics", on_diag)
     timer = ResendTimer(max_s=a.cmd_timeout)
     ctx.health.values.update(scenario=sim_cfg.source, mode=a.sim_mode, episodes=a.episodes)
     dt = sim_cfg.physics.control_period_s
@@ -414,6 +424,11 @@ def setup(ctx: NodeContext) -> Any:
                     if wait > 0 and ctx.stop.wait(wait):
                         return
                     cmd = robot_command(cmds, a.watchdog, a.realtime_factor, stats)
+                quits = [s for s in list(gave_up) if s >= offset]
+                if quits:  # the behaviour layer gave up: the episode ends with its reason
+                    stats.outcome, stats.reason = "aborted", gave_up[min(quits)]
+                    stats.time_s = (min(quits) - offset) / NS
+                    break
                 res = world.step(firmware_command(sim_cfg.robot.model, cmd))
                 stats.add(res)
                 ctx.health.values.update(episode=e, sim_time_s=round(stats.time_s, 2), resends=total_resends)

@@ -94,6 +94,7 @@ class StackRun:
         self._episode_start_ns: int | None = None
         self._pending: list[tuple[dict[str, str], int, int, float]] = []  # (end status, first, last ns, deadline)
         self._episodes_done = 0
+        self._behavior: list[tuple[int, str]] = []  # (stamp, message) of the behaviour's transitions
         self._time_offset_ns = 0
         self._last_pose: PoseWithCovarianceStamped | None = None
         self._last_goal: PoseStamped | None = None
@@ -181,6 +182,9 @@ class StackRun:
             if st.name == "sim/episode":
                 self._episode_event(dict(st.values), d.stamp_ns)
                 self.sup.heartbeat("sim")
+            elif st.name == "policy/behavior":  # a behaviour transition (nodes/behavior_node.py)
+                with self._lock:
+                    self._behavior.append((int(dict(st.values).get("stamp_ns", "0") or 0), st.message))
             else:
                 self.sup.heartbeat(st.name)
                 self.node_status[st.name] = st.message
@@ -216,9 +220,26 @@ class StackRun:
                 self._pending.pop(0)
                 res = self._meter.finish(len(self.results), int(v["seed"]), v["outcome"], float(v["time_s"]),
                                          int(v["collisions"]), int(v["wall_contact_steps"]), window=(first, last))  # fmt: skip
+                res.reason = self._failure_reason(v, res.outcome, first, last)
                 self._meter.discard_through(last)
                 self.results.append(res)
             self.log(format_row(res))
+
+    def _failure_reason(self, v: dict[str, str], outcome: str, first: int, last: int) -> str:
+        """Why an episode failed: the behaviour's give-up (the sim's ``reason``), at a timeout what the
+        behaviour was doing (its last transition in the episode), a contact. '' for a success."""
+        seen = [m for s, m in self._behavior if first <= s <= last]
+        self._behavior = [(s, m) for s, m in self._behavior if s > last]
+        if outcome == "success":
+            return ""
+        if v.get("reason"):
+            return f"gave up: {v['reason']}"
+        doing = f"last behaviour transition {seen[-1]}" if seen else "following the path, no recovery triggered"
+        if outcome == "timeout":
+            return f"timeout after {float(v['time_s']):.0f} s; {doing}"
+        if outcome == "collision":
+            return f"reached the goal after contact with {v['collisions']} human(s)"
+        return f"{outcome}; {doing}"
 
     def _with_meter(self, fn: Any) -> None:
         if self.cfg.scenario is None:  # robot mode: no truth, nothing to score

@@ -185,3 +185,12 @@ def test_config_validation_names_the_field():
         BehaviorConfig(max_recoveries=-1)
     with pytest.raises(ConfigError, match="spin_dist_rad"):
         BehaviorConfig(spin_dist_rad=float("nan"))
+
+
+def test_people_value_round_trips_for_the_planner():
+    from mesa_deploy.nodes.behavior_node import parse_people, people_value
+
+    xy, r = np.array([[1.0, 2.5], [-3.25, 0.125]]), np.array([0.3, 0.25])
+    got_xy, got_r = parse_people(people_value(xy, r))
+    assert np.allclose(got_xy, xy) and np.allclose(got_r, r)
+    assert parse_people("")[0].shape == (0, 2) and len(parse_people("1,2;x,y,z;1,2,nan")[0]) == 0
