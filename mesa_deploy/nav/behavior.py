@@ -10,8 +10,9 @@ mode       what the robot does
 FOLLOW     the policy drives toward the planner's sub-goal (no override). Two checks run:
            *no progress* — Nav2 ``SimpleProgressChecker``: the robot must move
            ``required_movement_radius_m`` (0.5 m) within ``movement_time_allowance_s`` (10 s);
-           *dead-lock* — the safety filter zeroes the policy's forward command (reason ``obstacle``)
-           for ``deadlock_time_s`` in a row while the policy asks to drive.
+           *dead-lock* — the safety filter passes at most ``deadlock_fraction`` of the policy's forward
+           command (stopped or slowed to a crawl) for ``deadlock_time_s`` in a row while the policy
+           asks to drive.
 WAIT       people block the way (a tracked human within ``block_radius_m`` ahead of the robot): stand
            still (Nav2 ``Wait``) until the way has been clear for ``wait_clear_s``, at most
            ``wait_timeout_s``; then REPLAN.
@@ -67,6 +68,7 @@ class BehaviorConfig:
     movement_time_allowance_s: float = 10.0  # SimpleProgressChecker.movement_time_allowance [s]
     deadlock_time_s: float = 2.0  # filter zeroing the policy's forward command this long = dead-lock [s]
     deadlock_min_v_mps: float = 0.05  # the policy "asks to drive" above this forward speed [m/s]
+    deadlock_fraction: float = 0.25  # the filter passing at most this share of it counts as dead-locked [-]
     block_radius_m: float = 1.0  # a human surface closer than this, ahead of the robot, blocks the way [m]
     block_half_angle_rad: float = math.radians(100.0)  # "ahead": within this of the sub-goal bearing [rad]
     wait_clear_s: float = 1.0  # the way must be clear this long to end a WAIT [s]
@@ -329,7 +331,8 @@ class BehaviorMachine:
             self._recoveries = 0
             self._blocked_since = None
         if self.mode is Mode.FOLLOW:
-            if inp.policy_v_mps > cfg.deadlock_min_v_mps and inp.filter_reason == "obstacle":
+            if (inp.policy_v_mps > cfg.deadlock_min_v_mps
+                    and inp.filtered_v_mps <= cfg.deadlock_fraction * inp.policy_v_mps):  # fmt: skip
                 self._deadlock_since = t if self._deadlock_since is None else self._deadlock_since
             else:
                 self._deadlock_since = None
