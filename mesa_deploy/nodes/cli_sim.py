@@ -37,7 +37,7 @@ from ..config import load_yaml
 from ..errors import ConfigError
 from ..physics.scenario import load_sim, resolve_map_arg, resolve_scenario_arg, same_file
 from ..resources import scenario_file
-from .metrics import EpisodeMeter, EpisodeResult, MetricsConfig
+from .metrics import EpisodeMeter, EpisodeResult, MeterScene, MetricsConfig, scene_for_scenario
 from .runtime import add_fault_arguments, fault_argv, fault_config_from_args
 from .stack import PIPELINE, StackConfig, StackRun
 
@@ -196,8 +196,8 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
 class TrajectoryMeter(EpisodeMeter):
     """The summary's meter, also keeping each scored episode's ground-truth trajectory (x, y per stamp)."""
 
-    def __init__(self, config: MetricsConfig | None = None) -> None:
-        super().__init__(config)
+    def __init__(self, config: MetricsConfig | None = None, scene: MeterScene | None = None) -> None:
+        super().__init__(config, scene)
         self._xy: dict[int, tuple[float, float]] = {}
         self.trajectories: dict[int, list[list[float]]] = {}
 
@@ -220,7 +220,7 @@ def result_record(r: EpisodeResult, trajectory: list[list[float]] | None) -> dic
     for f in dataclasses.fields(r):
         v = getattr(r, f.name)
         rec[f.name] = v if not isinstance(v, float) or math.isfinite(v) else None
-    for name in ("success", "precision", "recall"):
+    for name in ("success", "precision", "recall", "recall_all"):
         v = getattr(r, name)
         rec[name] = v if not isinstance(v, float) or math.isfinite(v) else None
     rec.setdefault("reason", "")
@@ -237,7 +237,7 @@ def run(args: argparse.Namespace) -> int:
             results_path.open("a").close()
         except OSError as exc:
             raise ConfigError(f"--results-json {results_path}: cannot write ({exc.strerror or exc})") from exc
-    meter = TrajectoryMeter(MetricsConfig())
+    meter = TrajectoryMeter(MetricsConfig(), scene_for_scenario(cfg.scenario) if cfg.scenario is not None else None)
     written = 0
     stack: StackRun | None = None
 
