@@ -26,7 +26,10 @@ first one for ``static_after_s`` is not a person walking but a static obstacle. 
 tracks and remembered as a disc (mean measured position, largest measured radius); from then on a
 detection whose centre lies within that radius + ``static_margin_m`` of a remembered disc is dropped
 before association. A remembered disc that no detection has confirmed for ``static_forget_s`` is
-forgotten (something that stood there moved away). The price: a person who stands still from the moment
+forgotten (something that stood there moved away). A confirmed track that is lost (hidden) before it
+has moved leaves a *still candidate*: a track born within ``static_max_displacement_m`` of it within
+``static_forget_s`` carries its anchor and still time on (a pillar hidden by a passer-by is not learnt
+anew). The price: a person who stands still from the moment
 it is first seen is reported for ``static_after_s`` only; a person who walked and then stopped has moved
 more than ``static_max_displacement_m`` since its first measurement and stays a track.
 """
@@ -115,6 +118,11 @@ class MultiTracker:
         # static-obstacle memory: (S, 3) discs (x, y, r) and when a detection last confirmed each [ns]
         self.static_xyr = np.zeros((0, 3))
         self.static_seen_ns = np.zeros(0, np.int64)
+        # still candidates: confirmed tracks that died (hidden) before they moved: (C, 2) anchor, when they
+        # were first seen, when last [ns]; a track born on one carries its still time on
+        self.still_anchor = np.zeros((0, 2))
+        self.still_since_ns = np.zeros(0, np.int64)
+        self.still_seen_ns = np.zeros(0, np.int64)
         self._next_id = 1
         self._stamp_ns: int | None = None
 
@@ -191,6 +199,11 @@ class MultiTracker:
             centre = self.meas_sum[static] / self.meas_n[static, None]
             self.static_xyr = np.vstack([self.static_xyr, np.column_stack([centre, self.max_radius[static]])])
             self.static_seen_ns = np.r_[self.static_seen_ns, self.last_seen_ns[static]]
+        lost = dead & self.confirmed & (self.max_disp <= cfg.static_max_displacement_m)
+        if lost.any():
+            self.still_anchor = np.vstack([self.still_anchor, self.anchor[lost]])
+            self.still_since_ns = np.r_[self.still_since_ns, self.first_seen_ns[lost]]
+            self.still_seen_ns = np.r_[self.still_seen_ns, self.last_seen_ns[lost]]
         self._keep(~(dead | static))
         new = np.flatnonzero(~assigned_d)
         if len(new):
@@ -209,13 +222,36 @@ class MultiTracker:
             self.last_seen_ns = np.r_[self.last_seen_ns, np.full(m, now, np.int64)]
             self.confirmed = np.r_[self.confirmed, np.full(m, cfg.confirm_hits <= 1)]
             self.radius = np.r_[self.radius, radii[new]]
-            self.anchor = np.vstack([self.anchor, z[new]])
-            self.max_disp = np.r_[self.max_disp, np.zeros(m)]
-            self.first_seen_ns = np.r_[self.first_seen_ns, np.full(m, now, np.int64)]
+            anchor, since = self._still_time(z[new], now)
+            self.anchor = np.vstack([self.anchor, anchor])
+            self.max_disp = np.r_[self.max_disp, np.hypot(*(z[new] - anchor).T)]
+            self.first_seen_ns = np.r_[self.first_seen_ns, since]
             self.meas_sum = np.vstack([self.meas_sum, z[new]])
             self.meas_n = np.r_[self.meas_n, np.ones(m, np.int64)]
             self.max_radius = np.r_[self.max_radius, radii[new]]
         return self.humans()
+
+    def _still_time(self, z: np.ndarray, now: int) -> tuple[np.ndarray, np.ndarray]:
+        """Anchor (M, 2) and still-since stamps (M,) of new tracks at ``z`` (M, 2): a still candidate within
+        ``static_max_displacement_m`` hands over its anchor and time (and is used up); else ``z`` and now."""
+        cfg = self.config
+        anchor, since = z.copy(), np.full(len(z), now, np.int64)
+        fresh = (now - self.still_seen_ns) * 1e-9 <= cfg.static_forget_s
+        self.still_anchor, self.still_since_ns = self.still_anchor[fresh], self.still_since_ns[fresh]
+        self.still_seen_ns = self.still_seen_ns[fresh]
+        if len(self.still_anchor) == 0:
+            return anchor, since
+        used = np.zeros(len(self.still_anchor), bool)
+        for i in range(len(z)):
+            d = np.hypot(*(self.still_anchor - z[i]).T)
+            d[used] = np.inf
+            j = int(np.argmin(d))
+            if d[j] <= cfg.static_max_displacement_m:
+                anchor[i], since[i], used[j] = self.still_anchor[j], self.still_since_ns[j], True
+        keep = ~used
+        self.still_anchor, self.still_since_ns = self.still_anchor[keep], self.still_since_ns[keep]
+        self.still_seen_ns = self.still_seen_ns[keep]
+        return anchor, since
 
     def _drop_static(self, z: np.ndarray, radii: np.ndarray, now: int) -> tuple[np.ndarray, np.ndarray]:
         """Forget stale remembered discs; drop (and count as a sighting) the detections inside the others."""

@@ -12,12 +12,13 @@ not depend on the policy), runs the nav stack on the sensor data only and compar
   scan_match``: scan-matched hypotheses, mixture phase; also printed: the slowest update and the
   wrong-convergence re-seedings of the global and tracking runs, which should be 0 there);
 * detection within 5 m, using the localiser's pose: precision and recall against the true humans.
-  A human is *detectable* when ≥ 3 scan beams end on its circle **and** at least half of the beams
-  that would hit it unoccluded do (``VISIBLE_FRACTION``); a mostly hidden human (a sliver of a
-  person behind another) is not required, and a detection on any true human (≤ 0.3 m) is never a
-  false positive. Recall under the older "≥ 3 beams" definition is printed as well. Detections
-  and detectable humans are matched one-to-one (``linear_sum_assignment``, ≤ 0.3 m). The same
-  scores are given for the published output (confirmed tracks);
+  A human is *detectable* under the stack's one visibility rule (:mod:`mesa_deploy.nav.visibility`,
+  docs/metrics.md: ≥ 3 beams first hit its body, within 5 m, and at least half of the beams that
+  would hit it unoccluded do), from the true sensor pose with the map and every human; a
+  detection on any true human (≤ 0.3 m) is never a false positive. Recall with the fraction
+  condition dropped (≥ 3 beams only) is printed as well. Detections and detectable humans are
+  matched one-to-one (``linear_sum_assignment``, ≤ 0.3 m). The same scores are given for the
+  published output (confirmed tracks);
 * tracking: RMS of |v_track − v_true| and of the speed error ||v_track| − |v_true|| for confirmed
   tracks matched (≤ 0.3 m) to walking humans (true speed > 0.2 m/s), from 1 s after a track's
   confirmation.
@@ -42,17 +43,16 @@ from mesa_deploy.nav.costmap import inflate
 from mesa_deploy.nav.detection import HumanDetector
 from mesa_deploy.nav.motion_model import wrap
 from mesa_deploy.nav.planner import plan
-from mesa_deploy.nav.raycast import raycast
 from mesa_deploy.nav.scan import ScanData
 from mesa_deploy.nav.subgoal import arclength, point_at, project
 from mesa_deploy.nav.tracking import MultiTracker
+from mesa_deploy.nav.visibility import VisibilityConfig, visible_humans
 from mesa_deploy.physics.odometry import OdometryErrorConfig
 from mesa_deploy.physics.scenario import load_sim
 from mesa_deploy.physics.world import PhysicsWorld
 
 ROOT = Path(__file__).resolve().parents[2]
 GLOBAL_PARTICLES = 0  # --global-particles: global_max_particles for the global-localisation runs (0 = default)
-VISIBLE_FRACTION = 0.5  # share of its unoccluded beams a human must return to count as detectable
 BAD_ODOM = OdometryErrorConfig(radius_error_left=0.01, radius_error_right=0.005, separation_error=0.02,
                                noise_k_sqrt_m=0.01)
 
@@ -186,15 +186,8 @@ def score_detection(det, trk, confirmed_at, scan, est, offset, truth, res, t):
     sensor = compose(truth, np.array(offset))
     ang = scan.angles()
     near = np.linalg.norm(hp - truth[:2], axis=1) <= 5.0 if len(hp) else np.zeros(0, bool)
-    n_hit = np.zeros(len(hp), np.int64)
-    n_free = np.ones(len(hp), np.int64)
-    for i in np.flatnonzero(near):
-        r_i = raycast(None, sensor, ang, scan.range_max_m, np.array([[hp[i, 0], hp[i, 1], hr[i]]]))
-        with np.errstate(invalid="ignore"):
-            n_hit[i] = int((np.abs(scan.ranges - r_i) < 0.05).sum())
-        n_free[i] = max(int(np.isfinite(r_i).sum()), 1)
-    three = near & (n_hit >= 3)
-    detectable = three & (n_hit >= VISIBLE_FRACTION * n_free)
+    detectable = visible_humans(det.grid, sensor, ang, scan.range_max_m, hp, hr)
+    three = visible_humans(det.grid, sensor, ang, scan.range_max_m, hp, hr, VisibilityConfig(min_visible_fraction=0.0))
     c_det = _score(d.centers_xy, hp, truth[:2], detectable, three)
     tracks = np.array([h.position_xy for h in humans]).reshape(-1, 2)
     c_trk = _score(tracks, hp, truth[:2], detectable, three)

@@ -1,6 +1,7 @@
 """Benchmark: human detection + tracking time per scan with 15 humans (synthetic scans, one core).
 
-Also prints detection precision/recall within 5 m and track speed RMS error on the synthetic
+Also prints detection precision/recall over the visible humans (mesa_deploy.nav.visibility) within 5 m,
+a round-pillar room's precision, and track speed RMS error on the synthetic
 sequence (discs walking at constant velocity inside a 10 m x 10 m room, 360-beam 5.6 m LiDAR, 1 cm
 range noise). Physics-world figures: tools/bench/nav_accuracy.py.
 
@@ -26,6 +27,7 @@ from mesa_deploy.nav.detection import HumanDetector
 from mesa_deploy.nav.map_file import OccupancyMap
 from mesa_deploy.nav.raycast import synthetic_scan
 from mesa_deploy.nav.tracking import MultiTracker
+from mesa_deploy.nav.visibility import visible_humans
 
 
 def main() -> None:
@@ -63,17 +65,9 @@ def main() -> None:
         t_det.append(t1 - t0)
         t_trk.append(t2 - t1)
         n_det.append(len(dets.centers_xy))
-        # accuracy within 5 m (a human counts as visible when its near side is unoccluded enough to
-        # return ≥ 3 beams; occluded ones are neither required nor false positives)
-        from mesa_deploy.nav.raycast import raycast
-
-        near = np.linalg.norm(pos - robot[:2], axis=1) <= 5.0
-        ang = scan.angles()
-        vis = np.zeros(n, bool)
-        for i in np.flatnonzero(near):
-            r_i = raycast(None, robot, ang, 5.6, np.array([[*pos[i], radius[i]]]))
-            with np.errstate(invalid="ignore"):
-                vis[i] = (np.abs(scan.ranges - r_i) < 0.05).sum() >= 3
+        # accuracy within 5 m over the visible humans (the stack's visibility rule, docs/metrics.md);
+        # occluded ones are neither required nor false positives
+        vis = visible_humans(grid, robot, scan.angles(), 5.6, pos, radius)
         matched = set()
         for i in np.flatnonzero(vis):
             if len(dets.centers_xy):
@@ -103,5 +97,57 @@ def main() -> None:
           f"over {len(speed_err)} track-scans (> 2 s after a turn-around)")
 
 
+def pillar_room(mapped: bool, seed: int = 0, n_scans: int = 400) -> tuple[int, int, int, int]:
+    """The 10 m room with 9 round pillars (r 0.1-0.3 m; rasterised into the map or absent from it), the
+    robot driving a loop, 6 people walking straight lines bouncing off the walls. Returns confirmed tracks'
+    (TP, FP, FN over visible humans, FP on pillars) within 5 m (a track ≤ 0.3 m from a person is a TP)."""
+    rng = np.random.default_rng(seed)
+    d = np.zeros((200, 200), np.int8)
+    d[:2, :] = d[-2:, :] = 100
+    d[:, :2] = d[:, -2:] = 100
+    walls = OccupancyMap(data=d.copy(), resolution_m=0.05, source="bench-box")
+    gx, gy = np.meshgrid([2.5, 5.0, 7.5], [2.5, 5.0, 7.5])
+    pillars = np.column_stack([gx.ravel() + 0.3, gy.ravel() - 0.3, rng.uniform(0.1, 0.3, 9)])
+    if mapped:
+        cells = walls.cell_to_world(np.stack(np.mgrid[0:200, 0:200], axis=-1))
+        for x, y, r in pillars:
+            d[np.hypot(cells[..., 0] - x, cells[..., 1] - y) <= r] = 100
+    grid = OccupancyMap(data=d, resolution_m=0.05, source="bench-pillars")
+    det, trk = HumanDetector(grid), MultiTracker()
+    n = 6
+    pos = np.column_stack([rng.uniform(1.0, 9.0, n), np.array([1.3, 3.7, 6.2, 8.7, 4.4, 1.9])])
+    vel = rng.uniform(0.3, 1.0, (n, 1)) * np.array([[1.0, 0.0]]) * rng.choice([-1, 1], (n, 1))
+    tp = fp = fn = fp_pillar = 0
+    for k in range(n_scans):
+        t = 0.1 * k
+        a = 2 * math.pi * t / 40.0
+        robot = np.array([5.0 + 3.7 * math.cos(a), 5.0 + 3.7 * math.sin(a), a + math.pi / 2])
+        pos += vel * 0.1
+        out = (pos[:, 0] < 0.6) | (pos[:, 0] > 9.4)
+        vel[out] *= -1
+        circles = np.vstack([pillars, np.column_stack([pos, np.full(n, 0.25)])])
+        scan = synthetic_scan(walls, robot, range_max_m=5.6, circles_xyr=circles, noise_std_m=0.01, rng=rng,
+                              stamp_ns=round(t * 1e9))
+        pose = robot + np.r_[rng.normal(0, 0.02, 2), rng.normal(0, math.radians(0.3))]
+        tracks = trk.update(det.detect(scan, pose, pose_std_m=0.02))
+        vis = visible_humans(walls, robot, scan.angles(), 5.6, circles[:, :2], circles[:, 2])[len(pillars):]
+        xy = np.array([h.position_xy for h in tracks]).reshape(-1, 2)
+        xy = xy[np.linalg.norm(xy - robot[:2], axis=1) <= 5.0]
+        dd = np.linalg.norm(xy[:, None] - pos[None], axis=2)
+        on_person = (dd <= 0.3).any(axis=1)
+        fp += int((~on_person).sum())
+        fp_pillar += int(((np.linalg.norm(xy[:, None] - pillars[None, :, :2], axis=2) <= pillars[:, 2] + 0.3).any(axis=1)
+                          & ~on_person).sum())
+        seen = (dd <= 0.3).any(axis=0) if len(xy) else np.zeros(n, bool)
+        tp += int((vis & seen).sum())
+        fn += int((vis & ~seen).sum())
+    return tp, fp, fn, fp_pillar
+
+
 if __name__ == "__main__":
     main()
+    for mapped in (True, False):
+        tp, fp, fn, fpp = pillar_room(mapped)
+        print(f"round-pillar room ({'pillars in the map' if mapped else 'pillars absent from the map'}), confirmed "
+              f"tracks within 5 m: precision {tp / max(tp + fp, 1):.3f}, recall over visible humans "
+              f"{tp / max(tp + fn, 1):.3f} (tp {tp}, fp {fp} of which on pillars {fpp}, fn {fn})")
