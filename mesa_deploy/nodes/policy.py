@@ -39,6 +39,7 @@ from ..bus.messages import (
 )
 from ..bus.stamp_tag import stamp_attachment
 from ..bus.topics import Topic, key_for
+from ..nav.behavior import BehaviorConfig
 from ..nav.safety import SafetyConfig
 from ..robot_description import safety_limits
 from .behavior_node import BehaviorWiring
@@ -66,6 +67,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="inputs older than this stop the robot [s]")  # fmt: skip
     p.add_argument("--threads", type=int, default=1,
                    help="torch intra-op threads for the network (default 1: the nodes share the cores)")  # fmt: skip
+    p.add_argument("--movement-time-allowance", type=float, default=BehaviorConfig.movement_time_allowance_s,
+                   help="behaviour: no progress when the robot moved < --required-movement-radius in this time "
+                        "(Nav2 SimpleProgressChecker) [s]")  # fmt: skip
+    p.add_argument("--required-movement-radius", type=float, default=BehaviorConfig.required_movement_radius_m,
+                   help="behaviour: progress radius (Nav2 SimpleProgressChecker) [m]")  # fmt: skip
+    p.add_argument("--max-recoveries", type=int, default=BehaviorConfig.max_recoveries,
+                   help="behaviour: recoveries without progress before giving up (Nav2 number_of_retries)")  # fmt: skip
     p.add_argument("--cmd-topic", default="cmd_vel",
                    help="topic of the command (robot mode: the robot-side watchdog's input, mesa/cmd_vel)")  # fmt: skip
 
@@ -94,7 +102,9 @@ def setup(ctx: NodeContext) -> None:
     state = {"v": 0.0, "last_ns": time.monotonic_ns(), "decisions": 0, "stops": 0, "compute_ms": 0.0}
     reasons: dict[str, int] = {}
     ctx.health.values["policy"] = desc
-    behavior = BehaviorWiring(ctx.publish_diag, ctx.log, core.safety.config.sensor_offset_xy_yaw)
+    bcfg = BehaviorConfig(movement_time_allowance_s=a.movement_time_allowance,
+                          required_movement_radius_m=a.required_movement_radius, max_recoveries=a.max_recoveries)
+    behavior = BehaviorWiring(ctx.publish_diag, ctx.log, core.safety.config.sensor_offset_xy_yaw, bcfg)
     ctx.log(f"policy {desc}; behaviour layer on (nav.behavior)")
 
     def decide(got: dict) -> None:

@@ -35,3 +35,28 @@ def test_two_office_episodes_succeed_and_every_node_logs(tmp_path):
     policy_log = (tmp_path / "run" / "logs" / "policy.log").read_text()
     assert "first 'scan' received" in policy_log
     assert len(policy_log.splitlines()) < 400  # events, not a line per control step
+
+
+def test_a_give_up_ends_the_episode_with_its_reason(tmp_path):
+    """Real processes, short corridor: a progress checker that cannot be satisfied (3 m in 2 s) and no
+    recovery allowed → the policy node's behaviour gives up, the sim ends the episode ('aborted') at
+    once, and the summary prints the reason."""
+    from pathlib import Path
+
+    from mesa_deploy.nodes.stack import EXIT_EPISODE_FAILED, StackConfig
+
+    scenario = Path(__file__).with_name("short_corridor.yaml")
+    extra = {"policy": ["--movement-time-allowance", "2", "--required-movement-radius", "3", "--max-recoveries", "0"]}
+    lines: list[str] = []
+    run = StackRun(StackConfig(map="corridor", scenario=str(scenario), episodes=1, seed=3, record=None,
+                               checkpoint="straight-line", run_dir=tmp_path / "run", extra_args=extra),
+                   log=lines.append)  # fmt: skip
+    code = run.run()
+    summary = "\n".join(lines)
+    assert code == EXIT_EPISODE_FAILED, summary
+    (r,) = run.results
+    assert r.outcome == "aborted" and r.time_s == pytest.approx(2.0, abs=0.25), summary
+    assert r.reason.startswith("gave up: no progress: moved < 3 m in 2 s"), r.reason
+    assert "failure: episode 0 (seed 3) aborted: gave up: no progress" in summary
+    log = (tmp_path / "run" / "logs" / "policy.log").read_text()
+    assert "behaviour t=2.0 s FOLLOW -> GIVE_UP: no progress" in log
