@@ -296,7 +296,8 @@ class Navigator:
         s_lo = min(self._progress + cfg.min_lookahead_m, s_hi)
         n = max(1, math.ceil((s_hi - s_lo) / res) + 1)
         s_cand = np.linspace(s_hi, s_lo, n)
-        cand = np.array([point_at(self._plan.points_xy, s, self._cum) for s in s_cand])
+        path = self._plan.points_xy
+        cand = np.stack([np.interp(s_cand, self._cum, path[:, 0]), np.interp(s_cand, self._cum, path[:, 1])], axis=1)
         if s_hi >= total_m:
             cand[0] = self._goal
         dist = cm.distance_m
