@@ -12,7 +12,8 @@ FOLLOW     the policy drives toward the planner's sub-goal (no override). Two ch
            ``required_movement_radius_m`` (0.5 m) within ``movement_time_allowance_s`` (10 s);
            *dead-lock* — the safety filter passes at most ``deadlock_fraction`` of the policy's forward
            command (stopped or slowed to a crawl) for ``deadlock_time_s`` in a row while the policy
-           asks to drive.
+           asks to drive. Neither runs while the sub-goal is within ``idle_radius_m`` (at the
+           goal, or the planner holding the robot where it is).
 WAIT       people block the way (a tracked human within ``block_radius_m`` ahead of the robot): stand
            still (Nav2 ``Wait``) until the way has been clear for ``wait_clear_s``, at most
            ``wait_timeout_s``; then REPLAN.
@@ -85,6 +86,7 @@ class BehaviorConfig:
     loc_lost_s: float = 5.0  # localisation unhealthy this long → GIVE_UP 'localisation lost' [s]
     plan_error_s: float = 5.0  # the planner failing this long → GIVE_UP with its reason [s]
     narrow_width_m: float = 1.2  # free width across the robot below this = a door or narrow passage [m]
+    idle_radius_m: float = 0.2  # a robot this close to its sub-goal is at the goal (or told to stay): idle [m]
 
     def __post_init__(self) -> None:
         for name, v in self.__dict__.items():
@@ -331,6 +333,9 @@ class BehaviorMachine:
             self._recoveries = 0
             self._blocked_since = None
         if self.mode is Mode.FOLLOW:
+            if np.hypot(*(np.asarray(inp.subgoal_xy, dtype=np.float64) - pose[:2])) <= cfg.idle_radius_m:
+                self._reset_progress(inp)  # at the goal (or the planner holds the robot): nothing to check
+                return self._out(None)
             if (inp.policy_v_mps > cfg.deadlock_min_v_mps
                     and inp.filtered_v_mps <= cfg.deadlock_fraction * inp.policy_v_mps):  # fmt: skip
                 self._deadlock_since = t if self._deadlock_since is None else self._deadlock_since

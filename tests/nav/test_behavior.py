@@ -194,3 +194,9 @@ def test_people_value_round_trips_for_the_planner():
     got_xy, got_r = parse_people(people_value(xy, r))
     assert np.allclose(got_xy, xy) and np.allclose(got_r, r)
     assert parse_people("")[0].shape == (0, 2) and len(parse_people("1,2;x,y,z;1,2,nan")[0]) == 0
+
+
+def test_standing_at_the_goal_is_not_a_failure():
+    m = BehaviorMachine()
+    outs = run(m, 300, sub=(0.1, 0.0), v=0.0, fv=0.0)  # 30 s at the goal (sub-goal = goal, 0.1 m away)
+    assert all(o.mode is Mode.FOLLOW and o.command is None for o in outs) and m.transitions == []
