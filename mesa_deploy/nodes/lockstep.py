@@ -10,9 +10,10 @@ unstamped; all three are dropped and counted (the sim reports them per episode).
 
 :class:`ResendTimer` is how long the sim waits for an answer before it re-publishes the step's
 inputs: the smoothed answer latency plus four deviations (Jacobson/Karels, as TCP's retransmission
-timeout, RFC 6298 §2), within ``[min_s, max_s]``, doubled at each resend of the same step (RFC 6298
-§5.5) up to ``max_s``. A lost sample then costs about one answer latency, not a fixed two seconds,
-and a node being restarted (seconds) is still waited for with few resends.
+timeout, RFC 6298 §2), within ``[min_s, max_s]``. A loss on loopback is random, not congestion, so
+the first ``flat`` resends of a step keep that timeout; after them it doubles per resend (RFC 6298
+§5.5) up to ``max_s``, so a node being restarted (seconds) is waited for with few more resends. A
+lost sample then costs about one answer latency, not a fixed two seconds.
 
 Pure Python; no bus.
 """
@@ -94,13 +95,15 @@ class AnswerBook:
 
 
 class ResendTimer:
-    """Adaptive resend timeout (module doc). ``timeout()`` for a step's first wait, ``backoff(t)`` after
-    each resend, ``observe(latency)`` with the latency of an answer that needed no resend."""
+    """Adaptive resend timeout (module doc). ``wait(n)``: how long to wait after the step's ``n``-th
+    resend (0: its first publication); ``observe(latency)`` with the latency of an answer that needed
+    no resend (Karn's rule: a resent step's latency is ambiguous)."""
 
-    def __init__(self, min_s: float = 0.05, max_s: float = 2.0, alpha: float = 0.125, beta: float = 0.25) -> None:
+    def __init__(self, min_s: float = 0.05, max_s: float = 2.0, flat: int = 4, alpha: float = 0.125,
+                 beta: float = 0.25) -> None:  # fmt: skip
         if not 0 < min_s <= max_s:
             raise ValueError(f"ResendTimer: need 0 < min_s <= max_s, got {min_s}, {max_s}")
-        self.min_s, self.max_s = float(min_s), float(max_s)
+        self.min_s, self.max_s, self.flat = float(min_s), float(max_s), int(flat)
         self.alpha, self.beta = alpha, beta  # RFC 6298 §2.3 gains
         self.srtt: float | None = None
         self.rttvar = 0.0
@@ -118,5 +121,6 @@ class ResendTimer:
             return self.max_s  # nothing measured yet (start-up: first traces, connections)
         return min(self.max_s, max(self.min_s, self.srtt + 4 * self.rttvar))
 
-    def backoff(self, timeout_s: float) -> float:
-        return min(self.max_s, 2 * timeout_s)
+    def wait(self, resends: int) -> float:
+        base = self.timeout()
+        return base if resends <= self.flat else min(self.max_s, base * 2.0 ** (resends - self.flat))

@@ -156,7 +156,7 @@ def setup(ctx: NodeContext) -> None:
 
     def handle(name: str, stamp_ns: int, item: object) -> None:
         st = cache.check(stamp_ns)
-        if st == "repeat" and name == "subgoal":
+        if st == "repeat":  # any repeated input: the lockstep sim pairs by stamp and drops duplicates
             cache.replay()
         if st != "new":
             return

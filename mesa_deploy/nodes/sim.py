@@ -14,8 +14,8 @@ Modes:
   duplicates, commands for stamps never published and commands without a stamp are dropped, counted
   (``cmd_duplicates``, ``cmd_unexpected``, ``cmd_unstamped`` in the episode status) and reported on
   stderr. If no answer comes within the adaptive resend timeout (smoothed answer latency + 4
-  deviations, at least 50 ms, doubling per resend of the step up to ``--cmd-timeout``: a sample lost, a
-  node being restarted) the step's scan and odometry are sent again; every node re-sends its answer
+  deviations, at least 50 ms; after 4 resends of a step doubling per resend up to ``--cmd-timeout``:
+  a sample lost, a node being restarted) the step's scan and odometry are sent again; every node re-sends its answer
   for a stamp it already handled (:mod:`.sync`). After ``--max-resends`` resends of one step the sim
   gives up: the reason goes to stderr and as an ERROR ``sim/episode`` status (event ``gave_up``) on
   ``diagnostics``, and the node exits 3.
@@ -404,8 +404,8 @@ def setup(ctx: NodeContext) -> Any:
                     need = len(pub_times) - lag  # answers needed before this step
                     if need > first_scan:  # else: no scan of this episode answered yet → keep (0, 0)
                         want = scan_stamps[need - 1]
-                        wait, step_resends = timer.timeout(), 0
-                        while not book.wait(want, wait):
+                        step_resends = 0
+                        while not book.wait(want, timer.wait(step_resends)):
                             if ctx.stop.is_set():
                                 return
                             step_resends += 1
@@ -415,7 +415,6 @@ def setup(ctx: NodeContext) -> Any:
                                 give_up(ctx, out, stats, offset + res.stamp_ns, want, pub_times[need - 1],
                                         a.max_resends, book)  # fmt: skip
                             out.resend()
-                            wait = timer.backoff(wait)
                         if step_resends == 0:  # Karn: only unambiguous latencies feed the timer
                             timer.observe(book.arrival(want) - pub_times[need - 1])  # type: ignore[operator]
                         cmd = book.get(want)

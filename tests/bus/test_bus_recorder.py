@@ -224,7 +224,7 @@ def test_recover_reports_an_unwritable_or_full_output_without_a_traceback(tmp_pa
         "resource.setrlimit(resource.RLIMIT_FSIZE, (20000, 20000))\n"
         f"sys.exit(main(['recover', {str(good)!r}, {str(tmp_path / 'out.mcap')!r}]))\n"
     )
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    p = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "error:" in p.stderr and "cannot write" in p.stderr, p.stderr
     assert "Traceback" not in p.stderr
     assert not (tmp_path / "out.mcap").exists() and [q.name for q in tmp_path.iterdir()] == ["good.mcap"]

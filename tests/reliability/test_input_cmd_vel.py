@@ -137,7 +137,7 @@ def test_limits_are_the_turtlebot3s():
 @settings(max_examples=2000, deadline=None, derandomize=True)
 @given(v=wild, w=wild, scan=scans(), input_ns=st.integers(-(2**62), 2**62))
 def test_safety_filter_alone_never_exceeds_limits(v, w, scan, input_ns):
-    out_v, out_w, reason = SafetyFilter().filter(v, w, scan, NOW_NS, input_ns)
+    out_v, out_w, _reason = SafetyFilter().filter(v, w, scan, NOW_NS, input_ns)
     assert math.isfinite(out_v) and math.isfinite(out_w)
     assert abs(out_v) <= V_MAX_MPS and abs(out_w) <= W_MAX_RADPS
 

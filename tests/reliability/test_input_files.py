@@ -284,7 +284,7 @@ def test_cli_process_prints_no_traceback(tmp_path: Path):
     """The installed entry point, as a user runs it: ``mesa-deploy sim --scenario bad.yaml``."""
     path = sim_yaml(_set("time_limit_s", "long"))(tmp_path)
     proc = subprocess.run([sys.executable, "-m", "mesa_deploy.cli", "sim", "--scenario", str(path)],
-                          capture_output=True, text=True, timeout=120, cwd=tmp_path)  # fmt: skip
+                          check=False, capture_output=True, text=True, timeout=120, cwd=tmp_path)  # fmt: skip
     assert proc.returncode == 2, proc.stderr
     # pybullet prints its build banner on import (physics/robot.py imports it): not ours to count
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip() and not ln.startswith("pybullet build time")]

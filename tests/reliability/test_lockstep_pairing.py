@@ -119,6 +119,7 @@ def test_resend_timer_follows_the_latency_and_backs_off():
     for _ in range(50):
         t.observe(0.300)
     assert 0.3 <= t.timeout() < 0.5
-    assert t.backoff(0.3) == pytest.approx(0.6) and t.backoff(1.5) == 2.0
+    base = t.timeout()
+    assert [t.wait(n) for n in range(7)] == pytest.approx([base] * 5 + [2 * base, min(2.0, 4 * base)])
     t.observe(10.0)  # one huge latency is bounded by max_s
     assert t.timeout() == 2.0
