@@ -300,6 +300,15 @@ class ParticleFilter(MixturePhase):
         self._seed_pending = self.config.global_init == "scan_match"
         self.monitor.state = Health.LOST
 
+    def relocalise_globally(self, keep_track: bool = True) -> None:
+        """Re-seed from the next scan by global scan matching (``global_init: scan_match``), keeping the
+        odometry track as one more hypothesis with a prior bonus when ``keep_track`` (what the filter
+        does itself when lost; :mod:`.loc_health`)."""
+        self.n_relocalisations += 1
+        self._seed_pending = True
+        self._reseed_extra = keep_track
+        self._force = True
+
     # ------------------------------------------------------------------ update
     def update(self, odom_xy_yaw: np.ndarray, scan: ScanData, people: np.ndarray | None = None) -> bool:
         """Feed one odometry pose (odom frame) and the scan taken there.
@@ -328,16 +337,22 @@ class ParticleFilter(MixturePhase):
         self._force = False
         predicted = self.pose_at(odom) if self._estimate is not None else self._mean_pose()
         self._odom_last = odom.copy()
-        trusted = self._estimate is not None and self._mixture is None and self.monitor.state == Health.OK
-        scan, n_people, n_unknown, n_far = reject_beams(self.grid, self.field.distance_m, scan, predicted,
-                                                        np.asarray(self.config.sensor_offset_xy_yaw), people,
-                                                        self.config.health, unmapped=trusted)
+        off = np.asarray(self.config.sensor_offset_xy_yaw)
+        hc = self.config.health
+        # health is judged on the beams left after people and unknown cells; the update also drops the
+        # unmapped beams while the track is trusted (not LOST, not relocalising globally)
+        checked, n_people, n_unknown, _ = reject_beams(self.grid, self.field.distance_m, scan, predicted, off,
+                                                       people, hc)
+        trusted = self._estimate is not None and self._mixture is None and self.monitor.state != Health.LOST
+        scan, _, _, n_far = reject_beams(self.grid, self.field.distance_m, checked, predicted, off, None, hc,
+                                         unmapped=trusted) if trusted else (checked, 0, 0, 0)
         self.beams_on_people += n_people
         self.beams_on_unknown += n_unknown
         self.beams_unmapped += n_far
-        if n_people + n_unknown + n_far and int(np.count_nonzero(np.isfinite(scan.ranges) & (scan.ranges >= scan.range_min_m)
-                                                         & (scan.ranges <= scan.range_max_m))) < \
-                self.config.health.min_scored_beams:
+        r = np.asarray(scan.ranges)
+        with np.errstate(invalid="ignore"):
+            n_valid = int(np.count_nonzero(np.isfinite(r) & (r >= scan.range_min_m) & (r <= scan.range_max_m)))
+        if n_people + n_unknown + n_far and n_valid < hc.min_scored_beams:
             self.n_skipped += 1  # too few beams left to trust: odometry only
             self._estimate = self._compute_estimate(odom)
             self._n_updates += 1
@@ -350,7 +365,7 @@ class ParticleFilter(MixturePhase):
         self._sensor_update(scan)
         self._estimate = self._compute_estimate(odom)
         self._n_updates += 1
-        self._check_health(scan, odom)
+        self._check_health(checked, odom)
         if self._n_updates % self.config.resample_interval == 0:
             self._resample()
         return True
@@ -401,10 +416,7 @@ class ParticleFilter(MixturePhase):
             self._n_suspect >= hc.global_max_updates
         if go and self.config.global_init == "scan_match":
             self._n_suspect, self._suspect_m = 0, 0.0
-            self.n_relocalisations += 1
-            self._seed_pending = True
-            self._reseed_extra = True
-            self._force = True  # re-seed at the next scan, whatever the motion
+            self.relocalise_globally(keep_track=True)  # at the next scan, whatever the motion
 
     def _local_relocalise(self, scan: ScanData, odom: np.ndarray) -> bool:
         """Scan matching around the track pose; moves the cloud to a candidate confirmed on

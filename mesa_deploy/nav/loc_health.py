@@ -5,8 +5,11 @@ the predicted pose (last ``map → odom`` composed with the odometry). A beam is
 endpoint lies on a detected person (within the person's radius + ``person_margin_m`` of a track
 centre predicted to the scan time) or on an unknown map cell (value -1, 205 in a trinary PGM) farther
 than ``unknown_margin_m`` from an occupied cell (an endpoint on the unknown rim right behind a wall is
-a wall hit and is kept). Rejected beams become NaN, i.e. invalid for every later stage (likelihood
-field, see-through check, scan matching). With fewer than ``min_scored_beams`` valid beams left the
+a wall hit and is kept). Unless the filter is LOST (or relocalising globally), the update also drops
+beams ending ``unmapped_m`` or more from the map at the predicted pose (people the detector missed),
+unless that would be more than ``unmapped_max_fraction`` of them (at a wrong pose most beams look
+unmapped: then none are dropped); health is judged without this step. Rejected beams become NaN, i.e.
+invalid for every later stage (likelihood field, see-through check, scan matching). With fewer than ``min_scored_beams`` valid beams left the
 filter skips the measurement update (odometry only) instead of trusting a handful of beams.
 
 **Health** (:class:`HealthMonitor`): after every update three numbers at the estimate:
@@ -73,8 +76,8 @@ class HealthConfig:
     max_track_age_s: float = 1.0  # tracks older than this (at the scan time) are ignored [s]
     unknown_margin_m: float = 0.1  # an endpoint on an unknown cell farther than this from a wall is not scored [m]
     min_scored_beams: int = 40  # fewer valid beams left after rejection: odometry-only update [-]
-    unmapped_m: float = 0.3  # while OK: an endpoint this far from the map at the predicted pose is not scored (0 off) [m]
-    unmapped_max_fraction: float = 0.5  # ... unless more than this share of the beams would go (then none go) [-]
+    unmapped_m: float = 0.3  # unless LOST: an endpoint this far from the map at the predicted pose is not scored (0 off) [m]
+    unmapped_max_fraction: float = 0.7  # ... unless more than this share of the beams would go (then none go) [-]
     local_radius_m: float = 0.5  # local relocalisation window: radius at the track pose [m]
     local_growth: float = 0.1  # ... plus this per metre driven since the last OK estimate [m/m]
     local_max_m: float = 1.5  # ... at most [m]
