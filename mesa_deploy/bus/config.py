@@ -102,12 +102,18 @@ class ZenohSettings:
     namespace: str = ""  # key prefix, e.g. "robot1" → key "robot1/scan"
     distro: str = "humble"  # ROS 2 message definitions: "humble" or "jazzy"
     allow_non_loopback: bool = False  # set only for endpoints the user gave explicitly
+    rmw: str = "bridge"  # key scheme: "bridge" (zenoh-bridge-ros2dds) or "zenoh" (rmw_zenoh_cpp, bus/rmw_zenoh.py)
+    domain_id: int = 0  # ROS_DOMAIN_ID of the robot (rmw "zenoh" keys and liveliness tokens)
 
     def __post_init__(self) -> None:
         if self.mode is not None and self.mode not in MODES:
             raise ConfigError(f"zenoh mode {self.mode!r} is not one of {list(MODES)}")
         if self.distro not in ("humble", "jazzy"):
             raise ConfigError(f"distro {self.distro!r} is not one of ['humble', 'jazzy']")
+        if self.rmw not in ("bridge", "zenoh"):
+            raise ConfigError(f"rmw {self.rmw!r} is not one of ['bridge', 'zenoh']")
+        if not isinstance(self.domain_id, int) or not 0 <= self.domain_id <= 232:
+            raise ConfigError(f"domain_id {self.domain_id!r} must be an integer in [0, 232] (ROS_DOMAIN_ID)")
         object.__setattr__(self, "connect", tuple(self.connect))
         if self.listen is not None:
             object.__setattr__(self, "listen", tuple(self.listen))
@@ -243,7 +249,11 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--distro", choices=("humble", "jazzy"), default="humble",
                    help="ROS 2 message definitions (jazzy: cmd_vel is TwistStamped)")
     g.add_argument("--multicast-scouting", action="store_true",
-                   help="enable UDP multicast discovery on the LAN (off by default)")  # fmt: skip
+                   help="enable UDP multicast discovery on the LAN (off by default)")
+    g.add_argument("--rmw", choices=("bridge", "zenoh"), default="bridge",
+                   help="robot-side key scheme: zenoh-bridge-ros2dds (default) or rmw_zenoh_cpp")
+    g.add_argument("--domain", dest="domain_id", type=int, default=0,
+                   help="ROS_DOMAIN_ID of the robot (with --rmw zenoh)")  # fmt: skip
 
 
 def settings_from_args(args: argparse.Namespace) -> ZenohSettings:
@@ -258,6 +268,8 @@ def settings_from_args(args: argparse.Namespace) -> ZenohSettings:
         namespace=args.namespace,
         distro=args.distro,
         allow_non_loopback=bool(explicit),
+        rmw=getattr(args, "rmw", "bridge"),
+        domain_id=getattr(args, "domain_id", 0),
     )
 
 
@@ -274,6 +286,8 @@ def settings_to_argv(settings: ZenohSettings) -> list[str]:
         argv += ["--namespace", settings.namespace]
     if settings.multicast_scouting:
         argv.append("--multicast-scouting")
+    if settings.rmw != "bridge":
+        argv += ["--rmw", settings.rmw, "--domain", str(settings.domain_id)]
     return argv
 
 

@@ -31,6 +31,13 @@ in arrival order. An undecodable payload is dropped and counted in
 :attr:`Subscription.dropped`; an exception raised by the callback is logged and counted in
 :attr:`Subscription.callback_errors` — neither ever stops the process.
 
+Key schemes (``ZenohSettings.rmw``): ``"bridge"`` (default) keys a topic as zenoh-bridge-ros2dds
+does (:func:`~mesa_deploy.bus.topics.key_for`); ``"zenoh"`` speaks rmw_zenoh_cpp
+(:mod:`mesa_deploy.bus.rmw_zenoh`): ``<domain>/<topic>/<DDS type>/<type hash>`` keys, a node
+liveliness token per bus and a publisher / subscription token per topic (so ``ros2 topic list`` on
+the robot lists the stack's topics), and rmw_zenoh's attachment on every sample. A subscription
+leaves the type hash open (``*``), so a robot whose hash differs still delivers.
+
 Fault injection (tests, ``--fault-*`` node flags): ``Bus(settings, faults=FaultConfig(drop_prob=0.2,
 delay_s=0.05))`` drops and delays the samples of matching subscriptions before they are decoded
 (:mod:`mesa_deploy.bus.faults`); :attr:`Bus.faults` holds the counters.
@@ -48,6 +55,7 @@ from collections.abc import Callable
 from typing import Any, Self
 
 from ..errors import CodecError, MesaError
+from . import rmw_zenoh
 from .codec import Codec, get_codec
 from .config import ZenohSettings
 from .faults import FaultConfig, FaultInjector
@@ -77,7 +85,7 @@ class Publisher:
         import zenoh
 
         self.topic = topic
-        self.key = key_for(topic, bus.settings.namespace)
+        self.key = bus.key(topic)
         self._codec = bus.codec
         self._codec.warm(msgtype_of(topic.record, self._codec))  # not in the first control step
         self._encoding = zenoh.Encoding.APPLICATION_CDR.with_schema(topic.msgtype)
@@ -104,6 +112,9 @@ class Publisher:
         self._queryable = None
         if topic.qos.latched:
             self._queryable = bus.session.declare_queryable(self.key, self._answer)
+        token = bus._rmw_token("MP", topic, lossless)  # None unless rmw "zenoh"
+        self._rmw_token = token[0] if token is not None else None
+        self._rmw_gid = rmw_zenoh.gid_of(token[1]) if token is not None else b""
 
     def publish(self, msg: Any, attachment: bytes | None = None) -> bytes:
         """Encode (unless ``msg`` is bytes) and send, with a zenoh ``attachment`` if given (e.g.
@@ -112,6 +123,8 @@ class Publisher:
         payload = bytes(msg) if isinstance(msg, (bytes, bytearray, memoryview)) else encode(msg, self._codec)
         with self._lock:
             self._last = payload
+        if attachment is None and self._rmw_token is not None:  # rmw_zenoh: sequence, time, GID
+            attachment = rmw_zenoh.attachment(self.sent + 1, time.time_ns(), self._rmw_gid)
         if self._trace is None:
             self._pub.put(payload) if attachment is None else self._pub.put(payload, attachment=attachment)
         else:
@@ -130,6 +143,8 @@ class Publisher:
     def undeclare(self) -> None:
         if self._queryable is not None:
             self._queryable.undeclare()
+        if self._rmw_token is not None:
+            self._rmw_token.undeclare()
         self._pub.undeclare()
 
 
@@ -155,7 +170,7 @@ class Bus:
     """One zenoh session plus the topic table. Use as a context manager (or :meth:`open`/:meth:`close`)."""
 
     def __init__(self, settings: ZenohSettings | None = None, faults: FaultConfig | None = None,
-                 fault_scope: str = "", ordered: bool = False) -> None:  # fmt: skip
+                 fault_scope: str = "", ordered: bool = False, node_name: str = "mesa_deploy") -> None:  # fmt: skip
         """``ordered``: run every subscription's callback on the session's receiving thread, in the
         order the samples arrived, instead of zenoh-python's default of one Python thread per
         subscription (which delivers samples of different topics in any order, and costs a thread
@@ -176,6 +191,9 @@ class Bus:
         self._session: Any = None
         self._publishers: list[Publisher] = []
         self._subscriptions: list[Subscription] = []
+        self.node_name = node_name  # rmw "zenoh": the ROS node name in the liveliness tokens
+        self._entity_ids = 0
+        self._tokens: list[Any] = []
 
     # -- lifecycle -----------------------------------------------------------------------------
     def open(self) -> Self:
@@ -187,6 +205,11 @@ class Bus:
             self._session = zenoh.open(conf)
         except Exception as exc:  # zenoh.ZError
             raise BusError(f"cannot open zenoh session ({self.settings}): {exc}") from exc
+        if self.settings.rmw == "zenoh":
+            s = self.settings
+            zid = str(self._session.info.zid())
+            self._tokens.append(self._session.liveliness().declare_token(
+                rmw_zenoh.node_token(s.domain_id, zid, 0, self.node_name, s.namespace)))  # fmt: skip
         return self
 
     def close(self) -> None:
@@ -195,6 +218,9 @@ class Bus:
         if self._session is not None:
             for sub in self._subscriptions:
                 sub.undeclare()
+            for tok in self._tokens:
+                tok.undeclare()
+            self._tokens.clear()
             self._session.close()
             self._session = None
 
@@ -218,6 +244,32 @@ class Bus:
     def topic(self, name: str | Topic) -> Topic:
         return name if isinstance(name, Topic) else get_topic(name, self.codec.distro)
 
+    def key(self, topic: str | Topic, *, any_hash: bool = False) -> str:
+        """The zenoh key of a topic in this bus's key scheme (module doc); ``any_hash``: rmw_zenoh's
+        key with the type hash left open, to subscribe with."""
+        t, s = self.topic(topic), self.settings
+        if s.rmw != "zenoh":
+            return key_for(t, s.namespace)
+        if any_hash:
+            return rmw_zenoh.topic_key_any_hash(s.domain_id, t.name, t.msgtype, s.namespace)
+        return rmw_zenoh.topic_key(s.domain_id, t.name, t.msgtype, s.namespace, s.distro)
+
+    def _rmw_token(self, kind: str, t: Topic, lossless: bool = False) -> Any:
+        """rmw "zenoh": declare the publisher (``MP``) / subscription (``MS``) liveliness token of ``t``;
+        returns (token, its key), None in the bridge scheme."""
+        s = self.settings
+        if s.rmw != "zenoh":
+            return None
+        self._entity_ids += 1
+        rel = "reliable" if lossless else t.qos.reliability
+        token = rmw_zenoh.entity_token(kind, s.domain_id, str(self.session.info.zid()), 0, self._entity_ids,
+                                       self.node_name, t.name, t.msgtype,
+                                       rmw_zenoh.qos_keyexpr(rel, t.qos.durability, t.qos.depth), s.namespace,
+                                       s.distro)  # fmt: skip
+        tok = self.session.liveliness().declare_token(token)
+        self._tokens.append(tok)
+        return tok, token
+
     # -- data ----------------------------------------------------------------------------------
     def publisher(self, topic: str | Topic, *, lossless: bool = False) -> Publisher:
         """A publisher for a topic-table name (ConfigError for an unknown name); ``lossless``: see
@@ -236,8 +288,9 @@ class Bus:
         callback; ``fetch_latched=False``: a plain subscriber, new publications only.
         """
         t = self.topic(topic)
-        key = key_for(t, self.settings.namespace)
+        key = self.key(t, any_hash=True)
         sub = Subscription(t, key)
+        self._rmw_token("MS", t)
         record = t.record
         self.codec.warm(msgtype_of(record, self.codec))  # not in the first control step
         trace = get_trace()
@@ -308,7 +361,7 @@ class Bus:
             CodecError: the answer does not decode.
         """
         t = self.topic(topic)
-        key = key_for(t, self.settings.namespace)
+        key = self.key(t, any_hash=True)
         for reply in self.session.get(key, timeout=timeout_s):
             if reply.ok is not None:
                 return decode(t.record, reply.ok.payload.to_bytes(), self.codec)

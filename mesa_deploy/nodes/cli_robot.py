@@ -43,6 +43,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="humble",
         help="the robot's ROS 2 distro (jazzy: cmd_vel is TwistStamped)",
     )
+    p.add_argument("--rmw", choices=("bridge", "zenoh"), default="bridge",
+                   help="how the robot's ROS 2 speaks zenoh: zenoh-bridge-ros2dds (default) or rmw_zenoh_cpp")
+    p.add_argument("--domain", type=int, default=0, help="the robot's ROS_DOMAIN_ID (with --rmw zenoh)")
     p.add_argument(
         "--zenoh-config", default=None, help="zenoh JSON5 config (TLS, user/password, access control)"
     )
@@ -63,7 +66,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def config_from_args(args: argparse.Namespace) -> StackConfig:
     settings = ZenohSettings(connect=tuple(args.connect), namespace=args.namespace, distro=args.ros_distro,
-                             config_file=args.zenoh_config, allow_non_loopback=True)  # fmt: skip
+                             config_file=args.zenoh_config, allow_non_loopback=True, rmw=args.rmw,
+                             domain_id=args.domain)  # fmt: skip
     if args.record:
         Path(args.record).parent.mkdir(parents=True, exist_ok=True)
     if args.start is None and args.goal is not None:

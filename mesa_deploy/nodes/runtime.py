@@ -227,7 +227,7 @@ def run_node(name: str, argv: list[str] | None, add_arguments: Callable[[argpars
     try:
         settings = settings_from_args(args)
         faults = fault_config_from_args(args)
-        with Bus(settings, faults=faults, fault_scope=name, ordered=True) as bus:
+        with Bus(settings, faults=faults, fault_scope=name, ordered=True, node_name=f"mesa_{name}") as bus:
             ctx = NodeContext(name, args, bus)
             for sig in (signal.SIGINT, signal.SIGTERM):
                 signal.signal(sig, lambda *_: ctx.stop.set())
