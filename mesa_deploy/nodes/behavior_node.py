@@ -60,6 +60,14 @@ def parse_people(value: str) -> tuple[np.ndarray, np.ndarray]:
     return a[:, :2], a[:, 2]
 
 
+def stamp_value(values: dict[str, str]) -> int:
+    """The ``stamp_ns`` value of a ``policy/behavior`` status (0 when absent or malformed)."""
+    try:
+        return int(values.get("stamp_ns", "0") or 0)
+    except ValueError:
+        return 0
+
+
 class BehaviorWiring:
     """The machine plus its bus-side state for the policy node (see module doc).
 
@@ -118,4 +126,4 @@ class BehaviorWiring:
         return out
 
 
-__all__ = ["STATUS_NAME", "BehaviorWiring", "parse_people", "people_value"]
+__all__ = ["STATUS_NAME", "BehaviorWiring", "parse_people", "people_value", "stamp_value"]

@@ -28,7 +28,7 @@ from ..errors import PlanningError
 from ..nav.costmap import InflationConfig, inflate
 from ..nav.planner import GoalOccupied, GoalOutsideMap, StartOccupied, StartOutsideMap, Unreachable
 from ..nav.subgoal import Navigator, SubgoalConfig
-from .behavior_node import STATUS_NAME, parse_people
+from .behavior_node import STATUS_NAME, parse_people, stamp_value
 from .convert import grid_from_record, pose_to_xy_yaw
 from .runtime import NodeContext, run_node
 from .sync import AnswerCache
@@ -141,7 +141,7 @@ def setup(ctx: NodeContext) -> None:
             if st.name != STATUS_NAME:
                 continue
             v = dict(st.values)
-            stamp = int(v.get("stamp_ns", "0") or 0)
+            stamp = stamp_value(v)
             if v.get("replan") and stamp > state["request_ns"]:  # each request once (retries re-send it)
                 state["request_ns"] = stamp
                 people, radius = parse_people(v.get("people", ""))

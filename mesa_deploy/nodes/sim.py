@@ -70,6 +70,7 @@ from ..physics.scenario import load_sim
 from ..physics.types import StepResult
 from ..physics.world import PhysicsWorld
 from ..robot_description import BURGER, ROBOT_NAMES, robot_description
+from .behavior_node import stamp_value
 from .convert import (
     odom_record,
     odom_transform,
@@ -358,7 +359,7 @@ def setup(ctx: NodeContext) -> Any:
         for st in d.statuses:
             if st.name == "policy/behavior" and dict(st.values).get("give_up"):
                 v = dict(st.values)
-                gave_up[int(v.get("stamp_ns", "0") or 0)] = v["give_up"]
+                gave_up[stamp_value(v)] = v["give_up"]
 
     ctx.bus.subscribe("diagnostics", on_diag)
     timer = ResendTimer(max_s=a.cmd_timeout)
