@@ -120,3 +120,68 @@ def test_a_scan_stamped_before_the_last_one_is_dropped():
     assert loc.step(_scan_record(grid, truth, 200), odom(200, *truth))
     assert loc.step(_scan_record(grid, truth, 100), odom(100, *truth)) == []
     assert loc.counters()["scan_stamp_backwards"] == 1
+
+
+# ------------------------------------------------------------------ per-episode seeds, tracks
+def _episode(loc, grid, start_stamp, seed, first="initialpose", steps=12):
+    """One episode through the node logic: the sim's start (initialpose + sim/episode seed, same stamp,
+    in either order), then scans while driving; returns the published (x, y, yaw) per scan."""
+    start = np.array([2.0, 2.0, 0.1])
+    cov = np.diag([0.25**2, 0.25**2, 0.2**2])
+    if first == "initialpose":
+        loc.initial_pose(start_stamp, start, cov)
+        loc.episode_seed(start_stamp, seed)
+    else:
+        loc.episode_seed(start_stamp, seed)
+        loc.initial_pose(start_stamp, start, cov)
+    poses = []
+    for k in range(steps):
+        stamp = start_stamp + (k + 1) * 100_000_000
+        truth = np.array([2.0 + 0.05 * k, 2.0, 0.1 + 0.1 * k])
+        out = dict(loc.step(_scan_record(grid, truth, stamp), odom(stamp, *truth)))
+        poses.append(pose_to_xy_yaw_(out["amcl_pose"].pose))
+    return np.array(poses)
+
+
+def test_an_episode_is_a_function_of_its_own_seed():
+    """Episode with seed 5 after another episode equals the same episode run alone in a fresh node
+    started with another --seed, whichever of initialpose / sim/episode comes first."""
+    from mesa_deploy.nav.amcl import AmclConfig, ParticleFilter
+    from mesa_deploy.nodes.localization import Localizer
+
+    grid = _room()
+    a = Localizer(ParticleFilter(grid, AmclConfig(), seed=0))
+    _episode(a, grid, 1_000_000_000, seed=4)
+    in_run = _episode(a, grid, 9_000_000_000, seed=5)
+    b = Localizer(ParticleFilter(grid, AmclConfig(), seed=123))
+    alone = _episode(b, grid, 1_000_000_000, seed=5, first="sim/episode")
+    assert np.array_equal(in_run, alone)
+    c = Localizer(ParticleFilter(grid, AmclConfig(), seed=0))
+    other = _episode(c, grid, 1_000_000_000, seed=6)
+    assert not np.array_equal(in_run, other)  # the seed matters
+
+
+def test_tracks_are_predicted_to_the_scan_and_their_beams_not_scored():
+    import dataclasses as dc
+
+    from mesa_deploy.bus.messages import TrackedHumans
+    from mesa_deploy.nav.raycast import synthetic_scan
+
+    grid = _room()
+    loc = _localizer(grid)
+    truth = np.array([2.0, 2.0, 0.0])
+    loc.step(_scan_record(grid, truth, 100_000_000), odom(100_000_000, *truth))
+    tracks = TrackedHumans(stamp_ns=100_000_000, frame_id="map", ids=np.array([1], np.uint32),
+                           positions_m=np.array([[2.7, 2.0]]), velocities_mps=np.array([[1.0, 0.0]]),
+                           radii_m=np.array([0.25]))
+    stamp = 1_100_000_000  # 1 s later (0.3 m in 0.1 s would be an odometry jump)
+    assert np.allclose(loc.people(tracks, 200_000_000), [[2.8, 2.0, 0.25]])  # 0.1 s at 1 m/s
+    moved = np.array([2.3, 2.0, 0.0])
+    person = np.array([[2.8, 2.0, 0.25]])
+    tracks = dc.replace(tracks, velocities_mps=np.zeros((1, 2)), positions_m=person[:, :2])
+    rec = dc.replace(_scan_record(grid, moved, stamp), ranges_m=synthetic_scan(grid, moved, circles_xyr=person).ranges)
+    pending = loc.prepare(rec, odom(stamp, *moved))
+    assert pending is not None and pending.good_scan
+    loc.finish(pending, tracks)
+    assert loc.updates == 2 and loc.pf.beams_on_people > 10
+    assert loc.previous_stamp_ns == stamp
