@@ -37,6 +37,7 @@ from .metrics import (
     format_total,
     scene_for_scenario,
 )
+from .robot_watch import RobotWatch, cmd_topic_of
 from .supervisor import NodeSpec, Supervisor
 
 NS_PER_S = 1_000_000_000
@@ -188,6 +189,8 @@ class StackRun:
             else:
                 self.sup.heartbeat(st.name)
                 self.node_status[st.name] = st.message
+                if self.watch is not None:
+                    self.watch.on_status(st.name, st.message)
 
     def _episode_event(self, v: dict[str, str], stamp_ns: int) -> None:
         with self._lock:
@@ -305,6 +308,7 @@ class StackRun:
                               on_restart=self._on_restart, log=self.log)  # fmt: skip
         previous = {s: signal.signal(s, lambda *_: self.stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
         code = EXIT_STACK_FAILED
+        self.watch: RobotWatch | None = None
         try:
             hub = hub_settings(self.port, cfg.zenoh)
             with Bus(hub.replace(connect=cfg.zenoh.connect, allow_non_loopback=True)) as bus:
@@ -313,6 +317,9 @@ class StackRun:
                 bus.subscribe("diagnostics", self._on_diag)
                 bus.subscribe("amcl_pose", self._on_amcl)
                 bus.subscribe("goal_pose", self._on_goal)
+                if cfg.scenario is None:  # robot mode: console progress and set-up checks (nodes/robot_watch.py)
+                    self.watch = RobotWatch(bus, endpoints=cfg.zenoh.connect, robot=cfg.robot, log=self.log,
+                                            cmd_topic=cmd_topic_of(cfg.extra_args.get("policy", []))).start()
                 if cfg.scenario is not None:
                     bus.subscribe("ground_truth/pose", self._on_truth_pose)
                     bus.subscribe("ground_truth/humans", self._on_truth_humans)
@@ -324,12 +331,24 @@ class StackRun:
                 signal.signal(s, h)
         return code
 
+    def _watch_failed(self) -> bool:
+        """Robot mode: print the watch's progress; True (after printing the error) on a set-up error."""
+        if self.watch is None:
+            return False
+        self.watch.poll()
+        if self.watch.fatal:
+            self.log(f"error: {self.watch.fatal}")
+            return True
+        return False
+
     def _supervise(self) -> int:
         cfg, sup = self.cfg, self.sup
         t0 = time.monotonic()
         sup.start()
         while not self.stop.is_set() and not sup.ready():
             sup.poll()
+            if self._watch_failed():
+                return EXIT_STACK_FAILED
             if sup.done:
                 return EXIT_STACK_FAILED
             if time.monotonic() - t0 > cfg.ready_timeout_s:
@@ -349,6 +368,8 @@ class StackRun:
         self.t_run0 = time.monotonic()
         while not self.stop.is_set() and not sup.done:
             sup.poll()
+            if self._watch_failed():
+                return EXIT_STACK_FAILED
             self._score_pending()
             self.stop.wait(0.05)
         self.run_wall_s = time.monotonic() - self.t_run0
