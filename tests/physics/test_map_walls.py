@@ -119,3 +119,23 @@ def test_free_cells_on_the_grid_edge_get_a_frame() -> None:
     with PhysicsWorld(room_sim(start=(3.0, 1.5, 0.0), goal=(1.0, 1.5)), m) as world:
         xs, contact = _drive(world, (0.22, 0.0), 120)
         assert contact and max(xs) < 4.0 - 0.03 and max(xs[-20:]) - min(xs[-20:]) < 0.01
+
+
+def test_map_server_files_of_every_mode_give_their_solid_cells(tmp_path) -> None:
+    """trinary with 205 unknown, scale with grey levels, negate: blocked = occupied (>= 50) or unknown."""
+    grey = np.array([[0, 205, 254, 128], [100, 230, 255, 20]], dtype=np.uint8)  # top row first
+    pgm = tmp_path / "m.pgm"
+    pgm.write_bytes(b"P5\n4 2\n255\n" + grey.tobytes())
+    cases = {
+        # 205 (p = 0.196, not below free_thresh) and 128 are unknown, 100 (p = 0.61) too: solid
+        "mode: trinary\nnegate: 0": [[True, True, False, True], [True, False, False, True]],
+        # scale: 205 -> 1, 128 -> 67, 100 -> 91: the cells >= 50 are solid
+        "mode: scale\nnegate: 0": [[True, False, False, True], [True, False, False, True]],
+        "mode: trinary\nnegate: 1": [[False, True, True, True], [True, True, True, False]],
+    }
+    for head, rows_top_first in cases.items():
+        (tmp_path / "m.yaml").write_text(f"image: m.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n{head}\n")
+        m = load_map(tmp_path / "m.yaml")
+        np.testing.assert_array_equal(blocked_cells(m), np.array(rows_top_first)[::-1], err_msg=head)
+        cover, _ = wall_boxes(m)
+        np.testing.assert_array_equal(rasterize_boxes(cover, m.shape), blocked_cells(m), err_msg=head)
