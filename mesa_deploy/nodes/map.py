@@ -12,18 +12,20 @@ import time
 from pathlib import Path
 
 from ..nav.map_file import load_map
-from ..resources import data_dir
+from ..resources import shipped_map
 from .convert import grid_record
 from .runtime import NodeContext, Spin, run_node
 
-MAPS_DIR = data_dir("maps")
-
 
 def resolve_map(name: str) -> Path:
-    """``"corridor"`` → ``maps/corridor.yaml``; a path is used as given."""
+    """``"corridor"`` → ``maps/corridor.yaml`` (a bare name that is no file); a path is used as given.
+
+    The same rule as :func:`mesa_deploy.physics.scenario.resolve_map_arg` (kept here so that the map
+    node does not import the physics).
+    """
     path = Path(name)
     if path.suffix == "" and not path.exists():
-        return MAPS_DIR / f"{name}.yaml"
+        return shipped_map(name)
     return path
 
 
