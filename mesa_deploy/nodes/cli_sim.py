@@ -249,13 +249,17 @@ def run(args: argparse.Namespace) -> int:
         with results_path.open("a") as fh:
             while written < len(stack.results):
                 r = stack.results[written]
+        write_results()
+
+    def write_results() -> None:
+        nonlocal written
                 common = {"map": cfg.map, "scenario": str(cfg.scenario)}
                 fh.write(json.dumps({**common, **result_record(r, meter.trajectories.pop(r.episode, None))}) + "\n")
                 written += 1
 
     stack = StackRun(cfg, log=log, meter=meter)
     code = stack.run()
-    log("")  # any result not yet written
+    write_results()  # any result not yet written
     for path in stack.recordings:
         print(f"recording: {path}")
     print(
