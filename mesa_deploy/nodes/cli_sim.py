@@ -242,17 +242,16 @@ def run(args: argparse.Namespace) -> int:
     stack: StackRun | None = None
 
     def log(line: str) -> None:
-        nonlocal written
         print(line, flush=True)
+        write_results()
+
+    def write_results() -> None:
+        nonlocal written
         if results_path is None or stack is None:
             return
         with results_path.open("a") as fh:
             while written < len(stack.results):
                 r = stack.results[written]
-        write_results()
-
-    def write_results() -> None:
-        nonlocal written
                 common = {"map": cfg.map, "scenario": str(cfg.scenario)}
                 fh.write(json.dumps({**common, **result_record(r, meter.trajectories.pop(r.episode, None))}) + "\n")
                 written += 1
