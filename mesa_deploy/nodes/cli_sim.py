@@ -94,6 +94,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--distro", choices=("humble", "jazzy"), default="humble", help="ROS 2 message definitions"
     )
     p.add_argument("--max-restarts", type=int, default=3, help="restarts allowed per node")
+    p.add_argument("--watchdog", type=float, default=0.3, metavar="S",
+                   help="realtime: model the robot-side cmd_vel watchdog (a command older than S sim seconds stops "
+                   "the robot; default 0.3 as mesa_cmd_watchdog); 0 = the bare TurtleBot3 firmware, which keeps the last command")  # fmt: skip
     p.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None, metavar="PORT",
                    help="live view: a Foxglove WebSocket server on 127.0.0.1:PORT (default 8765; needs foxglove-sdk)")  # fmt: skip
     p.add_argument("--run-dir", default=None, help="logs and bookkeeping (default runs/stack-<time>)")  # fmt: skip
@@ -181,6 +184,9 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
     extra: dict[str, list[str]] = {n: fault_argv(faults) for n in (*PIPELINE, "sim")} if faults else {}
     if args.humans_see_robot:
         extra["sim"] = extra.get("sim", []) + ["--humans-see-robot"]
+    if not (math.isfinite(args.watchdog) and args.watchdog >= 0):
+        raise ConfigError(f"--watchdog must be a number of seconds >= 0, got {args.watchdog}")
+    extra["sim"] = extra.get("sim", []) + ["--watchdog", str(args.watchdog)]
     if args.foxglove is not None:
         check_available(args.foxglove)
     return StackConfig(

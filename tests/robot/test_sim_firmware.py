@@ -63,3 +63,19 @@ def test_bare_firmware_keeps_the_last_command_and_the_watchdog_stops_it():
     assert watched.cmd_timeout_steps == 1
     cmds.add(0.1, 0.0)
     assert robot_command(cmds, WATCHDOG_TIMEOUT_S, 10.0, watched) == (0.1, 0.0)  # a fresh command drives
+
+
+def test_mesa_deploy_sim_passes_the_watchdog_to_the_sim_node():
+    import argparse
+
+    from mesa_deploy.errors import ConfigError
+    from mesa_deploy.nodes import cli_sim
+
+    p = argparse.ArgumentParser()
+    cli_sim.add_arguments(p)
+    sim_argv = cli_sim.config_from_args(p.parse_args(["--no-record"])).extra_args["sim"]
+    assert sim_argv[sim_argv.index("--watchdog") + 1] == "0.3"
+    sim_argv = cli_sim.config_from_args(p.parse_args(["--no-record", "--watchdog", "0"])).extra_args["sim"]
+    assert sim_argv[sim_argv.index("--watchdog") + 1] == "0.0"
+    with pytest.raises(ConfigError, match="--watchdog must be"):
+        cli_sim.config_from_args(p.parse_args(["--no-record", "--watchdog", "nan"]))
