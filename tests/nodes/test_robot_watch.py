@@ -128,3 +128,33 @@ def test_rmw_zenoh_robot_tokens_are_read():
     finally:
         hub.close()
         robot.close()
+
+
+@pytest.mark.slow
+def test_mesa_deploy_robot_refuses_a_wrong_distro_with_a_clear_error(tmp_path):
+    """The whole command against a Jazzy robot (its /mesa/cmd_vel subscriber is TwistStamped, as the
+    bridge announces it) started with the default --ros-distro humble: a one-line error naming the fix,
+    exit status 3, before any command is sent."""
+    import subprocess
+    import sys
+
+    port = free_loopback_port()
+    with Bus(hub_settings(port)) as robot:
+        zid = str(robot.session.info.zid())
+        tok = robot.session.liveliness().declare_token(
+            f"@/{zid}/@ros2_lv/MS/mesa§cmd_vel/geometry_msgs§msg§TwistStamped/:::1,10")
+        got = []
+        robot.session.declare_subscriber("**", lambda s: got.append(str(s.key_expr)))
+        t0 = time.monotonic()
+        proc = subprocess.run([sys.executable, "-m", "mesa_deploy.cli", "robot", "--connect", f"tcp/127.0.0.1:{port}",
+                               "--map", "corridor", "--run-dir", str(tmp_path / "run")],
+                              check=False, capture_output=True, text=True, timeout=120)
+        took = time.monotonic() - t0
+        tok.undeclare()
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 3, out
+    assert ("error: the robot's /mesa/cmd_vel subscriber takes geometry_msgs/msg/TwistStamped, but --ros-distro "
+            "humble sends geometry_msgs/msg/Twist") in out and "--ros-distro jazzy" in out
+    assert "robot: router connected" in out and "Traceback" not in out
+    assert not any(k.endswith("cmd_vel") for k in got)  # nothing was sent to the robot
+    assert took < 60
