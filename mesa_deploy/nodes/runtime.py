@@ -9,7 +9,8 @@ A node module defines ``add_arguments(parser)`` and ``setup(ctx) -> spin | None`
 request, opens the :class:`~mesa_deploy.bus.Bus`, calls ``setup`` (which declares publishers and
 subscriptions through :meth:`NodeContext.subscribe`, so every callback runs under the node's one
 lock and a failing callback is counted and reported), touches ``--ready-file``, publishes
-``diagnostics`` every ``--diag-period`` seconds of wall time, and runs ``spin(ctx)`` on the main
+``diagnostics`` every ``--diag-period`` seconds of wall time (from before ``setup``, so a slow set-up
+reports "starting" instead of looking hung), and runs ``spin(ctx)`` on the main
 thread (or just waits) until stopped. Exit codes: 0 clean stop, 2 user/config error
 (:class:`~mesa_deploy.errors.MesaError`, printed without a traceback); a crash propagates (Python
 exits 1) and the supervisor restarts the node. A node started by the supervisor (environment variable
@@ -232,6 +233,29 @@ def run_node(name: str, argv: list[str] | None, add_arguments: Callable[[argpars
             for sig in (signal.SIGINT, signal.SIGTERM):
                 signal.signal(sig, lambda *_: ctx.stop.set())
             ctx.log(f"starting (pid {os.getpid()}): {' '.join(sys.argv[1:] if argv is None else argv)}")
+            supervisor = os.environ.get(SUPERVISOR_ENV)
+
+            def heartbeat() -> None:
+                next_summary = time.monotonic() + args.log_summary_period
+                while not ctx.stop.wait(max(0.05, args.diag_period)):
+                    if supervisor and os.getppid() != int(supervisor):  # orphaned: the supervisor died
+                        ctx.log(f"supervisor {supervisor} is gone; stopping")
+                        ctx.stop.set()
+                        return
+                    try:
+                        ctx.publish_diagnostics()
+                    except RuntimeError:  # set-up changed the health values while they were copied: next period
+                        continue
+                    ctx.log_status_change()
+                    if time.monotonic() >= next_summary:
+                        next_summary = time.monotonic() + args.log_summary_period
+                        ctx.log_summary()
+
+            # heartbeats from the start: a slow set-up (the policy's network on a loaded machine) is alive,
+            # "starting", and not taken for a hang by the supervisor; a hung set-up still misses the ready file
+            ctx.publish_diagnostics()
+            ctx.log_status_change()
+            threading.Thread(target=heartbeat, name=f"{name}-diag", daemon=True).start()
             t_setup = time.monotonic()
             spin = setup(ctx)
             ctx.log(f"set up in {time.monotonic() - t_setup:.1f} s")
@@ -249,24 +273,6 @@ def run_node(name: str, argv: list[str] | None, add_arguments: Callable[[argpars
             if args.ready_file:
                 Path(args.ready_file).touch()
 
-            supervisor = os.environ.get(SUPERVISOR_ENV)
-
-            def heartbeat() -> None:
-                next_summary = time.monotonic() + args.log_summary_period
-                while not ctx.stop.wait(max(0.05, args.diag_period)):
-                    if supervisor and os.getppid() != int(supervisor):  # orphaned: the supervisor died
-                        ctx.log(f"supervisor {supervisor} is gone; stopping")
-                        ctx.stop.set()
-                        return
-                    ctx.publish_diagnostics()
-                    ctx.log_status_change()
-                    if time.monotonic() >= next_summary:
-                        next_summary = time.monotonic() + args.log_summary_period
-                        ctx.log_summary()
-
-            ctx.publish_diagnostics()
-            ctx.log_status_change()
-            threading.Thread(target=heartbeat, name=f"{name}-diag", daemon=True).start()
             if spin is not None:
                 spin(ctx)
             else:
