@@ -7,7 +7,7 @@ Checks, in order (the first that fires decides the ``reason``):
    than that in the future: a clock jump) → stop.
 3. ``no_scan`` / ``stale_scan`` / ``bad_scan`` — no scan, a scan older than ``scan_timeout_s`` (or
    stamped that much in the future), or a scan :func:`~.scan.classify_beams` rejects (broken header,
-   wrong beam count) → stop: without a usable scan the proximity check cannot be made. Bad beams
+   wrong beam count) → stop: without a usable scan the collision check cannot be made. Bad beams
    (NaN, negative, below ``range_min``) in an accepted scan count as "nothing seen" along them.
 4. Clamp ``v`` to [``min_linear_mps``, ``max_linear_mps``] and ``|ω|`` to ``max_angular_radps``
    (``clamped``).

@@ -3,11 +3,12 @@
 Per control step (paper Algorithm 1, deployment form) the node holds the localised robot pose
 (``amcl_pose``), its velocity (``odom`` twist, body frame), the tracked humans (``humans``) and the
 planner's sub-goal (``subgoal``). :func:`crowd_state` packs them into a one-episode
-:class:`~mesa_deploy.crowd.world.CrowdState` (goal = sub-goal, no walls: the global planner keeps the
-robot off them), the value policy picks an action index (one-step lookahead, paper eq. 4, or MeSA's
-policy head), the unicycle action ``(v, Δθ)`` becomes ``(v, ω = Δθ / Δt)``, and
-:class:`~mesa_deploy.nav.safety.SafetyFilter` applies the limits, the stale-input stop and the LiDAR
-proximity stop.
+:class:`~mesa_deploy.crowd.world.CrowdState` (goal = sub-goal, no walls: the planner's sub-goal is in
+line of sight with clearance, :mod:`mesa_deploy.nav.subgoal`), the value policy picks an action index
+(one-step lookahead, paper eq. 4, or MeSA's policy head), the unicycle action ``(v, Δθ)`` becomes
+``(v, ω = Δθ / Δt)``, and :class:`~mesa_deploy.nav.safety.SafetyFilter` applies the limits, the
+stale-input stop and the swept-footprint collision check. The behaviour layer (recoveries) runs on
+top of this in the node (:mod:`mesa_deploy.nodes.behavior_node`).
 
 Policies: ``mesa-tb3`` (a checkpoint, :func:`~mesa_deploy.policy.checkpoint.load_checkpoint`) or
 ``straight-line``: the lookahead with the closed-form value of an empty world,
