@@ -19,8 +19,8 @@ sampling Table 8.4), organised like ROS/Nav2 AMCL:
    ``recovery_on_all_beams`` (w_avg over all beams) and ``beam_skip_max_random_fraction`` (suspend
    beam skipping while the recovery probability is above it).
 4. **Resampling** (every ``resample_interval`` updates) — *low-variance* (systematic) resampling;
-   each new particle is replaced by a uniform random free-space pose with probability
-   ``max(0, 1 - w_fast / w_slow)`` (recovery from kidnapping / bad convergence). The number of
+   while the health is not OK each new particle is replaced by a random pose with probability
+   ``max(0, 1 - w_fast / w_slow)`` (recovery from kidnapping / bad convergence; see below). The number of
    particles comes from the KLD bound: with ``k`` occupied histogram bins (``bin_xy_m`` ×
    ``bin_xy_m`` × ``bin_yaw_rad``),
    ``n(k) = (k-1)/(2ε) · (1 - 2/(9(k-1)) + sqrt(2/(9(k-1))) · z)³`` clamped to
@@ -57,12 +57,20 @@ Global localisation (:meth:`ParticleFilter.global_localise`), ``global_init``:
   filter idea: the log-likelihood is scaled by ``global_anneal_start``, ×``global_anneal_growth``
   per update until 1), then KLD and ``max_particles`` again.
 
-**Wrong-convergence check** (tracking, both modes): after every update the share of beams passing
-through mapped walls at the estimate is computed (:func:`.global_loc.see_through`,
-``see_through_fraction``; people only shorten beams, so crowds do not raise it). Above
-``wrong_fraction`` for ``wrong_updates`` updates in a row, the next update re-seeds from its scan
-with the current estimate kept as an extra hypothesis (``n_relocalisations`` counts these; only
-with ``global_init: scan_match``). AMCL's w_fast/w_slow recovery stays as well.
+**Beam rejection, health and recovery** (tracking; :mod:`.loc_health`): before the sensor update
+the beams ending on detected people (``update(..., people=...)``) or on unknown cells are set aside,
+and, unless LOST, those ending far from the map at the predicted pose; with fewer than
+``min_scored_beams`` left the update is odometry only (``n_skipped``). After it the health monitor
+judges the estimate (``health``: OK / DEGRADED / LOST from the scan-match score, the see-through
+share and the covariance). While not OK: scan-matching relocalisation in a window around the
+odometry track since the last OK estimate (``n_local_relocalisations``); augmented MCL's random
+particles (``max(0, 1 - w_fast/w_slow)``) are drawn only then — in that window while DEGRADED,
+uniformly when LOST; and when the estimate stays suspect (beams through walls or lost evidence) for
+``global_after_updates`` updates over ``global_after_m`` of driving with no local candidate, the
+next update re-seeds globally (``n_relocalisations``, :meth:`ParticleFilter.relocalise_globally`)
+with the odometry track as one more hypothesis that carries a prior bonus and that the estimate
+follows unless another hypothesis out-weighs it by ``switch_nats``: a 180°-rotated twin of a
+point-symmetric room scores the same as the truth and so never wins.
 """
 
 from __future__ import annotations

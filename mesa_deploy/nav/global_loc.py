@@ -23,7 +23,7 @@ is immune to crowds, unlike the per-beam likelihood (which a person lowers as mu
 does). :func:`see_through_fraction` is the share of such beams among the beams with a map hit
 within range; at the true pose it is near 0 (map errors, glass), at a look-alike place facing a
 different layout it is large. It scores hypotheses during global localisation and flags wrong
-convergence afterwards (``ParticleFilter.see_through_fraction``, :mod:`.mixture`).
+convergence afterwards (``ParticleFilter.see_through_fraction``, :mod:`.loc_health`).
 """
 
 from __future__ import annotations
@@ -70,14 +70,12 @@ class GlobalLocConfig:
     see_through_margin_m: float = 0.3  # a beam longer than the map's ray by this went through a wall [m]
     see_through_beams: int = 90  # beams ray-cast for the check [-]
     see_through_loglik: float = -3.0  # log-likelihood of one beam through a wall (hypothesis evidence) [nat]
-    wrong_fraction: float = 0.08  # tracking: see-through share above this at the estimate is suspect (> 1 off) [-]
-    wrong_updates: int = 3  # ... for this many updates in a row → re-seed from the scan (relocalise) [-]
     min_checked_beams: int = 20  # fewer checkable beams: no verdict for that update [-]
 
     def __post_init__(self) -> None:
         for name in ("candidate_xy_m", "coarse_sigma_m", "coarse_floor", "nms_xy_m", "nms_yaw_rad",
                      "keep_loglik_per_beam", "see_through_margin_m", "spread_xy_m", "spread_yaw_rad", "kill_nats",
-                     "wrong_fraction", "mass_tempering"):
+                     "mass_tempering"):
             v = getattr(self, name)
             if not math.isfinite(v) or v <= 0:
                 raise ConfigError(f"GlobalLocConfig: field '{name}' must be finite and > 0, got {v!r}")
@@ -91,8 +89,7 @@ class GlobalLocConfig:
             raise ConfigError(f"GlobalLocConfig: field 'see_through_loglik' must be finite and ≤ 0, got "
                               f"{self.see_through_loglik!r}")
         for name in ("candidate_yaw_n", "coarse_beams", "n_refine", "max_hypotheses", "see_through_beams",
-                     "particles_per_hypothesis", "min_particles_per_hypothesis", "max_mixture_updates",
-                     "wrong_updates"):
+                     "particles_per_hypothesis", "min_particles_per_hypothesis", "max_mixture_updates"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"GlobalLocConfig: field '{name}' must be ≥ 1, got {getattr(self, name)!r}")
 

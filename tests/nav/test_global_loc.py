@@ -206,7 +206,7 @@ def test_no_relocalisation_while_tracking_correctly_with_people(twins):
         pf.update(odom, scan_at(twins, true, rng, people))
         fractions.append(pf.see_through_fraction)
     assert pf.n_relocalisations == 0
-    assert np.nanmax(fractions) < AmclConfig().global_loc.wrong_fraction
+    assert np.nanmax(fractions) < AmclConfig().health.degraded_through
 
 
 def test_config_errors_name_the_field():

@@ -1,7 +1,8 @@
 """Benchmark: AMCL-like particle filter update time and synthetic-world accuracy.
 
-Prints (1) the time of one full filter update (motion + 60-beam likelihood field + KLD resampling
-+ clustering) for 500 and 2000 particles on one core, median over repeated updates; (2) pose RMS
+Prints (1) the time of one full filter update (beam rejection + motion + 60-beam likelihood field +
+health check + KLD resampling + clustering) for 500 and 2000 particles on one core, median over
+repeated updates, and of one local relocalisation search; (2) pose RMS
 error over a synthetic room traverse (ray-cast scans, noisy odometry). The physics-world figures
 are in tools/bench/nav_accuracy.py.
 
@@ -18,7 +19,6 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import math
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -37,34 +37,41 @@ def room() -> OccupancyMap:
     return synthetic_room("bench-room")
 
 
-def time_update(grid: OccupancyMap, n: int, repeats: int = 200) -> dict[str, tuple[float, float]]:
-    """Median and p95 [ms] of one full update with n particles, with the wrong-convergence check
-    ("check") and without it ("no check", ``wrong_fraction`` > 1), interleaved call by call so that
-    both see the same machine load."""
+def time_update(grid: OccupancyMap, n: int, repeats: int = 200) -> tuple[float, float]:
+    """Median and p95 [ms] of one full tracking update with n particles (beam rejection, motion,
+    sensor, health check, resampling)."""
     true = np.array([3.0, 2.0, 0.2])
     # the robot alternates between two poses 0.26 m apart (every call passes the gate) and each
-    # scan is taken where the odometry says: a consistent tracking update (with one fixed scan the
-    # wrong-convergence check would rightly fire and re-seed)
+    # scan is taken where the odometry says: a consistent tracking update
     scans = [synthetic_scan(grid, true + [0.26 * j, 0.0, 0.0], sensor_offset=OFFSET, noise_std_m=0.01,
                             rng=np.random.default_rng(j)) for j in (0, 1)]
-    filters = {}
-    for name, frac in (("check", AmclConfig().global_loc.wrong_fraction), ("no check", 2.0)):
-        cfg = AmclConfig(min_particles=n, max_particles=max(n, 2000))
-        cfg = replace(cfg, global_loc=replace(cfg.global_loc, wrong_fraction=frac))
-        pf = ParticleFilter(grid, cfg, seed=0)
-        pf.set_pose(true, np.diag([0.02, 0.02, 0.02]))
-        filters[name] = pf
-    times: dict[str, list[float]] = {name: [] for name in filters}
+    pf = ParticleFilter(grid, AmclConfig(min_particles=n, max_particles=max(n, 2000)), seed=0)
+    pf.set_pose(true, np.diag([0.02, 0.02, 0.02]))
+    times = []
     for k in range(repeats):
         odom = np.array([0.26 * (k % 2), 0.0, 0.0])
-        for name, pf in filters.items():
-            pf.particles = pf.particles[np.arange(n) % len(pf.particles)]
-            pf.weights = np.full(n, 1.0 / n)
-            t0 = time.perf_counter()
-            pf.update(odom, scans[k % 2])
-            times[name].append(time.perf_counter() - t0)
-    assert filters["check"].n_relocalisations == 0, "the timing loop must stay a tracking update"
-    return {name: (float(np.median(t) * 1e3), float(np.percentile(t, 95) * 1e3)) for name, t in times.items()}
+        pf.particles = pf.particles[np.arange(n) % len(pf.particles)]
+        pf.weights = np.full(n, 1.0 / n)
+        t0 = time.perf_counter()
+        pf.update(odom, scans[k % 2])
+        times.append(time.perf_counter() - t0)
+    assert pf.n_relocalisations == 0 and pf.health.value == "OK", "the timing loop must stay a tracking update"
+    return float(np.median(times) * 1e3), float(np.percentile(times, 95) * 1e3)
+
+
+def time_local(grid: OccupancyMap, repeats: int = 50) -> float:
+    """Median time [ms] of one local relocalisation search (window around the track, 0.5 m / ±20°)."""
+    true = np.array([3.0, 2.0, 0.2])
+    scan = synthetic_scan(grid, true, sensor_offset=OFFSET, noise_std_m=0.01, rng=np.random.default_rng(0))
+    pf = ParticleFilter(grid, AmclConfig(), seed=0)
+    pf.set_pose(true, np.diag([0.02, 0.02, 0.02]))
+    pf.update(np.zeros(3), scan)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        pf._local_relocalise(scan, np.zeros(3))
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times) * 1e3)
 
 
 def traverse(grid: OccupancyMap, seed: int, global_start: bool) -> tuple[float, float, float | None]:
@@ -93,7 +100,7 @@ def traverse(grid: OccupancyMap, seed: int, global_start: bool) -> tuple[float, 
 
 
 def time_check(grid: OccupancyMap, repeats: int = 200) -> float:
-    """Median time [ms] of the wrong-convergence check alone (see-through at the estimate)."""
+    """Median time [ms] of the see-through part of the health check alone (90 beams at the estimate)."""
     from mesa_deploy.nav.global_loc import see_through
     from mesa_deploy.nav.laser_model import LikelihoodField
 
@@ -131,11 +138,10 @@ def time_seeding(grid: OccupancyMap, repeats: int = 5) -> tuple[float, float]:
 def main() -> None:
     grid = room()
     for n in (500, 2000):
-        t = time_update(grid, n)
-        print(f"update time, {n} particles x 60 beams: median {t['check'][0]:.2f} ms, p95 {t['check'][1]:.2f} ms "
-              f"(target ≤ 10 ms @500); without the wrong-convergence check (interleaved) median "
-              f"{t['no check'][0]:.2f} ms, p95 {t['no check'][1]:.2f} ms")
-    print(f"  the check alone (90-beam see-through at the estimate): median {time_check(grid):.2f} ms")
+        med, p95 = time_update(grid, n)
+        print(f"update time, {n} particles x 60 beams: median {med:.2f} ms, p95 {p95:.2f} ms (target ≤ 10 ms @500)")
+    print(f"  the see-through check alone (90 beams at the estimate): median {time_check(grid):.2f} ms")
+    print(f"  one local relocalisation search (while not OK): median {time_local(grid):.2f} ms")
     seed_ms, mix_ms = time_seeding(grid)
     print(f"global localisation: first update (scan-matched seeding) median {seed_ms:.0f} ms, "
           f"next (mixture phase) {mix_ms:.0f} ms")
