@@ -447,7 +447,7 @@ class ParticleFilter(MixturePhase):
         q = pts[np.unique(np.linspace(0, len(pts) - 1, g.coarse_beams).round().astype(np.int64))]
         if len(cand):
             coarse = coarse_scores(self.field, q, cand, g, self._coarse_table)
-            order = np.argsort(-coarse, kind="stable")
+            order = np.argsort(-coarse, kind="stable")[:20 * hc.local_refine]
             top = cand[suppress(cand, order, hc.local_refine, 0.5 * g.nms_xy_m, 0.5 * g.nms_yaw_rad)]
         else:
             top = np.zeros((0, 3))

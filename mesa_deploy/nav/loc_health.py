@@ -85,7 +85,7 @@ class HealthConfig:
     local_yaw_growth: float = math.radians(5.0)  # ... plus this per metre driven [rad/m]
     local_step_m: float = 0.1  # candidate grid spacing [m]
     local_yaw_n: int = 9  # candidate headings over the yaw window [-]
-    local_refine: int = 12  # candidates polished by Gauss–Newton [-]
+    local_refine: int = 8  # candidates polished by Gauss–Newton [-]
     local_margin_nats: float = 0.1  # candidate must beat the estimate by this per scored beam [nat]
     confirm_updates: int = 2  # ... on this many consecutive updates [-]
     confirm_xy_m: float = 0.2  # consecutive candidates agree within this (odometry carried) [m]
