@@ -342,8 +342,8 @@ class BehaviorMachine:
             else:
                 self._deadlock_since = None
             if self._deadlock_since is not None and t - self._deadlock_since >= cfg.deadlock_time_s:
-                return self._recover(inp, f"dead-lock: the safety filter stopped the policy's forward command "
-                                          f"for {t - self._deadlock_since:.1f} s", blocked)  # fmt: skip
+                return self._recover(inp, f"dead-lock: the safety filter held the policy's forward command to "
+                                          f"≤ {cfg.deadlock_fraction:.0%} for {t - self._deadlock_since:.1f} s", blocked)  # fmt: skip
             if t - self._anchor_t >= cfg.movement_time_allowance_s:
                 return self._recover(inp, f"no progress: moved < {cfg.required_movement_radius_m:g} m in "
                                           f"{t - self._anchor_t:.0f} s", blocked)  # fmt: skip
