@@ -42,6 +42,7 @@ class WatchdogNode:
     def __init__(self, node) -> None:  # rclpy.node.Node (rclpy is imported lazily)
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import Twist, TwistStamped
+        from rcl_interfaces.msg import ParameterDescriptor
         from rclpy.clock import Clock, ClockType
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
@@ -52,10 +53,14 @@ class WatchdogNode:
             "max_angular_radps": 0.0, "timeout_s": 0.3, "check_period_s": 0.02, "stop_repeats": 3,
             "diagnostics_period_s": 1.0, "frame_id": "base_footprint",
         }  # fmt: skip
-        for name, default in p.items():
-            p[name] = node.declare_parameter(name, default).value
+        for name, default in p.items():  # numbers: 1 and 1.0 both accepted (-p timeout_s:=1)
+            numeric = isinstance(default, float)
+            p[name] = node.declare_parameter(name, default, ParameterDescriptor(dynamic_typing=numeric)).value
+            if numeric and not isinstance(p[name], (int, float)):
+                raise ValueError(f"parameter {name} must be a number, got {p[name]!r}")
         limits = limits_for(p["model"])
-        limits = Limits(p["max_linear_mps"] or limits.max_linear_mps, p["max_angular_radps"] or limits.max_angular_radps)
+        limits = Limits(float(p["max_linear_mps"] or limits.max_linear_mps),
+                        float(p["max_angular_radps"] or limits.max_angular_radps))
         self.wd = CmdWatchdog(WatchdogConfig(float(p["timeout_s"]), limits, int(p["stop_repeats"])))
         self.params = p
         self._lock = threading.Lock()
