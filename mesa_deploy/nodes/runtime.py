@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import logging
 import os
 import signal
 import sys
@@ -225,6 +226,7 @@ def run_node(name: str, argv: list[str] | None, add_arguments: Callable[[argpars
     add_arguments(parser)
     args = parser.parse_args(argv)
     malloc_tuning.tune()
+    logging.basicConfig(level=logging.WARNING, format=f"{name}: %(levelname)s: %(name)s: %(message)s")  # node log
     try:
         settings = settings_from_args(args)
         faults = fault_config_from_args(args)
