@@ -96,8 +96,10 @@ class AnswerBook:
 
 class ResendTimer:
     """Adaptive resend timeout (module doc). ``wait(n)``: how long to wait after the step's ``n``-th
-    resend (0: its first publication); ``observe(latency)`` with the latency of an answer that needed
-    no resend (Karn's rule: a resent step's latency is ambiguous)."""
+    resend (0: its first publication); ``observe(latency)`` with each answer's latency from the last
+    time its inputs were sent. (Karn's rule would learn nothing from resent steps; on a lossy link most
+    steps are, and the timer would stay at its start-up value. An answer to an earlier send reads
+    short, which only errs toward resending sooner, bounded by ``min_s``.)"""
 
     def __init__(self, min_s: float = 0.05, max_s: float = 2.0, flat: int = 4, alpha: float = 0.125,
                  beta: float = 0.25) -> None:  # fmt: skip

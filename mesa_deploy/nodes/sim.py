@@ -405,7 +405,7 @@ def setup(ctx: NodeContext) -> Any:
                     need = len(pub_times) - lag  # answers needed before this step
                     if need > first_scan:  # else: no scan of this episode answered yet → keep (0, 0)
                         want = scan_stamps[need - 1]
-                        step_resends = 0
+                        step_resends, last_send = 0, 0.0
                         while not book.wait(want, timer.wait(step_resends)):
                             if ctx.stop.is_set():
                                 return
@@ -415,9 +415,11 @@ def setup(ctx: NodeContext) -> Any:
                             if step_resends > a.max_resends:
                                 give_up(ctx, out, stats, offset + res.stamp_ns, want, pub_times[need - 1],
                                         a.max_resends, book)  # fmt: skip
+                            last_send = time.perf_counter()
                             out.resend()
-                        if step_resends == 0:  # Karn: only unambiguous latencies feed the timer
-                            timer.observe(book.arrival(want) - pub_times[need - 1])  # type: ignore[operator]
+                        # from the last (re)send: an answer to an earlier send reads short, which errs
+                        # toward resending sooner (the floor bounds it); a long wait is never learnt
+                        timer.observe(book.arrival(want) - max(pub_times[need - 1], last_send))  # type: ignore[operator]
                         cmd = book.get(want)
                 else:
                     wait = t_wall0 + (stats.steps + 1) * dt / a.realtime_factor - time.monotonic()

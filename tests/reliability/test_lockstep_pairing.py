@@ -13,6 +13,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -31,10 +32,12 @@ def _command(k: int) -> tuple[float, float]:
     return 0.05 + 0.04 * (k % 4), 0.6 * ((k % 5) - 2)  # a different command at every step
 
 
-def _run(forge: bool) -> tuple[dict[int, tuple[float, float, float]], dict[str, str], str]:
+def _run(forge: bool, sim_args: tuple[str, ...] = (), answer: bool = True,
+         rc: int = 0) -> tuple[dict[int, tuple[float, float, float]], dict[str, str], str]:  # fmt: skip
     port = free_loopback_port()
     poses: dict[int, tuple[float, float, float]] = {}
     ends: list[dict[str, str]] = []
+    times: list[float] = []  # first scan, end status [s monotonic]
     done = threading.Event()
     with Bus(hub_settings(port)) as _hub, Bus(node_settings(port)) as me, Bus(node_settings(port)) as stranger:
         pub, forged = me.publisher("cmd_vel"), stranger.publisher("cmd_vel")
@@ -42,9 +45,16 @@ def _run(forge: bool) -> tuple[dict[int, tuple[float, float, float]], dict[str, 
         lock = threading.Lock()
 
         def on_scan(scan: LaserScan) -> None:
+            if not times:
+                times.append(time.monotonic())
+            if not answer:
+                return
             with lock:
-                k = len(stamps)
-                stamps.append(scan.stamp_ns)
+                if scan.stamp_ns in stamps:  # a resend: answer it again, as the nodes do
+                    k = stamps.index(scan.stamp_ns)
+                else:
+                    k = len(stamps)
+                    stamps.append(scan.stamp_ns)
                 if forge:
                     forged.publish(CmdVel(-0.2, 2.5, scan.stamp_ns))  # untagged (Humble Twist: no stamp at all)
                     forged.publish(CmdVel(-0.2, -2.5), attachment=stamp_attachment(scan.stamp_ns + 1))
@@ -58,23 +68,31 @@ def _run(forge: bool) -> tuple[dict[int, tuple[float, float, float]], dict[str, 
 
         def on_diag(d: DiagnosticArray) -> None:
             for st in d.statuses:
-                if st.name == "sim/episode" and st.message == "end":
+                if st.name == "sim/episode" and (st.message == "end" or st.level == st.ERROR):
                     ends.append(dict(st.values))
+                    times.append(time.monotonic())
                     done.set()
 
         me.subscribe("scan", on_scan)
         me.subscribe("ground_truth/pose", on_truth)
         me.subscribe("diagnostics", on_diag)
         argv = [sys.executable, "-m", "mesa_deploy.nodes.sim", "--scenario", str(HERE / "lockstep_short.yaml"),
-                "--episodes", "1", *settings_to_argv(node_settings(port))]  # fmt: skip
+                "--episodes", "1", *sim_args, *settings_to_argv(node_settings(port))]  # fmt: skip
         proc = subprocess.run(argv, capture_output=True, text=True, timeout=150, check=False)
-        assert proc.returncode == 0, proc.stderr[-3000:]
+        assert proc.returncode == rc, proc.stderr[-3000:]
         assert done.wait(5)
+    ends[0]["_run_s"] = str(times[-1] - times[0])
     return poses, ends[0], proc.stderr
 
 
-def test_forged_and_replayed_commands_do_not_shift_the_command_to_step_mapping():
-    clean, clean_end, clean_err = _run(forge=False)
+@pytest.fixture(scope="module")
+def clean_run() -> tuple[dict[int, tuple[float, float, float]], dict[str, str], str]:
+    return _run(forge=False)
+
+
+@pytest.mark.slow
+def test_forged_and_replayed_commands_do_not_shift_the_command_to_step_mapping(clean_run):
+    clean, clean_end, clean_err = clean_run
     dirty, dirty_end, dirty_err = _run(forge=True)
     assert len(clean) >= 30 and clean.keys() == dirty.keys()
     for stamp in sorted(clean):
@@ -123,3 +141,23 @@ def test_resend_timer_follows_the_latency_and_backs_off():
     assert [t.wait(n) for n in range(7)] == pytest.approx([base] * 5 + [2 * base, min(2.0, 4 * base)])
     t.observe(10.0)  # one huge latency is bounded by max_s
     assert t.timeout() == 2.0
+
+
+@pytest.mark.slow
+def test_lossy_lockstep_finishes_and_a_dead_pipeline_gives_up_with_the_reason(clean_run):
+    """30 % of the commands lost on the sim's subscription: every step still gets its own answer
+    (same path as the loss-free run), each loss costs about one answer latency, not 2 s."""
+    clean, clean_end, _ = clean_run
+    lossy, end, _ = _run(forge=False, sim_args=("--fault-drop", "0.3", "--fault-topics", "cmd_vel"))
+    wall, clean_wall = float(end["_run_s"]), float(clean_end["_run_s"])
+    assert lossy.keys() == clean.keys() and all(lossy[k] == pytest.approx(clean[k], abs=1e-9) for k in clean)
+    steps, resends = int(end["steps"]), int(end["resends"])
+    assert steps == 30 and resends >= 3  # seeded drops: some answers were lost and resent
+    print(f"\nlockstep, 30 % cmd_vel loss: {steps} steps, {resends} resends, first scan to end {wall:.2f} s "
+          f"(loss-free {clean_wall:.2f} s)")
+    assert wall < clean_wall + 0.5 * resends  # a fixed 2 s resend timeout would take 2 s per resend
+    # nobody answers: gives up after --max-resends resends of the first answered step, says why
+    _, status, err = _run(forge=False, answer=False, rc=3, sim_args=("--max-resends", "3"))
+    assert "gave up: no cmd_vel answering the scan stamped" in err and "after 3 resends" in err
+    assert "Traceback" not in err
+    assert status["event"] == "gave_up" and "no cmd_vel answering" in status["reason"]
