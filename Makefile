@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: install demo sim crowd-demo test test-fast bench lint clean
+.PHONY: install demo sim crowd-demo figures readme test test-fast bench lint clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -25,6 +25,16 @@ sim: demo
 ## one grouped-10 crowd-world episode with an ORCA robot, rendered to runs/episode.gif
 crowd-demo: $(STAMP)
 	$(VENV)/bin/mesa-deploy crowd render --scenario grouped-10 --policy orca --seed 0 --out runs/episode.gif
+
+## the README's pictures and tables: the crowd-world GIF (MeSA, grouped-10 test seed 0; < 1 MB) and the results
+## table copied from docs/benchmark.md (`mesa-deploy report` regenerates that); `make readme` also reruns the demo
+figures: $(STAMP)
+	$(VENV)/bin/mesa-deploy crowd render --scenario grouped-10 --policy learned \
+	  --checkpoint mesa_deploy/models/mesa/best.pt --seed 0 --size 480 --no-progress --out docs/figures/crowd-episode.gif
+	$(PY) tools/readme.py
+
+readme: $(STAMP)
+	$(PY) tools/readme.py --demo
 
 test: $(STAMP)
 	$(PY) -m pytest -q

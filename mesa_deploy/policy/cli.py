@@ -4,10 +4,10 @@
 episode with a robot policy and writes a ``.gif`` / ``.mp4`` animation or a ``.png`` summary, then prints
 the outcome, the episode time and the robot's path length.
 
-Robot policies come from :data:`POLICIES`, a registry of named factories. A learned policy joins by adding
-one row whose factory loads ``--checkpoint`` (e.g. ``"mesa": PolicyEntry(_load_mesa, "...",
-needs_checkpoint=True)``); until then an unknown name is a :class:`~mesa_deploy.errors.ConfigError`
-listing the valid ones. Every user-input problem surfaces as a ConfigError/ScenarioError, which the
+Robot policies come from :data:`POLICIES`, a registry of named factories: the ORCA, social-force and
+goal-seeking robots, and ``learned``, any trained value network given by ``--checkpoint`` (``mesa-deploy
+crowd render --policy learned --checkpoint mesa_deploy/models/mesa/best.pt``). An unknown name is a
+:class:`~mesa_deploy.errors.ConfigError` listing the valid ones. Every user-input problem surfaces as a ConfigError/ScenarioError, which the
 top-level CLI prints as ``error: ...`` with exit code 2.
 
 The command lives in :mod:`mesa_deploy.policy` because its registry builds robot policies; the crowd world
@@ -67,10 +67,27 @@ def _goal_seeker(req: PolicyRequest) -> RobotPolicy:
     return GoalSeeker()
 
 
+def _learned(req: PolicyRequest) -> RobotPolicy:
+    from ..errors import CheckpointError
+    from .checkpoint import load_checkpoint
+    from .joint_state import robot_dim
+    from .value_policy import ValuePolicy, action_space_for
+
+    network, _ = load_checkpoint(req.checkpoint)
+    want = robot_dim(req.world.robot.kinematics)
+    got = getattr(network.config, "robot_dim", want)
+    if got != want:
+        raise CheckpointError(f"{req.checkpoint}: network robot_dim {got} does not fit the "
+                              f"{req.world.robot.kinematics} robot (robot_dim {want}); check --kinematics")
+    return ValuePolicy(network, action_space_for(req.world), traced=True)
+
+
 POLICIES: dict[str, PolicyEntry] = {
     "orca": PolicyEntry(_orca, "the robot as an ORCA agent (CrowdNav's ORCA baseline)"),
     "social_force": PolicyEntry(_social_force, "the robot driven by the social force model"),
     "goal_seeker": PolicyEntry(_goal_seeker, "straight to the goal at full speed, ignoring the humans"),
+    "learned": PolicyEntry(_learned, "a trained value network (--checkpoint, e.g. mesa_deploy/models/mesa/best.pt) "
+                           "choosing by one-step lookahead (paper eq. 4)", needs_checkpoint=True),
 }
 
 

@@ -13,10 +13,11 @@ from mesa_deploy.crowd.render import EpisodeCanvas, Frame, Scene, group_colour, 
 from mesa_deploy.crowd.rollout import rollout
 from mesa_deploy.crowd.scenarios import ScenarioConfig, make_episode
 from mesa_deploy.crowd.warning_zone import WarningZoneConfig
-from mesa_deploy.crowd.world import RobotConfig, WorldConfig
+from mesa_deploy.crowd.world import TIMEOUT, RobotConfig, WorldConfig
+from mesa_deploy.errors import CheckpointError, ConfigError
 from mesa_deploy.policy import cli as crowd_cli
-from mesa_deploy.errors import ConfigError
 from mesa_deploy.policy.baselines import OrcaRobot
+from mesa_deploy.resources import models_dir
 
 SMALL = ["--scenario", "grouped-10", "--n-humans", "4", "--time-limit", "3", "--size", "128", "--no-progress"]
 
@@ -65,7 +66,7 @@ def test_png_summary_and_mp4(tmp_path):
         (["--n-humans", "300"], "cannot place 300 humans"),
         (["--n-humans", "-1"], "n_humans"),
         (["--out", "{tmp}/episode.avi"], "unknown extension '.avi'"),
-        (["--policy", "mesa"], "valid policies: ['goal_seeker', 'orca', 'social_force']"),
+        (["--policy", "mesa"], "valid policies: ['goal_seeker', 'learned', 'orca', 'social_force']"),
         (["--policy", "orca", "--checkpoint", "x.pt"], "takes no --checkpoint"),
         (["--v-pref", "-1"], "v_pref_mps must be > 0"),
         (["--robot-radius", "0"], "--robot-radius): robot.radius_m must be > 0"),
@@ -86,7 +87,7 @@ def test_bad_input_is_an_error_line_and_exit_2(tmp_path, capsys, args, message):
 
 
 def test_policy_registry_is_the_extension_point(tmp_path, capsys, monkeypatch):
-    with pytest.raises(ConfigError, match=r"valid policies: \['goal_seeker', 'orca', 'social_force'\]"):
+    with pytest.raises(ConfigError, match=r"valid policies: \['goal_seeker', 'learned', 'orca', 'social_force'\]"):
         crowd_cli.make_policy("nope", WorldConfig())
 
     def stand_still(req):
@@ -111,6 +112,18 @@ def _pixel(canvas, xy):
     img = canvas.rgb()
     x, y = canvas.ax.transData.transform(xy)
     return img[round(img.shape[0] - y), round(x)] / 255.0
+
+
+def test_learned_policy_loads_a_shipped_model_and_refuses_a_mismatch():
+    holonomic = WorldConfig()
+    with pytest.raises(ConfigError, match="needs --checkpoint"):
+        crowd_cli.make_policy("learned", holonomic)
+    with pytest.raises(CheckpointError, match="robot_dim 6 does not fit the holonomic robot"):
+        crowd_cli.make_policy("learned", holonomic, models_dir() / "mesa-tb3" / "best.pt")  # a unicycle model
+    policy = crowd_cli.make_policy("learned", holonomic, models_dir() / "mesa" / "best.pt")
+    state_episode = make_episode(ScenarioConfig("grouped-10", n_humans=2, time_limit_s=1.0), 0)
+    traj = rollout(holonomic, [state_episode], policy)
+    assert traj.outcome[0] == TIMEOUT and np.all(np.isfinite(traj.robot_pos))  # 1 s is too short for 16 m
 
 
 def test_discs_zones_and_robot_are_drawn_where_they_are():
