@@ -153,6 +153,9 @@ class ZenohSettings:
         out["scouting/gossip/enabled"] = self.gossip
         # latched topics use zenoh's AdvancedPublisher (node_io), whose cache needs timestamps
         out["timestamping/enabled"] = True
+        # no shared memory: zenoh leaves its segments (~74 MB per stack run) in /dev/shm until
+        # another zenoh process starts; the stack's samples are small enough for loopback TCP
+        out["transport/shared_memory/enabled"] = False
         if self.effective_mode == "client":  # wait for the hub (start order does not matter), then fail
             out["connect/timeout_ms"] = CLIENT_CONNECT_TIMEOUT_MS
             out["connect/exit_on_failure"] = True
