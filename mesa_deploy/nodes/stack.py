@@ -74,6 +74,20 @@ class StackConfig:
     robot: str = "burger"  # TurtleBot3 model, every node's --robot (mesa_deploy.robot_description); sim: the scenario's
 
 
+def remove_run_markers(run_dir: Path, ready_dir: Path) -> None:
+    """Remove the run's start file and the nodes' ready files (and the ready folder once empty): they
+    mean "running" only while the run is."""
+    (run_dir / "start").unlink(missing_ok=True)
+    if ready_dir.is_dir():
+        for f in ready_dir.iterdir():
+            if f.is_file():
+                f.unlink(missing_ok=True)
+        try:
+            ready_dir.rmdir()
+        except OSError:
+            pass  # something else was put there
+
+
 def _module(name: str) -> list[str]:
     return [sys.executable, "-m", f"mesa_deploy.nodes.{name}"]
 
@@ -327,6 +341,7 @@ class StackRun:
                 code = self._supervise()
         finally:
             self.sup.shutdown()
+            remove_run_markers(cfg.run_dir, self.ready_dir)
             for s, h in previous.items():
                 signal.signal(s, h)
         return code
