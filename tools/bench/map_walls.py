@@ -6,7 +6,8 @@ The map is a building of 6 m rooms on a grid, 1 m doors between neighbours, furn
 round pillars in every room, made SLAM-like by ``tools/make_maps.py`` (ragged walls of varying
 thickness, unknown outside and inside obstacles, grey cells, speckles). Printed: cells, blocked cells,
 the exact box cover, the built boxes, ORCA outline segments, and the seconds for each stage and for
-the ``PhysicsWorld`` construction + first ``reset`` (pybullet bodies).
+the ``PhysicsWorld`` construction + first ``reset`` (pybullet bodies), in wall and in CPU time (the
+CPU figure moves less when other jobs share the cores).
 """
 
 from __future__ import annotations
@@ -66,32 +67,33 @@ def main(argv: list[str] | None = None) -> int:
     occ_map = rasterize(building(args.size_m, args.resolution))
     merge_cells(np.zeros((2, 2), bool))  # numba compile outside the timing
     blocked = blocked_cells(occ_map)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     cover, built = wall_boxes(occ_map)
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
     segs = outline_segments(occ_map)
-    t2 = time.perf_counter()
+    t2, c2 = time.perf_counter(), time.process_time()
     space = FreeSpace.of(occ_map)
-    t3 = time.perf_counter()
+    t3, c3 = time.perf_counter(), time.process_time()
     free_rc = np.argwhere(space.clearance_m > 0.3)[0]
     start = occ_map.cell_to_world(free_rc)
     sim = SimConfig(map="<bench>", robot=RobotConfig(start=(float(start[0]), float(start[1]), 0.0),
                     goal=(float(start[0]) + 0.1, float(start[1]))), humans=HumansConfig(max_humans=0))  # fmt: skip
-    t4 = time.perf_counter()
+    t4, c4 = time.perf_counter(), time.process_time()
     world = PhysicsWorld(sim, occ_map)
     world.reset(0)
-    t5 = time.perf_counter()
+    t5, c5 = time.perf_counter(), time.process_time()
     for _ in range(10):
         world.step((0.0, 0.0))
-    t6 = time.perf_counter()
+    t6, c6 = time.perf_counter(), time.process_time()
     world.close()
     h, w = occ_map.shape
     print(f"map {occ_map.width_m:.0f} x {occ_map.height_m:.0f} m at {args.resolution} m: {h * w} cells, "
           f"{int(blocked.sum())} blocked (occupied or unknown)")  # fmt: skip
-    print(f"box cover {len(cover)} boxes, built {len(built)} ({t1 - t0:.2f} s); outline {len(segs)} segments "
-          f"({t2 - t1:.2f} s); clearance field {t3 - t2:.2f} s")  # fmt: skip
-    print(f"PhysicsWorld construction + reset {t5 - t4:.2f} s; one control step (no humans) "
-          f"{(t6 - t5) / 10 * 1000:.1f} ms")  # fmt: skip
+    print(f"box cover {len(cover)} boxes, built {len(built)} ({t1 - t0:.2f} s wall, {c1 - c0:.2f} s CPU); outline "
+          f"{len(segs)} segments ({t2 - t1:.2f} s, {c2 - c1:.2f} s CPU); clearance field ({t3 - t2:.2f} s, "
+          f"{c3 - c2:.2f} s CPU)")  # fmt: skip
+    print(f"PhysicsWorld construction + reset {t5 - t4:.2f} s ({c5 - c4:.2f} s CPU); one control step (no humans) "
+          f"{(t6 - t5) / 10 * 1000:.1f} ms ({(c6 - c5) / 10 * 1000:.1f} ms CPU)")  # fmt: skip
     return 0
 
 
