@@ -95,7 +95,7 @@ def replay(path: Path, people: str, config: AmclConfig, trace: int | None = None
             rec = by_stamp["/amcl_pose"].get(r.stamp_ns)
             if rec is not None:
                 ep["rec"].append(math.hypot(*(pose_to_xy_yaw(rec.pose)[:2] - gt[:2])))
-            ep["stats"] = loc.health_values()
+            ep["stats"] = {**loc.health_values(), "updates": loc.updates}
             if trace == ep["seed"]:
                 hv = ep["stats"]
                 print(f"  {len(ep['err']):5d} err {ep['err'][-1]:6.3f} yaw {math.degrees(ep['yaw'][-1]):6.1f} "
