@@ -10,8 +10,8 @@ truth is the one the node publishes for the scan (the prediction before the upda
 The recorded run's own ``amcl_pose`` error is printed alongside.
 
 Prints per episode: mean / max position error [m], max yaw error [deg], updates, updates without a
-measurement, local / global relocalisations, beams rejected on people / unknown cells and the number
-of scans in each health state.
+measurement, local / global relocalisations, beams not scored (on people / unknown cells / unmapped)
+and the number of scans in each health state.
 
     .venv/bin/python tools/bench/loc_replay.py RUN.mcap [--people tracks|none|truth] [--max-particles N]
 
@@ -69,7 +69,10 @@ def replay(path: Path, people: str, config: AmclConfig, trace: int | None = None
                 v = dict(s.values)
                 if s.name == "sim/episode" and v.get("event") == "start":
                     loc.episode_seed(r.stamp_ns, int(v["seed"]))
-                    ep = {"seed": int(v["seed"]), "err": [], "yaw": [], "rec": [], "states": defaultdict(int)}
+                    base = {k: x for k, x in {**loc.health_values(), "updates": loc.updates}.items()
+                            if isinstance(x, int)}
+                    ep = {"seed": int(v["seed"]), "err": [], "yaw": [], "rec": [], "states": defaultdict(int),
+                          "base": base}
                     episodes.append(ep)
         elif t == "/initialpose":
             loc.initial_pose(r.stamp_ns, pose_to_xy_yaw(r.pose), cov3_from_ros(r.covariance))
@@ -95,7 +98,8 @@ def replay(path: Path, people: str, config: AmclConfig, trace: int | None = None
             rec = by_stamp["/amcl_pose"].get(r.stamp_ns)
             if rec is not None:
                 ep["rec"].append(math.hypot(*(pose_to_xy_yaw(rec.pose)[:2] - gt[:2])))
-            ep["stats"] = {**loc.health_values(), "updates": loc.updates}
+            now = {**loc.health_values(), "updates": loc.updates}
+            ep["stats"] = {k: x - ep["base"].get(k, 0) if isinstance(x, int) else x for k, x in now.items()}
             if trace == ep["seed"]:
                 hv = ep["stats"]
                 print(f"  {len(ep['err']):5d} err {ep['err'][-1]:6.3f} yaw {math.degrees(ep['yaw'][-1]):6.1f} "
