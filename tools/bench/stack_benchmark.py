@@ -85,8 +85,8 @@ class MapCase:
         return max(length_m - self.sim.robot.goal_tolerance_m, 0.0) / self.v_max_mps
 
 
-def read_records(path: Path, version: str) -> list[dict[str, Any]]:
-    """Records of ``path`` made by code ``version`` (lines that do not parse are skipped)."""
+def read_records(path: Path, version: str | None) -> list[dict[str, Any]]:
+    """Records of ``path`` made by code ``version`` (None: any version; lines that do not parse are skipped)."""
     out = []
     if not path.is_file():
         return out
@@ -95,7 +95,7 @@ def read_records(path: Path, version: str) -> list[dict[str, Any]]:
             rec = json.loads(line)
         except json.JSONDecodeError:
             continue
-        if isinstance(rec, dict) and rec.get("code") == version and "seed" in rec:
+        if isinstance(rec, dict) and (version is None or rec.get("code") == version) and "seed" in rec:
             out.append(rec)
     return out
 
@@ -193,6 +193,7 @@ def summarise(case: MapCase, recs: list[dict[str, Any]]) -> dict[str, Any]:
         "timeouts": sum(r["outcome"] == "timeout" for r in recs), "reasons": reasons,
         "t_med": t_med, "floor_line": floor_line, "floor_dij": floor_dij,
         "p_med": p_med, "dijkstra_m": case.dijkstra_m, "straight_m": case.straight_m,
+        "dijkstra_done_m": max(case.dijkstra_m - case.sim.robot.goal_tolerance_m, 1e-9),
         "loc_mean": float(np.mean(loc)) if loc else math.nan, "loc_max": max(loc_max) if loc_max else math.nan,
         "episodes_loc_over_0_3": sum(v > 0.3 for v in loc_max),
         "precision": tp / (tp + fp) if tp + fp else math.nan, "recall": tp / (tp + fn) if tp + fn else math.nan,
@@ -232,7 +233,7 @@ def plot_map(case: MapCase, recs: list[dict[str, Any]], path: Path) -> None:
     ax.plot(sx, sy, "o", color="tab:blue", ms=8, label="start")
     ax.plot(gx, gy, "*", color="tab:orange", ms=12, label="goal")
     n_ok = sum(bool(r.get("success")) for r in recs)
-    ax.set_title(f"{case.name}: {len(recs)} episodes, {n_ok} successes (green), failures red (x: end)")
+    ax.set_title(f"{case.name}: {len(recs)} episode(s), {n_ok} success(es) green, failures red (x: end)")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.legend(loc="upper right", fontsize=8)
@@ -246,7 +247,7 @@ def render(cases: list[MapCase], summaries: dict[str, dict[str, Any]], command: 
            episodes: int, seed: int, figures_rel: str) -> str:  # fmt: skip
     """The generated block of ``docs/stack-benchmark.md``."""
     lines = [BEGIN, "", "Regenerate with", "", "```", command, "```", "",
-             (f"Code version `{version}`; {episodes} episodes per map, seeds {seed}–{seed + episodes - 1}, "
+             (f"Code version `{version}`; {episodes} episode(s) per map, seeds {seed}–{seed + episodes - 1}, "
               "lockstep, the default policy checkpoint, humans see the robot (the `mesa-deploy sim` defaults)."),
              "", ("| map | episodes | SR | collisions (episodes) | timeouts | median time of successes [s] | "
                   "÷ straight-line floor | ÷ Dijkstra floor | median path [m] | ÷ Dijkstra path | loc. mean / max [m] | "
@@ -262,7 +263,7 @@ def render(cases: list[MapCase], summaries: dict[str, dict[str, Any]], command: 
             f"| {case.name} | {n}/{episodes} | {s['success'] / n:.2f} | {s['collisions']} ({s['collision_episodes']}; "
             f"robot into human {s['contacts_robot']}, human into robot {s['contacts_human']}) "
             f"| {s['timeouts']} | {_f(s['t_med'], 1)} | {_f(s['t_med'] / s['floor_line'])} "
-            f"| {_f(s['t_med'] / s['floor_dij'])} | {_f(s['p_med'])} | {_f(s['p_med'] / s['dijkstra_m'])} "
+            f"| {_f(s['t_med'] / s['floor_dij'])} | {_f(s['p_med'])} | {_f(s['p_med'] / s['dijkstra_done_m'])} "
             f"| {_f(s['loc_mean'], 3)} / {_f(s['loc_max'], 3)} | {s['episodes_loc_over_0_3']} "
             f"| {_f(s['precision'])} / {_f(s['recall'])} / {_f(s['recall_all'])} | {_f(s['wz_events'], 1)} "
             f"| {_f(s['min_gap'])} ({_f(s['gap_median'])}) |"
@@ -301,7 +302,9 @@ Every shipped map with its scenario (`sim/NAME.yaml`), driven through the whole 
 with a contact; contacts by who moved into whom, where the summary reports it); timeouts; the median
 time of successful episodes and its ratio to the straight-line floor and to the Dijkstra floor
 (8-connected shortest path on the map inflated by the robot's footprint radius), both less the goal
-tolerance, at v_max; the median path length of successes and its ratio to that Dijkstra path;
+tolerance, at v_max; the median path length of successes and its ratio to that Dijkstra path less
+the goal tolerance (8-connected grid paths are up to 8 % longer than the shortest any-angle path, so
+a ratio a little below 1 is possible);
 localisation error against the ground truth (mean of the episodes' means, maximum, and how many
 episodes exceeded 0.3 m); detection precision and recall over visible humans and over all humans in
 range, pooled over the episodes ([metrics.md](metrics.md)); warning-zone intrusion events per
@@ -337,6 +340,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fresh", action="store_true", help="discard saved results and run every episode")
     ap.add_argument("--timeout-s", type=float, default=None, help="stop one map's run after this many seconds")
     ap.add_argument("--sim-arg", action="append", default=[], help="extra flag for mesa-deploy sim (repeatable)")
+    ap.add_argument("--report-only", action="store_true", help="run nothing: write the report from the saved "
+                    "results of any code version (the versions found are named)")  # fmt: skip
     args = ap.parse_args(argv)
     if args.episodes < 1:
         ap.error(f"--episodes must be >= 1, got {args.episodes}")
@@ -375,9 +380,16 @@ def main(argv: list[str] | None = None) -> int:
         res_file = args.work / f"{case.name}.jsonl"
         if args.fresh:
             res_file.unlink(missing_ok=True)
-        recs = [r for r in read_records(res_file, version) if r["seed"] in seeds]
+        recs = [r for r in read_records(res_file, None if args.report_only else version) if r["seed"] in seeds]
         all_recs[case.name] = list({r["seed"]: r for r in recs}.values())
         summaries[case.name] = summarise(case, all_recs[case.name])
+    if args.report_only:
+        found = sorted({str(r.get("code")) for recs in all_recs.values() for r in recs})
+        version = ", ".join(found) if found else version
+        for case in cases:
+            refresh(case)
+        print(f"report: {args.out} ({sum(len(v) for v in all_recs.values())} saved episodes)", flush=True)
+        return 0
     for i, case in enumerate(cases, 1):
         res_file = args.work / f"{case.name}.jsonl"
         have = {r["seed"] for r in all_recs[case.name]}
