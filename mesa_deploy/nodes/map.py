@@ -1,7 +1,10 @@
 """map node: loads a map_server map and serves it on the latched ``map`` topic (and as a zenoh query).
 
 ``python -m mesa_deploy.nodes.map --map corridor`` (a shipped name, or a path to ``NAME.yaml``).
-The grid is re-published every ``--republish-period`` seconds for subscribers that do not query.
+The publisher is latched the way zenoh-bridge-ros2dds serves TRANSIENT_LOCAL (an AdvancedPublisher
+cache, :mod:`mesa_deploy.bus.node_io`): a robot-side TRANSIENT_LOCAL ``/map`` reader (RViz, Nav2) and
+every late subscriber get the grid at once. It is also re-published every ``--republish-period``
+seconds, for plain (volatile) subscribers that joined late.
 """
 
 from __future__ import annotations
