@@ -164,3 +164,20 @@ def test_bus_in_rmw_zenoh_mode_on_loopback():
     assert kinds["NN"].endswith("/NN/%/%/mesa_policy")
     assert "%cmd_vel/geometry_msgs::msg::dds_::TwistStamped_/" in kinds["MP"] and kinds["MP"].endswith("/::,1:,:,:,,")
     assert "%scan/sensor_msgs::msg::dds_::LaserScan_/" in kinds["MS"] and kinds["MS"].endswith("/2::,5:,:,:,,")
+
+
+def test_rmw_flags_reach_every_node():
+    import argparse
+
+    from mesa_deploy.bus import ZenohSettings, add_zenoh_arguments, settings_from_args, settings_to_argv
+
+    s = ZenohSettings(rmw="zenoh", domain_id=12, distro="jazzy", namespace="robot1")
+    p = argparse.ArgumentParser()
+    add_zenoh_arguments(p)
+    back = settings_from_args(p.parse_args(settings_to_argv(s)))
+    assert (back.rmw, back.domain_id, back.distro, back.namespace) == ("zenoh", 12, "jazzy", "robot1")
+    assert "--rmw" not in settings_to_argv(ZenohSettings())
+    with pytest.raises(ConfigError, match="rmw 'dds'"):
+        ZenohSettings(rmw="dds")
+    with pytest.raises(ConfigError, match="domain_id 999"):
+        ZenohSettings(domain_id=999)
