@@ -186,7 +186,8 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
         extra["sim"] = extra.get("sim", []) + ["--humans-see-robot"]
     if not (math.isfinite(args.watchdog) and args.watchdog >= 0):
         raise ConfigError(f"--watchdog must be a number of seconds >= 0, got {args.watchdog}")
-    extra["sim"] = extra.get("sim", []) + ["--watchdog", str(args.watchdog)]
+    if args.watchdog != 0.3:  # else the sim node's own default (mesa_deploy.nodes.sim.WATCHDOG_TIMEOUT_S)
+        extra["sim"] = extra.get("sim", []) + ["--watchdog", str(args.watchdog)]
     if args.foxglove is not None:
         check_available(args.foxglove)
     return StackConfig(

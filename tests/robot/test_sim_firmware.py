@@ -74,7 +74,8 @@ def test_mesa_deploy_sim_passes_the_watchdog_to_the_sim_node():
     p = argparse.ArgumentParser()
     cli_sim.add_arguments(p)
     sim_argv = cli_sim.config_from_args(p.parse_args(["--no-record"])).extra_args["sim"]
-    assert sim_argv[sim_argv.index("--watchdog") + 1] == "0.3"
+    assert "--watchdog" not in sim_argv  # the sim node's default is the same rule
+    assert _argv_defaults()["watchdog"] == 0.3
     sim_argv = cli_sim.config_from_args(p.parse_args(["--no-record", "--watchdog", "0"])).extra_args["sim"]
     assert sim_argv[sim_argv.index("--watchdog") + 1] == "0.0"
     with pytest.raises(ConfigError, match="--watchdog must be"):
