@@ -17,13 +17,19 @@ from pathlib import Path
 import yaml
 
 from ..policy.checkpoint import load_checkpoint
-from ..resources import models_dir
+from ..resources import models_dir, source_root
 
 MODELS_DIR = models_dir()
 
 
 def _val_rows(log: Path) -> list[dict[str, str]]:
     return [r for r in csv.DictReader(open(log)) if r.get("val_sr")]
+
+
+def _in_repository(command: str) -> str:
+    """The training command with paths inside the checkout written relative to it (a card names no host paths)."""
+    root = source_root()
+    return command.replace(f"{root}/", "") if root is not None else command
 
 
 def write_card(run_dir: str | Path, name: str, note: str = "", models_dir: Path = MODELS_DIR, *,
@@ -47,12 +53,12 @@ def write_card(run_dir: str | Path, name: str, note: str = "", models_dir: Path 
     lines = [
         f"# Model card: `{name}`",
         "",
-        f"- network: `{meta.network_name}` ({sum(p.numel() for p in net.parameters())} parameters), "
-        f"weights sha256 `{meta.weights_sha256[:16]}…`",
-        f"- scenario: `{train.get('scenario', {}).get('name')}`; robot: "
-        f"{train.get('world', {}).get('robot', {})}",
+        (f"- network: `{meta.network_name}` ({sum(p.numel() for p in net.parameters())} parameters), "
+         f"weights sha256 `{meta.weights_sha256[:16]}…`"),
+        (f"- scenario: `{train.get('scenario', {}).get('name')}`; robot: "
+         f"{train.get('world', {}).get('robot', {})}"),
         f"- seed: {train.get('seed')}",
-        f"- command: `{meta.config.get('command', '')}`",
+        f"- command: `{_in_repository(meta.config.get('command', ''))}`",
         f"- shipped checkpoint: RL episode {meta.config.get('rl_episode')}, chosen by {chosen_by}",
         f"- wall time until this checkpoint: {total_wall / 60:.1f} min on this project's 2-core CPU machine (shared with other "
         "jobs while it ran)" if total_wall else "- wall time: unknown",
@@ -81,8 +87,8 @@ def write_card(run_dir: str | Path, name: str, note: str = "", models_dir: Path 
         sel = json.loads(Path(selection).read_text())
         n = sorted({int(r["episodes"]) for r in sel})
         lines += [
-            f"## Candidates on {', '.join(map(str, n))} validation episodes (seeds from 100000, paper reward; "
-            "`python -m mesa_deploy.learn.select`)",
+            (f"## Candidates on {', '.join(map(str, n))} validation episodes (seeds from 100000, paper reward; "
+             "`python -m mesa_deploy.learn.select`)"),
             "",
             "| checkpoint | RL episode | SR | CR | TO | time of successes [s] | discounted return |",
             "|---|---|---|---|---|---|---|",
