@@ -8,7 +8,7 @@ type the stack sends or receives, both ways:
 
 Not covered here: ``tf2_msgs/msg/TFMessage`` (no tf2_msgs wheel for Jazzy on the package registry)
 and ``mesa_msgs/msg/TrackedHumans`` (our own type, no ROS package). Humble is checked against rosbags'
-stock Humble store in tests/bus.
+stock Humble store in tests/bus; its cmd_vel type (Twist, the same definition in Jazzy) here too.
 """
 
 from __future__ import annotations
@@ -27,18 +27,18 @@ CHECKED = [c for c in M.RECORD_TYPES if c not in NO_WHEEL]
 CODEC = get_codec(Distro.JAZZY)
 
 
-def _check(rec) -> None:
+def _check(rec, codec=CODEC) -> None:
     from rclpy.serialization import deserialize_message, serialize_message
 
     cls = type(rec)
-    msgtype = M.msgtype_of(cls, CODEC)
-    ours = M.encode(rec, CODEC)
+    msgtype = M.msgtype_of(cls, codec)
+    ours = M.encode(rec, codec)
     theirs_cls = rclpy_class(msgtype)
     msg = deserialize_message(ours, theirs_cls)
-    assert plain(msg) == as_typed(rec.to_ros(CODEC), theirs_cls), msgtype
+    assert plain(msg) == as_typed(rec.to_ros(codec), theirs_cls), msgtype
     theirs = serialize_message(msg)
-    back = M.decode(cls, theirs, CODEC)
-    expected = M.decode(cls, ours, CODEC)  # the record as it travels (float32 fields rounded; tests/bus)
+    back = M.decode(cls, theirs, codec)
+    expected = M.decode(cls, ours, codec)  # the record as it travels (float32 fields rounded; tests/bus)
     assert fields_equal(back, expected), (rec, back)
     assert len(theirs) == len(ours), msgtype
     diff = {i for i, (a, b) in enumerate(zip(ours, theirs)) if a != b}
@@ -69,3 +69,12 @@ def test_laser_scan_as_a_tb3_driver_writes_it(rclpy_env):
 @given(data=st.data())
 def test_our_bytes_and_rclpys_agree(rclpy_env, cls, data):
     _check(data.draw(STRATEGIES[cls]))
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_humble_twist_cmd_vel_against_rclpy(rclpy_env, data):
+    """Humble's cmd_vel is geometry_msgs/Twist, whose definition Jazzy shares: checked against rclpy too."""
+    codec = get_codec(Distro.HUMBLE)
+    assert M.msgtype_of(M.CmdVel, codec) == "geometry_msgs/msg/Twist"
+    _check(data.draw(STRATEGIES[M.CmdVel]), codec)
