@@ -9,7 +9,7 @@ with other jobs' load; the wall-clock rate is printed too).
 
     NUMBA_NUM_THREADS=1 .venv/bin/python tools/bench/crowd_step.py [--quick] [--profile]
 
-Reference (issue 2, same machine kind): CrowdNav + Python-RVO2, 10 humans: 853 env-steps/s (default build),
+Reference (measured on the same machine kind): CrowdNav + Python-RVO2, 10 humans: 853 env-steps/s (default build),
 2 824 (-O3). Target: >= 40 000 env-steps/s batched and >= 3 000 single at 10 humans.
 """
 

@@ -1,4 +1,4 @@
-"""Learning throughput and decision latency (issue 3 targets), one process.
+"""Learning throughput and decision latency against their targets, one process.
 
 Prints
 * decision latency at 15 humans, one thread: full lookahead (81 candidates, env-side pricing + MeSA value) and

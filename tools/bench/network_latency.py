@@ -7,7 +7,7 @@ Measures, under ``torch.inference_mode()`` with ``torch.set_num_threads(1)``:
 - MeSA's value on the lookahead batch, traced (what evaluation and the deployment's lookahead run);
 - MeSA's one-pass policy head (``forward_with_policy``) on ``1 x 15``, eager and traced (what ``ValuePolicy`` runs).
 
-Prints median and p90 wall time and median thread-CPU time in milliseconds, and the load average. Targets (issue 3): MeSA value 81 x 15 <= 3 ms median, policy
+Prints median and p90 wall time and median thread-CPU time in milliseconds, and the load average. Targets: MeSA value 81 x 15 <= 3 ms median, policy
 head <= 0.5 ms median. Run: ``.venv/bin/python tools/bench/network_latency.py [--repeats 300]``.
 """
 

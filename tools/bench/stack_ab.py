@@ -1,6 +1,6 @@
 """Benchmark: two code trees' stack figures compared in alternating runs, with a sign test.
 
-This 2-core VM's speed drifts by 15–25 % within minutes (session 8: one code's CPU per step went from
+This 2-core VM's speed drifts by 15–25 % within minutes (one code version's CPU per step went from
 9.7 to 17.8 ms within an hour), more than most changes move the stack, so
 "before" and "after" measured one after the other say little. This runs ``stack_rtf.py`` of tree A
 and of tree B in turns (A B, B A, A B, ...: each side goes first equally often), each tree's own script

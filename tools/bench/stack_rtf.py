@@ -95,8 +95,8 @@ class CpuMeter(threading.Thread):
     phase: ``/proc/<pid>/stat`` user + system time, read every ``period_s`` from the first ground-truth
     stamp (start-up excluded) until the processes exit (the last reading per process counts; the
     launcher's includes its shutdown). It adds up every process's work, off the scan → cmd_vel path
-    too; it moves with the VM's speed like the latency (9.6-11.7 ms per step for the same code in one
-    session-7 comparison)."""
+    too; it moves with the VM's speed like the latency (9.6-11.7 ms per step for the same code over one
+    10-pair comparison)."""
 
     def __init__(self, run: StackRun, period_s: float = 0.2) -> None:
         super().__init__(daemon=True)
