@@ -83,7 +83,7 @@ class BehaviorConfig:
     spin_speed_radps: float = 1.0  # Nav2 behavior_server max_rotational_vel [rad/s]
     spin_time_allowance_s: float = 10.0  # Nav2 Spin time_allowance [s]
     max_recoveries: int = 6  # Nav2 RecoveryNode number_of_retries (default tree: 6) [-]
-    loc_lost_s: float = 5.0  # localisation unhealthy this long → GIVE_UP 'localisation lost' [s]
+    loc_lost_s: float = 20.0  # localisation LOST this long in a row → GIVE_UP (its own recovery needs ~10 s) [s]
     plan_error_s: float = 5.0  # the planner failing this long → GIVE_UP with its reason [s]
     narrow_width_m: float = 1.2  # free width across the robot below this = a door or narrow passage [m]
     idle_radius_m: float = 0.2  # a robot this close to its sub-goal is at the goal (or told to stay): idle [m]

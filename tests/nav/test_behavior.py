@@ -148,8 +148,11 @@ def test_free_width_sees_a_door():
 
 def test_localisation_lost_and_planner_errors_give_up_with_their_reason():
     m = BehaviorMachine()
-    outs = [m.step(inp(k * DT, localization_ok=k < 10)) for k in range(70)]
-    assert outs[58].mode is Mode.FOLLOW and outs[60].mode is Mode.GIVE_UP
+    outs = [m.step(inp(k * DT, localization_ok=not 10 <= k < 150)) for k in range(300)]  # lost 14 s, recovers
+    assert all(o.mode is Mode.FOLLOW for o in outs)
+    m = BehaviorMachine()
+    outs = [m.step(inp(k * DT, localization_ok=k < 10)) for k in range(220)]
+    assert outs[208].mode is Mode.FOLLOW and outs[210].mode is Mode.GIVE_UP
     assert outs[60].give_up.startswith("localisation lost")
     m = BehaviorMachine()
     outs = [m.step(inp(k * DT, plan_error="goal in an obstacle")) for k in range(60)]

@@ -40,7 +40,7 @@ def test_localisation_health_and_planner_errors_are_read_from_diagnostics():
     w.on_diagnostics(status("localization", health="LOST"))
     w.on_diagnostics(status("other", health="OK"))  # another node's values are not the localisation's
     out = None
-    for k in range(60):
+    for k in range(210):
         out = w.step(k * 100_000_000, np.zeros(3), np.array([1.0, 0.0]), (0.2, 0.0), 0.2, "ok",
                      np.zeros((0, 2)), np.zeros(0), None)  # fmt: skip
     assert out.give_up.startswith("localisation lost")
