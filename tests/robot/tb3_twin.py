@@ -7,7 +7,8 @@ payloads serialised by rclpy (``rclpy.serialization``; ``tf`` / ``tf_static`` by
 typestore: tf2_msgs has no Jazzy wheel), ``tf_static`` through an AdvancedPublisher cache (the
 bridge's transient-local route), robot clocks offset from the host's.
 
-What it does, as the robot would: a unicycle driven at 50 Hz by the command the firmware holds.
+What it does, as the robot would: a unicycle driven at 50 Hz by the command the firmware holds,
+changing speed at once (the bring-up's ``motors.profile_acceleration`` is 0: no profile).
 The command path is the documented set-up: the stack's ``mesa/cmd_vel`` → the robot-side watchdog's
 rule (:class:`mesa_cmd_watchdog.core.CmdWatchdog`, 0.3 s, checked every 20 ms like the node) →
 ``turtlebot3_node`` (int32 of x·100) → the OpenCR clamps → kept until replaced (the firmware has no
