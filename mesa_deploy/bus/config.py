@@ -400,8 +400,15 @@ def _check_tls_endpoints(conf: Any, path: Path) -> None:
                     raise ConfigError(f"{path}: {key} has a tls/ endpoint but transport/link/tls/{f} is not set")
 
 
-def stack_key_exprs(namespace: str = "", distro: str = "humble") -> list[str]:
-    """The zenoh keys of every topic of the stack (mesa_deploy/bus/topics.py), for ACL allow-lists."""
+def stack_key_exprs(namespace: str = "", distro: str = "humble", rmw: str = "bridge", domain_id: int = 0) -> list[str]:
+    """The zenoh keys of every topic of the stack (mesa_deploy/bus/topics.py), for ACL allow-lists.
+
+    ``rmw="zenoh"``: rmw_zenoh's keys with the type hash open, and its liveliness key space."""
     from .topics import key_for, topic_table
 
+    if rmw == "zenoh":
+        from .rmw_zenoh import topic_key_any_hash
+
+        keys = [topic_key_any_hash(domain_id, t.name, t.msgtype, namespace) for t in topic_table(distro).values()]
+        return keys + [f"@ros2_lv/{domain_id}/**"]
     return [key_for(t, namespace) for t in topic_table(distro).values()]

@@ -127,8 +127,18 @@ def key_for(topic: Topic | str, namespace: str = "") -> str:
     return f"{ns}/{name}" if ns else name
 
 
+# rmw_zenoh data key <domain>/<topic>/<pkg>::msg::dds_::<Name>_/<type hash> (mesa_deploy.bus.rmw_zenoh)
+_RMW_KEY_RE = re.compile(r"^\d+/(?P<topic>.+)/[A-Za-z0-9_]+::msg::dds_::[A-Za-z0-9_]+_/[^/]+$")
+
+
 def topic_for_key(key: str, namespace: str = "") -> str | None:
-    """Inverse of :func:`key_for`: ``"robot1/scan"`` in ``robot1`` → ``"/scan"``; None if outside it."""
+    """Inverse of :func:`key_for`: ``"robot1/scan"`` in ``robot1`` → ``"/scan"``; None if outside it.
+
+    An rmw_zenoh key (``0/robot1/scan/sensor_msgs::msg::dds_::LaserScan_/RIHS01_…``) maps the same way,
+    so a recorder reads both key schemes."""
+    m = _RMW_KEY_RE.match(key)
+    if m:
+        key = m.group("topic")
     ns = normalize_namespace(namespace)
     if ns:
         if not key.startswith(ns + "/"):

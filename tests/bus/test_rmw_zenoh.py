@@ -181,3 +181,15 @@ def test_rmw_flags_reach_every_node():
         ZenohSettings(rmw="dds")
     with pytest.raises(ConfigError, match="domain_id 999"):
         ZenohSettings(domain_id=999)
+
+
+def test_recorder_key_lookup_and_acl_keys_in_the_rmw_scheme():
+    from mesa_deploy.bus.config import stack_key_exprs
+    from mesa_deploy.bus.topics import topic_for_key
+
+    key = R.topic_key(0, "scan", "sensor_msgs/msg/LaserScan", "robot1")
+    assert topic_for_key(key, "robot1") == "/scan" and topic_for_key(key, "robot2") is None
+    assert topic_for_key(R.topic_key(0, "humans/markers", "visualization_msgs/msg/MarkerArray")) == "/humans/markers"
+    assert topic_for_key("robot1/scan", "robot1") == "/scan"  # the bridge scheme unchanged
+    keys = stack_key_exprs("robot1", "jazzy", rmw="zenoh", domain_id=3)
+    assert "3/robot1/cmd_vel/geometry_msgs::msg::dds_::TwistStamped_/*" in keys and "@ros2_lv/3/**" in keys
