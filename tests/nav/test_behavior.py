@@ -148,7 +148,8 @@ def test_free_width_sees_a_door():
 
 def test_localisation_lost_and_planner_errors_give_up_with_their_reason():
     m = BehaviorMachine()
-    outs = [m.step(inp(k * DT, localization_ok=not 10 <= k < 150)) for k in range(300)]  # lost 14 s, recovers
+    outs = [m.step(inp(k * DT, xy=(0.022 * k, 0.0), sub=(0.022 * k + 1, 0.0), localization_ok=not 10 <= k < 150))
+            for k in range(300)]  # driving; lost for 14 s, then recovered
     assert all(o.mode is Mode.FOLLOW for o in outs)
     m = BehaviorMachine()
     outs = [m.step(inp(k * DT, localization_ok=k < 10)) for k in range(220)]
