@@ -2,13 +2,15 @@
 
 Each subcommand lives in its own module exposing ``add_arguments(parser)`` and ``run(args) -> int``;
 this file only dispatches. A :class:`~mesa_deploy.errors.MesaError` becomes ``error: ...`` on
-stderr and exit code 2, never a traceback.
+stderr and exit code 2, never a traceback; a closed output pipe (``| head``) ends it quietly with 141.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import signal
 import sys
 
 from . import malloc_tuning
@@ -49,13 +51,18 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     malloc_tuning.tune()  # per-decision tensors stay in the heap (mesa_deploy/malloc_tuning.py)
     try:
-        return int(args._run(args) or 0)
+        code = int(args._run(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, inside the handler, not at interpreter exit
+        return code
     except MesaError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `mesa-deploy inspect run.mcap | head`: the reader has enough
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit
+        return 128 + signal.SIGPIPE  # what a tool killed by SIGPIPE returns
 
 
 if __name__ == "__main__":

@@ -118,13 +118,20 @@ def from_mapping(cls: type[T], data: dict[str, Any] | None, *, source: str = "<c
     return obj
 
 
+def not_utf8(exc: UnicodeDecodeError) -> str:
+    """Where a file is not UTF-8: ``"byte 0xff at offset 12"``."""
+    return f"byte 0x{exc.object[exc.start]:02x} at offset {exc.start}"
+
+
 def load_yaml(path: str | Path) -> Any:
     """Read a YAML file, turning I/O and syntax problems into :class:`ConfigError` naming the file."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read ({exc.strerror or exc})") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text ({not_utf8(exc)})") from exc
     try:
         return yaml.safe_load(text)
     except yaml.YAMLError as exc:

@@ -27,6 +27,10 @@ class MapError(ConfigError):
     """A map_server map (YAML or image) is invalid."""
 
 
+class TrainingError(MesaError):
+    """Training cannot go on (a non-finite loss or weights: diverged); nothing more is saved."""
+
+
 class PlanningError(MesaError):
     """The global planner cannot produce a path."""
 

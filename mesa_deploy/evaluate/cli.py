@@ -18,6 +18,7 @@ from pathlib import Path
 from ..crowd.presets import TEST_SEED_BASE
 from ..crowd.scenarios import ScenarioConfig
 from ..errors import ConfigError
+from ..outputs import writable_dir
 from .methods import DEFAULT_MODELS_DIR, LEARNED, METHODS, MethodSpec, default_checkpoint, network_of
 from .results import save_results, summary_dict
 from .runner import EvalSpec, evaluate
@@ -97,9 +98,9 @@ def run(args: argparse.Namespace) -> int:
     if skipped:
         print(f"skipped (no model in {args.models}): {', '.join(skipped)}", file=sys.stderr)
     spec = EvalSpec(scenario=scenario, methods=tuple(specs), episodes=args.episodes, seed_base=args.seed_base)
+    out = writable_dir(args.out or Path("runs/eval") / args.scenario, "--out")  # before any episode runs
     result = evaluate(spec, backend=args.backend, workers=args.workers, chunk_size=args.chunk_size,
                       address=args.address)
-    out = args.out or Path("runs/eval") / args.scenario
     save_results(result, out, command_line())
     print(results_table(summary_dict(result)["methods"]))
     print(f"{spec.episodes} episodes x {len(specs)} methods in {result.wall_s:.1f} s "

@@ -11,6 +11,7 @@ from pathlib import Path
 from ..config import from_mapping, load_yaml
 from ..crowd.presets import tb3_scenario, tb3_world
 from ..errors import ConfigError
+from ..outputs import writable_dir
 from .config import TrainConfig
 
 PRESETS = {
@@ -20,7 +21,8 @@ PRESETS = {
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--policy", default="mesa", help="network: mesa, sarl, lstm_rl, cadrl, cam_rl")
+    p.add_argument("--policy", default=None,
+                   help="network: mesa, sarl, lstm_rl, cadrl, cam_rl (default: the config's policy, else mesa)")
     p.add_argument("--scenario", default=None, help="crowd scenario (default grouped-10; tb3 preset: its own)")
     p.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="robot/scenario preset")
     p.add_argument("--config", type=Path, help="YAML file with TrainConfig fields (overrides the preset)")
@@ -36,7 +38,13 @@ def build_config(args: argparse.Namespace) -> TrainConfig:
         base = {"world": tb3_world(), "scenario": tb3_scenario()}
     cfg = TrainConfig(**base)
     if args.config is not None:
-        data = load_yaml(args.config) or {}
+        data = load_yaml(args.config)
+        if data is None or data == {}:
+            raise ConfigError(
+                f"{args.config}: the train config is empty: it would start a full paper-size run "
+                f"({cfg.il_episodes} IL episodes x {cfg.il_epochs} epochs, {cfg.rl_episodes} RL episodes); "
+                "set the fields to change, or drop --config to train with the defaults on purpose"
+            )
         if not isinstance(data, dict):
             raise ConfigError(f"{args.config}: expected a mapping of TrainConfig fields, got {data!r}")
         try:
@@ -46,7 +54,7 @@ def build_config(args: argparse.Namespace) -> TrainConfig:
         except ValueError as exc:
             raise ConfigError(f"{args.config}: {exc}") from exc
         cfg = merged
-    over = {"policy": args.policy}
+    over = {} if args.policy is None else {"policy": args.policy}  # --policy wins over the config's
     if args.seed is not None:
         over["seed"] = args.seed
     if args.threads is not None:
@@ -89,7 +97,9 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"{out} already holds a training run; pass --resume to continue it or choose --out")
     argv = sys.argv[1:] if sys.argv[1:2] == ["train"] else ["train", *sys.argv[1:]]
     command = "mesa-deploy " + " ".join(shlex.quote(a) for a in argv)
+    writable_dir(out, "--out")  # before any episode is collected
     trainer = Trainer(cfg, out, command=command)
     trainer.run(resume=args.resume)
     print(f"done: {out} (best.pt, last.pt, log.csv, curves.png)")
     return 0
+

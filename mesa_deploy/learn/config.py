@@ -5,6 +5,7 @@ Episode seeds come from the disjoint streams of :mod:`mesa_deploy.crowd.presets`
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -59,6 +60,14 @@ class TrainConfig:
                      "val_interval_episodes", "checkpoint_interval_episodes", "target_update_episodes"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"train.{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("il_lr", "rl_lr"):  # a NaN or negative rate trains to garbage or fails inside torch
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"train.{name} must be a finite number > 0, got {v!r}")
+        for name in ("updates_per_episode", "policy_head_weight", "epsilon_start", "epsilon_end"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"train.{name} must be a finite number >= 0, got {v!r}")
         if not 0 <= self.rl_demo_fraction <= 1:
             raise ValueError(f"train.rl_demo_fraction must be in [0, 1], got {self.rl_demo_fraction!r}")
         if self.rl_n_step < 1:

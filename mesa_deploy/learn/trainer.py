@@ -37,6 +37,7 @@ from tqdm import tqdm
 from ..config import to_dict
 from ..crowd.presets import VAL_SEED_BASE
 from ..crowd.world import WorldConfig
+from ..errors import TrainingError
 from ..policy.baselines import OrcaRobot
 from ..policy.joint_state import HUMAN_DIM, robot_dim
 from ..policy.lookahead import current_joint_state
@@ -85,6 +86,12 @@ def train_step(
         keep = labels >= 0
         policy_loss = torch.nn.functional.cross_entropy(logits[keep], labels[keep])
         loss = loss + head_weight * policy_loss
+    if not bool(torch.isfinite(loss)):
+        raise TrainingError(
+            f"training diverged: non-finite loss (value {float(value_loss.detach()):g}, policy "
+            f"{float(policy_loss.detach()):g}); stopped, nothing saved from here on (best.pt keeps the last "
+            "finite model, if any). Check the learning rates il_lr / rl_lr and the reward settings"
+        )
     opt.zero_grad()
     loss.backward()
     opt.step()
@@ -188,7 +195,7 @@ class Trainer:
         """A mini-batch of ``rl_batch_size`` rows: ``rl_demo_fraction`` of them from the demonstrations
         (target = their MC return: ``terminal`` is set), the rest from the RL replay memory."""
         cfg = self.cfg
-        n_demo = int(round(cfg.rl_demo_fraction * cfg.rl_batch_size)) if self.demo is not None else 0
+        n_demo = round(cfg.rl_demo_fraction * cfg.rl_batch_size) if self.demo is not None else 0
         rl = self.memory.sample(self.rng, cfg.rl_batch_size - n_demo)
         if n_demo == 0:
             return rl
@@ -329,7 +336,7 @@ class Trainer:
             vl = pl = 0.0
             updates = 0
             if self.rl_episode > cfg.rl_warmup_episodes:
-                updates = int(round(cfg.updates_per_episode * n))
+                updates = round(cfg.updates_per_episode * n)
                 for _ in range(updates):
                     v, p_ = train_step(self.net, self.target, self.opt, self.rl_batch(),
                                        self.world.step_discount**cfg.rl_n_step, cfg.policy_head_weight)

@@ -269,9 +269,12 @@ def load_map(yaml_path: str | Path) -> OccupancyMap:
     path = Path(yaml_path)
     src = str(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise MapError(f"{src}: cannot read map YAML ({exc.strerror or exc})") from exc
+    except UnicodeDecodeError as exc:
+        raise MapError(f"{src}: map YAML is not UTF-8 text (byte 0x{exc.object[exc.start]:02x} "
+                       f"at offset {exc.start})") from exc
     try:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as exc:

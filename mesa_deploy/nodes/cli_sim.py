@@ -35,6 +35,7 @@ from ..bus import ZenohSettings
 from ..bus.live_view import check_available
 from ..config import load_yaml
 from ..errors import ConfigError
+from ..outputs import writable_dir, writable_file
 from ..physics.scenario import load_sim, resolve_map_arg, resolve_scenario_arg, same_file
 from ..resources import scenario_file
 from .metrics import EpisodeMeter, EpisodeResult, MeterScene, MetricsConfig, scene_for_scenario
@@ -179,7 +180,8 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
     stamp = time.strftime("%Y%m%d-%H%M%S")
     record = None if args.no_record else Path(args.record or RUNS / f"sim-{resolve_map_arg(map_value).stem}-{stamp}.mcap")
     if record is not None:
-        record.parent.mkdir(parents=True, exist_ok=True)
+        writable_file(record, "--record")  # error: before any node starts
+    run_dir = writable_dir(Path(args.run_dir or RUNS / f"stack-{stamp}"), "--run-dir")
     faults = fault_config_from_args(args)  # ConfigError for a bad probability or delay
     extra: dict[str, list[str]] = {n: fault_argv(faults) for n in (*PIPELINE, "sim")} if faults else {}
     if args.humans_see_robot:
@@ -194,7 +196,7 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
         map=map_value, scenario=scenario, episodes=args.episodes, seed=args.seed,
         mode=("pipelined" if args.pipelined else "lockstep") if args.realtime_factor is None else "realtime", realtime_factor=args.realtime_factor or 1.0,
         gui=args.gui, record=record, checkpoint=args.checkpoint, head=args.head,
-        run_dir=Path(args.run_dir or RUNS / f"stack-{stamp}"), zenoh=ZenohSettings(distro=args.distro),
+        run_dir=run_dir, zenoh=ZenohSettings(distro=args.distro),
         max_restarts=args.max_restarts, extra_args=extra,
         foxglove_port=args.foxglove,
     )  # fmt: skip

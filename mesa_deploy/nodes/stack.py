@@ -15,6 +15,7 @@ killed one stays as it was; ``mesa-deploy recover`` completes it).
 
 from __future__ import annotations
 
+import shutil
 import signal
 import sys
 import threading
@@ -27,6 +28,7 @@ import numpy as np
 
 from ..bus import Bus, ZenohSettings, free_loopback_port, hub_settings, node_settings, settings_to_argv
 from ..bus.messages import DiagnosticArray, PoseStamped, PoseWithCovarianceStamped, TrackedHumans
+from ..bus.run_auth import AUTH_DIR, RunCredentials
 from .convert import humans_arrays, pose_cov_record, pose_to_xy_yaw
 from .metrics import (
     HEADER,
@@ -118,12 +120,25 @@ class StackRun:
         self.startup_s = self.run_wall_s = 0.0
         self.node_status: dict[str, str] = {}
         self.port = free_loopback_port()
+        # sim mode: the hub takes only sessions with this run's generated credential (bus/run_auth.py)
+        self.credentials = RunCredentials.generate() if cfg.scenario is not None and not cfg.zenoh.config_file else None
         self.ready_dir = cfg.run_dir / "ready"
+
+    def _zenoh_base(self, role: str) -> ZenohSettings:
+        """The zenoh settings the hub (``role="hub"``) or a node starts from: with the run's credential in sim mode."""
+        if self.credentials is None:
+            return self.cfg.zenoh
+        make = self.credentials.hub_base if role == "hub" else self.credentials.node_base
+        return make(self.cfg.zenoh, self.cfg.run_dir)
+
+    def client_settings(self) -> ZenohSettings:
+        """Settings for another client of this run's hub (tests, tools): with the run's credential."""
+        return node_settings(self.port, self._zenoh_base("node"))
 
     # ------------------------------------------------------------------ node command lines
     def _specs(self) -> list[NodeSpec]:
         cfg = self.cfg
-        node = node_settings(self.port, cfg.zenoh)  # a client of the hub (robot mode: the bridge endpoint is a fallback)
+        node = node_settings(self.port, self._zenoh_base("node"))  # a client of the hub (robot mode: the bridge endpoint is a fallback)
         bus_argv = settings_to_argv(
             node.replace(connect=node.connect + cfg.zenoh.connect, allow_non_loopback=True)
         ) + ["--robot", cfg.robot]
@@ -318,13 +333,15 @@ class StackRun:
             "MKL_NUM_THREADS": "1",
             "PYTHONUNBUFFERED": "1",
         }
+        if self.credentials is not None:
+            self.credentials.write(cfg.run_dir)
         self.sup = Supervisor(self._specs(), cfg.run_dir / "logs", max_restarts=cfg.max_restarts, env=env,
                               on_restart=self._on_restart, log=self.log)  # fmt: skip
         previous = {s: signal.signal(s, lambda *_: self.stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
         code = EXIT_STACK_FAILED
         self.watch: RobotWatch | None = None
         try:
-            hub = hub_settings(self.port, cfg.zenoh)
+            hub = hub_settings(self.port, self._zenoh_base("hub"))
             with Bus(hub.replace(connect=cfg.zenoh.connect, allow_non_loopback=True)) as bus:
                 self._pub_initialpose = bus.publisher("initialpose")
                 self._pub_goal = bus.publisher("goal_pose")
@@ -342,6 +359,8 @@ class StackRun:
         finally:
             self.sup.shutdown()
             remove_run_markers(cfg.run_dir, self.ready_dir)
+            if self.credentials is not None:  # the run's password means nothing once its hub is gone
+                shutil.rmtree(cfg.run_dir / AUTH_DIR, ignore_errors=True)
             for s, h in previous.items():
                 signal.signal(s, h)
         return code

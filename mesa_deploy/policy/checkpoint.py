@@ -66,6 +66,11 @@ def weights_sha256(state: dict[str, torch.Tensor]) -> str:
     return digest.hexdigest()
 
 
+def non_finite_tensors(weights: dict[str, torch.Tensor]) -> list[str]:
+    """Names of the floating-point tensors of ``weights`` holding a NaN or an infinity."""
+    return [k for k, v in weights.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())]
+
+
 def _plain(value: Any, where: str) -> Any:
     """Config value -> plain data ``torch.load(weights_only=True)`` can read back (dataclasses -> dicts)."""
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
@@ -115,6 +120,9 @@ def save_checkpoint(
     if not isinstance(policy_name, str) or not policy_name:
         raise CheckpointError(f"{path}: policy_name must be a non-empty string, got {policy_name!r}")
     weights = {k: v.detach().cpu().contiguous().clone() for k, v in network.state_dict().items()}
+    bad = non_finite_tensors(weights)
+    if bad:
+        raise CheckpointError(f"{path}: not saved: non-finite weights (NaN or inf) in {bad[:5]}")
     digest = weights_sha256(weights)
     payload = {
         "format": FORMAT,
@@ -228,6 +236,10 @@ def load_checkpoint(
             f"{path}: weights do not match network {raw['network_name']!r} "
             f"(config {raw['network_config']}): " + "; ".join(problems)
         )
+    bad = non_finite_tensors(weights)
+    if bad:
+        raise CheckpointError(f"{path}: non-finite weights (NaN or inf) in {bad[:5]}"
+                              + (f" and {len(bad) - 5} more" if len(bad) > 5 else "") + "; the model is unusable")  # fmt: skip
     network.load_state_dict(weights, strict=True)
     network.eval()
     meta = CheckpointMeta(

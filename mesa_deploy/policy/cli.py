@@ -28,6 +28,7 @@ from ..crowd.rollout import RobotPolicy, Trajectory, rollout
 from ..crowd.scenarios import SCENARIOS, ScenarioConfig, make_episode
 from ..crowd.world import OUTCOME_NAMES, RobotConfig, WorldConfig
 from ..errors import ConfigError, MesaError
+from ..outputs import writable_file
 
 # --------------------------------------------------------------------------------------------------
 # Robot policy registry
@@ -219,7 +220,7 @@ def _run_render(args: argparse.Namespace) -> int:
 
     from ..crowd.render import RenderConfig, check_out_path, render_episode, scene_from_trajectory
 
-    out = check_out_path(args.out)  # fail before simulating
+    out = writable_file(check_out_path(args.out), "--out")  # fail before simulating
     world = world_from_args(args)
     scenario = scenario_from_args(args)
     render_cfg = _build("render", RenderConfig, size_px=args.size, show_zones=not args.no_zones)

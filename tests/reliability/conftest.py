@@ -27,7 +27,7 @@ from pathlib import Path
 
 import pytest
 
-from mesa_deploy.bus import Bus, ZenohSettings, node_settings
+from mesa_deploy.bus import Bus, ZenohSettings
 from mesa_deploy.nodes.stack import StackConfig, StackRun
 
 HERE = Path(__file__).parent
@@ -87,14 +87,15 @@ class Listener:
 
     TOPICS = ("scan", "odom", "amcl_pose", "humans", "subgoal", "cmd_vel", "ground_truth/pose", "clock")
 
-    def __init__(self, port: int) -> None:
+    def __init__(self, settings: ZenohSettings) -> None:
+        """``settings``: ``StackRun.client_settings()`` (the run's hub takes only its own credential)."""
         self.samples: dict[str, list[Sample]] = defaultdict(list)
         self._lock = threading.Lock()
         # ordered, as every node's session: receive times then follow the order samples came over this
         # session's one link to the hub, so a command computed from a sample is never stamped before that
         # sample (with a Python thread per topic, a late `humans` thread made a fresh decision look like
         # one taken while the input was still stale)
-        self.bus = Bus(node_settings(port, ZenohSettings()), ordered=True)
+        self.bus = Bus(settings, ordered=True)
         self.ready = threading.Event()  # subscribed (the hub exists only once the run has started)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._connect, daemon=True)

@@ -47,7 +47,7 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
 
 def run_with_kills(tmp_path, name: str, nodes: list[str], seed: int, scenario):
     run = StackRun(realtime_config(tmp_path, name, scenario, seed=seed), log=lambda s: None)
-    with Listener(run.port) as listener:
+    with Listener(run.client_settings()) as listener:
         killer = Killer(run, listener, nodes, seed=seed)
         thread = killer.start()
         code = run.run()

@@ -49,7 +49,7 @@ def test_dropped_and_delayed_samples_degrade_gracefully_within_limits(tmp_path, 
     faults = FaultConfig(drop_prob=drop, delay_s=delay_ms * 1e-3, jitter_s=jitter_ms * 1e-3, seed=4)
     extra = {n: fault_argv(faults) for n in (*PIPELINE, "sim")}
     run = StackRun(realtime_config(tmp_path, "lossy", scenario, seed=6, extra_args=extra), log=lambda s: None)
-    with Listener(run.port) as listener:
+    with Listener(run.client_settings()) as listener:
         code = run.run()
     assert listener.ready.is_set()
     assert code in (EXIT_OK, EXIT_EPISODE_FAILED), run.node_status
