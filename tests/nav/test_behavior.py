@@ -152,9 +152,10 @@ def test_localisation_lost_and_planner_errors_give_up_with_their_reason():
             for k in range(300)]  # driving; lost for 14 s, then recovered
     assert all(o.mode is Mode.FOLLOW for o in outs)
     m = BehaviorMachine()
-    outs = [m.step(inp(k * DT, localization_ok=k < 10)) for k in range(220)]
+    outs = [m.step(inp(k * DT, xy=(0.022 * k, 0.0), sub=(0.022 * k + 1, 0.0), localization_ok=k < 10))
+            for k in range(220)]
     assert outs[208].mode is Mode.FOLLOW and outs[210].mode is Mode.GIVE_UP
-    assert outs[60].give_up.startswith("localisation lost")
+    assert outs[210].give_up.startswith("localisation lost")
     m = BehaviorMachine()
     outs = [m.step(inp(k * DT, plan_error="goal in an obstacle")) for k in range(60)]
     assert outs[-1].give_up == "goal in an obstacle"
