@@ -73,3 +73,22 @@ def test_a_mismatch_is_an_error_line_not_a_traceback(capsys):
     code = main(["sim", "--map", "corridor", "--scenario", str(ROOT / "sim" / "office.yaml"), "--no-record"])
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("error:") and "Traceback" not in err and "office.yaml" in err
+
+
+@pytest.mark.parametrize(
+    ("robot", "words"),
+    [
+        ("{start: [.nan, 0.0, 0.0], goal: [12.0, 0.0]}", ["robot.start", "finite"]),
+        ("{start: [4.0, 1.6, 0.0], goal: [12.0, 0.0]}", ["robot.start", "occupied cell"]),
+        ("{start: [4.0, 0.0, 0.0], goal: [40.0, 0.0]}", ["robot.goal", "off the map"]),
+    ],
+)
+def test_bad_start_or_goal_stops_sim_before_any_process(tmp_path, capsys, robot: str, words: list[str]):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(f"map: {ROOT / 'maps' / 'corridor.yaml'}\nrobot: {robot}\n")
+    code = main(["sim", "--scenario", str(bad), "--no-record", "--run-dir", str(tmp_path / "run")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("error:") and "Traceback" not in err
+    for w in words:
+        assert w in err
+    assert not (tmp_path / "run").exists()  # refused before anything started
