@@ -8,6 +8,7 @@ restart them, and :mod:`.cli_sim` / :mod:`.cli_robot` are ``mesa-deploy sim`` / 
 """
 
 __all__ = [
-    "cli_robot", "cli_sim", "convert", "detector", "live_view", "localization", "lockstep", "map", "metrics",
-    "planner", "policy", "policy_core", "recorder", "runtime", "sim", "stack", "supervisor", "sync",
+    "behavior_node", "cli_robot", "cli_sim", "convert", "detector", "live_view", "localization", "lockstep",
+    "map", "metrics", "planner", "policy", "policy_core", "recorder", "robot_watch", "runtime", "sim",
+    "stack", "supervisor", "sync",
 ]
