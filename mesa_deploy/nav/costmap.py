@@ -16,7 +16,10 @@ NO_INFO     255    an unknown cell (map value -1)
 (exact, :func:`scipy.ndimage.distance_transform_edt`), ``r_in = robot_radius_m + margin_m`` is the
 inscribed radius and ``k = cost_scaling_factor`` [1/m]. The decay formula is the one documented for
 Nav2's inflation layer (``exp(-cost_scaling_factor · (distance - inscribed_radius)) · (INSCRIBED - 1)``).
-Unknown cells are not obstacle sources (they don't inflate) but are marked NO_INFO.
+Unknown cells are marked NO_INFO and, with ``unknown_is_obstacle`` (default), are obstacle sources for the
+distance and the inflation too: in a SLAM-made map an unknown region inside the mapped area is a
+shelf, a pillar or unseen space, and the simulated world builds walls from it, so paths and the
+sub-goal's line of sight keep their clearance from it as from a wall.
 """
 
 from __future__ import annotations
@@ -45,6 +48,7 @@ class InflationConfig:
     inflation_radius_m: float = 1.0  # cells farther than this from obstacles cost 0 (Nav2 TB3 params) [m]
     cost_scaling_factor: float = 3.0  # exponential decay rate k [1/m] (Nav2 TurtleBot3 params)
     occupied_threshold: int = 65  # map values ≥ this are obstacles (map_server occupied_thresh 0.65)
+    unknown_is_obstacle: bool = True  # unknown cells (-1) inflate like obstacles (see module doc)
 
     def __post_init__(self) -> None:
         for name in ("robot_radius_m", "margin_m", "inflation_radius_m", "cost_scaling_factor"):
@@ -115,9 +119,10 @@ def inflate(grid: OccupancyMap, config: InflationConfig | None = None) -> Costma
     """
     config = config or InflationConfig()
     occupied = grid.data >= config.occupied_threshold
-    if occupied.any():
+    sources = occupied | (grid.data < 0) if config.unknown_is_obstacle else occupied
+    if sources.any():
         # EDT measures distance to the nearest zero, so obstacles are the zeros.
-        distance = ndimage.distance_transform_edt(~occupied) * grid.resolution_m
+        distance = ndimage.distance_transform_edt(~sources) * grid.resolution_m
     else:
         distance = np.full(grid.shape, np.inf)
     cost = inflation_cost(distance, config)

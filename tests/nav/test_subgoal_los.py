@@ -118,3 +118,16 @@ def test_disc_points_and_config_checks():
     assert len(pts) == 13 and np.hypot(*pts.T).max() <= 0.1 + 1e-9
     with pytest.raises(ConfigError, match="min_lookahead_m"):
         SubgoalConfig(lookahead_m=0.2, min_lookahead_m=0.3)
+
+
+def test_unknown_cells_inflate_like_walls():
+    from mesa_deploy.nav.costmap import INSCRIBED_COST, NO_INFO_COST
+
+    data = np.zeros((40, 40), np.int8)
+    data[18:22, 18:22] = -1  # an unknown blob (a SLAM map's unseen shelf) in free space
+    m = OccupancyMap(data=data, resolution_m=RES)
+    cm = inflate(m)
+    assert cm.cost[20, 20] == NO_INFO_COST and cm.cost[20, 23] == INSCRIBED_COST
+    assert cm.distance_m[20, 25] == pytest.approx(4 * RES)
+    plain = inflate(m, InflationConfig(unknown_is_obstacle=False))
+    assert plain.cost[20, 23] == 0 and np.isinf(plain.distance_m).all()
