@@ -306,7 +306,7 @@ class ParticleFilter(MixturePhase):
         self._reset(self._uniform_poses(self.config.global_max_particles), self.config.global_anneal_start)
         self._global_phase = True
         self._seed_pending = self.config.global_init == "scan_match"
-        self.monitor.state = Health.LOST
+        self.monitor.state = Health.DEGRADED  # pose unknown but being found (LOST: a track given up)
 
     def relocalise_globally(self, keep_track: bool = True) -> None:
         """Re-seed from the next scan by global scan matching (``global_init: scan_match``), keeping the
