@@ -351,7 +351,8 @@ class ParticleFilter(MixturePhase):
         # unmapped beams while the track is trusted (not LOST, not relocalising globally)
         checked, n_people, n_unknown, _ = reject_beams(self.grid, self.field.distance_m, scan, predicted, off,
                                                        people, hc)
-        trusted = self._estimate is not None and self._mixture is None and self.monitor.state != Health.LOST
+        trusted = (self._estimate is not None and self._mixture is None and not self._global_phase
+                   and self.monitor.state != Health.LOST)
         scan, _, _, n_far = reject_beams(self.grid, self.field.distance_m, checked, predicted, off, None, hc,
                                          unmapped=trusted) if trusted else (checked, 0, 0, 0)
         self.beams_on_people += n_people
