@@ -61,6 +61,7 @@ from ..bus.messages import (
 from ..nav.amcl import AmclConfig, ParticleFilter
 from ..nav.global_loc import cast_rays
 from ..nav.loc_health import Health, people_xy_r
+from ..nav.pose_input import check_pose_input
 from ..nav.scan import ScanGuard, compose
 from ..robot_description import robot_description
 from .convert import (
@@ -298,6 +299,7 @@ def setup(ctx: NodeContext) -> None:
     pubs = {name: ctx.bus.publisher(name) for name in ("amcl_pose", "tf", "particle_cloud")}
     join = StampJoin(("scan", "odom"))
     cache = AnswerCache()
+    newest: dict[str, int | None] = {"ns": None}  # newest scan stamp handled (initialpose plausibility)
     odoms: deque[Odometry] = deque(maxlen=64)
     humans: dict[int, TrackedHumans] = {}  # the detector's tracks by stamp (newest few)
     waiting: list[_Pending] = []  # lockstep: a predicted scan whose update waits for the previous tracks
@@ -387,6 +389,12 @@ def setup(ctx: NodeContext) -> None:
             run_update(waiting.pop(0), rec)
 
     def on_initialpose(p: PoseWithCovarianceStamped) -> None:
+        newest["ns"] = max(newest["ns"] or 0, cache.stamp_ns or 0) or None
+        why = check_pose_input("initialpose", p.stamp_ns, p.frame_id, *pose_to_xy_yaw(p.pose), newest["ns"], grid)
+        if why:  # refused (mesa_deploy.nav.pose_input): counted, said, not applied
+            ctx.health.values["refused/initialpose"] = ctx.health.values.get("refused/initialpose", 0) + 1
+            ctx.log(f"refused {why}")
+            return
         waiting.clear()
         loc.initial_pose(p.stamp_ns, pose_to_xy_yaw(p.pose), cov3_from_ros(p.covariance))
         join.reset()

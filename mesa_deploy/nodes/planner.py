@@ -27,6 +27,7 @@ from ..bus.messages import DiagnosticArray, Path, PointStamped, PoseStamped, Pos
 from ..errors import PlanningError
 from ..nav.costmap import InflationConfig, inflate
 from ..nav.planner import GoalOccupied, GoalOutsideMap, StartOccupied, StartOutsideMap, Unreachable
+from ..nav.pose_input import check_pose_input
 from ..nav.subgoal import Navigator, SubgoalConfig
 from .behavior_node import STATUS_NAME, parse_people, stamp_value
 from .convert import grid_from_record, pose_to_xy_yaw
@@ -78,6 +79,7 @@ def setup(ctx: NodeContext) -> None:
         nav.set_goal(np.array(ctx.args.goal))
     pub_sub, pub_plan = ctx.bus.publisher("subgoal"), ctx.bus.publisher("plan")
     cache = AnswerCache()
+    newest: dict[str, int | None] = {"ns": None}  # newest pose stamp handled (goal_pose plausibility)
     counts = {"replans": 0, "failures": 0}
     last: dict[str, np.ndarray | None] = {"subgoal": None}
     state = {"plan_error": "", "request_ns": 0}
@@ -131,6 +133,13 @@ def setup(ctx: NodeContext) -> None:
         ctx.health.values.update(counts)
 
     def on_goal(g: PoseStamped) -> None:
+        newest["ns"] = max(newest["ns"] or 0, cache.stamp_ns or 0) or None
+        why = check_pose_input("goal_pose", g.stamp_ns, g.frame_id, g.pose.position_m.x, g.pose.position_m.y,
+                               g.pose.yaw_rad, newest["ns"], grid)  # fmt: skip
+        if why:  # refused (mesa_deploy.nav.pose_input): counted, said, not applied
+            ctx.health.values["refused/goal_pose"] = ctx.health.values.get("refused/goal_pose", 0) + 1
+            ctx.log(f"refused {why}")
+            return
         nav.set_goal(np.array([g.pose.position_m.x, g.pose.position_m.y]))
         cache.reset()
         ctx.health.values["goal"] = f"{g.pose.position_m.x:.2f},{g.pose.position_m.y:.2f}"
