@@ -85,13 +85,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def setup(ctx: NodeContext) -> Any:
-    if ctx.args.nice:
-        ctx.health.values["nice"] = os.nice(ctx.args.nice)
     out = Path(ctx.args.out)
     if not out.parent.exists():
         raise MesaError(f"{out}: directory {out.parent} does not exist")
     rec = McapRecorder(out, ctx.bus.codec, RecorderConfig(flush_period_s=ctx.args.flush_period))
     sink = LatchedOnceRecorder(ctx.bus, rec)
+    if ctx.args.nice:  # only once recording: a restart at nice 10 on a busy machine starts (and records) later
+        ctx.health.values["nice"] = os.nice(ctx.args.nice)
     ctx.health.values["file"] = str(out)
     latched = [t for t in ctx.bus.topics.values() if t.qos.latched]
     deadline = time.monotonic() + ctx.args.expect_timeout

@@ -156,7 +156,9 @@ class StackRun:
         def spec(name: str, argv_fn: Any, final: bool = False) -> NodeSpec:
             # the policy stops after its inputs (no decision can follow its final stop), the recorder last
             stage = {"policy": 1, "recorder": 2, "live_view": 2}.get(name, 0)
-            return NodeSpec(name, argv_fn, self.ready_dir / name, final=final, stop_stage=stage)
+            # the recorder restarts at once: while it is down nothing is recorded (docs/reliability.md)
+            delay = 0.0 if name == "recorder" else None
+            return NodeSpec(name, argv_fn, self.ready_dir / name, final=final, stop_stage=stage, restart_delay_s=delay)
 
         if cfg.record is not None:
             names = list(PIPELINE) + (["sim"] if cfg.scenario is not None else [])

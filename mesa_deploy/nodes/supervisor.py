@@ -6,7 +6,8 @@
   its last word once no inputs come), then 2 (the recorder: it sees everyone's last words). Nothing
   outlives the supervisor.
 * A child that exits (non-zero, or killed by a signal) is restarted (except exit code 2, a
-  configuration error, which fails the run at once) after ``restart_delay_s`` unless it
+  configuration error, which fails the run at once) after ``restart_delay_s`` (per node:
+  ``NodeSpec.restart_delay_s``) unless it
   was restarted ``max_restarts`` times already; then the run has failed. A child marked ``final``
   that exits 0 ends the run (the sim after its last episode).
 * Health: :meth:`Supervisor.heartbeat` is called with a node's name whenever its ``diagnostics`` arrive;
@@ -42,6 +43,7 @@ class NodeSpec:
     final: bool = False  # exit code 0 of this node ends the run
     restart: bool = True
     stop_stage: int = 0  # shutdown order: every node of a stage has exited before the next stage is stopped
+    restart_delay_s: float | None = None  # wait before a restart (None: the supervisor's restart_delay_s)
 
 
 @dataclass
@@ -154,7 +156,8 @@ class Supervisor:
             self.log(
                 f"supervisor: {st.spec.name} exited with {_describe(rc)}: restart {st.restarts}/{self.max_restarts}"
             )
-            time.sleep(self.restart_delay_s)
+            delay = self.restart_delay_s if st.spec.restart_delay_s is None else st.spec.restart_delay_s
+            time.sleep(delay)
             self._spawn(st)
             if self.on_restart is not None:
                 self.on_restart(st.spec.name)
