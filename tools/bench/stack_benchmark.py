@@ -304,12 +304,11 @@ time of successful episodes and its ratio to the straight-line floor and to the 
 (8-connected shortest path on the map inflated by the robot's footprint radius), both less the goal
 tolerance, at v_max; the median path length of successes and its ratio to that Dijkstra path less
 the goal tolerance (8-connected grid paths are up to 8 % longer than the shortest any-angle path, so
-a ratio a little below 1 is possible);
-localisation error against the ground truth (mean of the episodes' means, maximum, and how many
-episodes exceeded 0.3 m); detection precision and recall over visible humans and over all humans in
-range, pooled over the episodes ([metrics.md](metrics.md)); warning-zone intrusion events per
-episode; the smallest robot-human surface gap over all episodes (and the median of the episodes'
-smallest gaps).
+a ratio a little below 1 is possible); localisation error against the ground truth (mean of the
+episodes' means, maximum, and how many episodes exceeded 0.3 m); detection precision and recall over
+visible humans and over all humans in range, pooled over the episodes ([metrics.md](metrics.md));
+warning-zone intrusion events per episode; the smallest robot-human surface gap over all episodes
+(and the median of the episodes' smallest gaps).
 
 """
 
