@@ -9,6 +9,6 @@ these to the bus. See ``docs/navigation.md``.
 
 __all__ = [
     "amcl", "behavior", "costmap", "detection", "global_loc", "laser_model", "loc_health", "map_file",
-    "mixture", "motion_model", "planner", "raycast", "resampling", "safety", "scan", "scan_match", "subgoal",
-    "tracking", "visibility",
+    "mixture", "motion_model", "planner", "pose_input", "raycast", "resampling", "safety", "scan",
+    "scan_match", "subgoal", "tracking", "visibility",
 ]
