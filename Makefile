@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: install demo sim crowd-demo figures readme test test-fast bench lint clean
+.PHONY: install demo sim crowd-demo figures readme stack-figures test test-fast bench lint clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -35,6 +35,11 @@ figures: $(STAMP)
 
 readme: $(STAMP)
 	$(PY) tools/readme.py --demo
+
+## the stack's pictures: every shipped map's benchmark episodes drawn over the map (docs/figures/stack-<map>.png)
+## and docs/stack-benchmark.md (20 lockstep episodes per map: long)
+stack-figures: $(STAMP)
+	nice -n 10 $(PY) tools/bench/stack_benchmark.py
 
 test: $(STAMP)
 	$(PY) -m pytest -q
