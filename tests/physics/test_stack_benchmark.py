@@ -72,7 +72,8 @@ def test_summary_figures_from_records() -> None:
 def test_one_short_episode_writes_a_valid_report_and_a_rerun_resumes(tmp_path: Path) -> None:
     out, work = tmp_path / "docs" / "stack-benchmark.md", tmp_path / "work"
     cmd = [sys.executable, str(ROOT / "tools" / "bench" / "stack_benchmark.py"), "--maps", str(SHORT),
-           "--episodes", "1", "--out", str(out), "--work", str(work)]  # fmt: skip
+           "--episodes", "1", "--out", str(out), "--work", str(work),
+           "--code-version", "test"]  # fmt: skip (other commits landing between the runs must not void the resume)
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=400, check=False)  # ~40 s on a quiet machine
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
     assert "episode seed 1000:" in run.stdout  # progress while running

@@ -339,6 +339,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fresh", action="store_true", help="discard saved results and run every episode")
     ap.add_argument("--timeout-s", type=float, default=None, help="stop one map's run after this many seconds")
     ap.add_argument("--sim-arg", action="append", default=[], help="extra flag for mesa-deploy sim (repeatable)")
+    ap.add_argument("--code-version", default=None, help="label the results with this instead of the git commit "
+                    "(saved results are reused only under the same label)")  # fmt: skip
     ap.add_argument("--report-only", action="store_true", help="run nothing: write the report from the saved "
                     "results of any code version (the versions found are named)")  # fmt: skip
     args = ap.parse_args(argv)
@@ -357,7 +359,7 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         print(f"error: cannot create output folders: {exc}", file=sys.stderr)
         return 2
-    version = code_version()
+    version = args.code_version or code_version()
     command = "nice -n 10 .venv/bin/python tools/bench/stack_benchmark.py" + (
         f" --episodes {args.episodes}" if args.episodes != 20 else "") + (
         f" --seed {args.seed}" if args.seed != 1000 else "") + (f" --maps {args.maps}" if args.maps else "")  # fmt: skip
