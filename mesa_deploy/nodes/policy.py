@@ -99,7 +99,7 @@ def setup(ctx: NodeContext) -> None:
     pub = ctx.bus.publisher(cmd_topic(ctx.bus.topic("cmd_vel"), a.cmd_topic))
     join = StampJoin(("amcl_pose", "humans", "subgoal", "scan"))
     cache = AnswerCache()
-    state = {"v": 0.0, "last_ns": time.monotonic_ns(), "decisions": 0, "stops": 0, "compute_ms": 0.0}
+    state = {"v": 0.0, "last_ns": time.monotonic_ns(), "decisions": 0, "stops": 0, "compute_ms": 0.0, "odom_ns": 0}
     reasons: dict[str, int] = {}
     ctx.health.values["policy"] = desc
     bcfg = BehaviorConfig(movement_time_allowance_s=a.movement_time_allowance,
@@ -123,7 +123,9 @@ def setup(ctx: NodeContext) -> None:
         send = functools.partial(pub.publish, attachment=stamp_attachment(stamp))
         try:
             sd = scan_data(scan)
-            d = core.decide(cs, sd, stamp, stamp)
+            # "now" is the newest stamp this node has (odometry comes straight from the robot; the
+            # joined set went through the pipeline): a set delayed past the input timeout stops the robot
+            d = core.decide(cs, sd, max(stamp, state["odom_ns"]), stamp)
             # the behaviour layer (nodes/behavior_node.py): a recovery overrides the policy's command,
             # through the same safety filter
             b = behavior.step(stamp, pose_to_xy_yaw(pose.pose), np.array([sub.point_m.x, sub.point_m.y]),
@@ -166,6 +168,7 @@ def setup(ctx: NodeContext) -> None:
 
     def on_odom(o: Odometry) -> None:
         state["v"] = float(o.linear_mps.x)
+        state["odom_ns"] = max(state["odom_ns"], int(o.stamp_ns))
 
     ctx.at_exit.append(lambda: pub.publish(CmdVel(0.0, 0.0, time.time_ns())))  # leave the robot stopped
     def on_goal(g: PoseStamped) -> None:
