@@ -97,6 +97,9 @@ def test_twin_drives_to_the_goal(rclpy_env, tmp_path, distro, lidar, offset_s):
         out = _finish(proc, twin)
     moving = [v for _, v, _ in twin.received if v != 0.0]
     assert len(moving) >= 20, out[-2000:]
+    gaps = [b[0] - a[0] for a, b in zip(twin.received, twin.received[1:])]
+    print(f"{len(twin.received)} commands, gap p50 {sorted(gaps)[len(gaps) // 2]:.3f} s max {max(gaps):.3f} s; "
+          f"watchdog stops with the link up: {twin.wd.timeouts}")
 
 
 def test_twin_link_outage_and_policy_kill_stop_within_0_1_m(rclpy_env, tmp_path):
@@ -107,7 +110,9 @@ def test_twin_link_outage_and_policy_kill_stop_within_0_1_m(rclpy_env, tmp_path)
     with TB3Twin(cfg, load_map(resolve_map("corridor")), port) as twin:
         proc = _stack(port, cfg, goal, tmp_path / "run")
         _wait(lambda: twin.moving_time() > 1.5, 120, proc, "1.5 s of driving")
+        report.append(f"watchdog stops while the link was up: {twin.wd.timeouts} in {len(twin.received)} commands")
         # WiFi outage of 2 s while driving
+        _wait(lambda: twin.snapshot()[-1].v > 0.1, 30, proc, "driving at speed")
         t0 = time.monotonic()
         twin.link(False)
         time.sleep(2.0)
@@ -122,6 +127,7 @@ def test_twin_link_outage_and_policy_kill_stop_within_0_1_m(rclpy_env, tmp_path)
         _wait(lambda: twin.moving_time() > m + 1.0, 60, proc, "driving again after the outage")
         pid = _node_pid(proc.pid, "policy")
         assert pid is not None
+        _wait(lambda: twin.snapshot()[-1].v > 0.1, 30, proc, "driving at speed")
         t1 = time.monotonic()
         os.kill(pid, signal.SIGKILL)
         _wait(lambda: twin.blind_travel(t1)[1] < math.inf, 5, proc, "the robot to stop after the kill")
