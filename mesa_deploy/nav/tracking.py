@@ -59,7 +59,7 @@ class TrackerConfig:
     tentative_max_misses: int = 1  # misses that delete a tentative track [-]
     max_coast_s: float = 0.6  # a confirmed track unseen this long is deleted [s]
     radius_smoothing: float = 0.2  # EMA weight of a new radius measurement [-]
-    static_after_s: float = 3.0  # a track that has not moved for this long is a static obstacle [s]
+    static_after_s: float = 8.0  # a track that has not moved for this long is a static obstacle [s]
     static_max_displacement_m: float = 0.3  # "not moved": every measurement this close to the first [m]
     static_margin_m: float = 0.10  # detections within a remembered disc's radius + this are dropped [m]
     static_forget_s: float = 10.0  # a remembered disc no detection confirmed for this long is forgotten [s]

@@ -316,12 +316,13 @@ def pillar_map(with_pillars: bool) -> OccupancyMap:
     return OccupancyMap(data=d, resolution_m=m.resolution_m, source="pillars")
 
 
-def walk_past_pillars(grid: OccupancyMap, n_scans: int = 80, seed: int = 0) -> tuple[list, np.ndarray]:
+def walk_past_pillars(grid: OccupancyMap, n_scans: int = 80, seed: int = 0,
+                      tracker: TrackerConfig | None = None) -> tuple[list, np.ndarray]:
     """The robot drives along y = 5 while one person walks across; scans of the exact pillar discs and
     the person (with the walls of an empty box), placed with a pose off by ~3 cm / 0.5° (a localiser's
     error). Returns the tracks of every scan and the person's (n_scans, 2) positions."""
     rng = np.random.default_rng(seed)
-    det, trk = HumanDetector(grid), MultiTracker()
+    det, trk = HumanDetector(grid), MultiTracker(tracker)
     out, person = [], []
     for k in range(n_scans):
         t = 0.1 * k
@@ -349,7 +350,8 @@ def test_mapped_round_pillars_are_never_tracked_and_the_walking_person_is():
 
 
 def test_unmapped_pillars_become_static_memory_and_the_person_stays_tracked():
-    tracks, person = walk_past_pillars(pillar_map(with_pillars=False), n_scans=90)
+    cfg = TrackerConfig(static_after_s=3.0)  # the default 8 s, shortened to keep the test short
+    tracks, person = walk_past_pillars(pillar_map(with_pillars=False), n_scans=90, tracker=cfg)
     # a track on a pillar is reported (the price, documented) only until it has stood still for
     # static_after_s (a pillar hidden by the person for longer than max_coast_s gets a second track)
     on: dict[int, list[int]] = {}
@@ -359,7 +361,7 @@ def test_unmapped_pillars_become_static_memory_and_the_person_stays_tracked():
                 on.setdefault(h.id, []).append(k)
     assert len(on) >= len(PILLARS)
     for ks in on.values():
-        assert 0.1 * (ks[-1] - ks[0]) <= TrackerConfig().static_after_s
+        assert 0.1 * (ks[-1] - ks[0]) <= cfg.static_after_s
     assert sum(len(ks) for ks in on.values()) < 0.6 * len(PILLARS) * len(tracks)
     seen = sum(any(np.linalg.norm(h.position_xy - person[k]) < 0.3 for h in hs) for k, hs in enumerate(tracks))
     assert seen >= 0.85 * len(tracks)
@@ -367,7 +369,7 @@ def test_unmapped_pillars_become_static_memory_and_the_person_stays_tracked():
 
 def test_a_person_who_stops_after_walking_stays_a_track():
     trk = MultiTracker()
-    for k in range(100):  # walks 2 s at 1 m/s, then stands for 8 s
+    for k in range(140):  # walks 2 s at 1 m/s, then stands for 12 s (longer than static_after_s)
         t = 0.1 * k
         out = trk.update(dets([[min(t, 2.0), 0.0]], round(t * 1e9)))
     assert [h.id for h in out] == [1] and len(trk.static_xyr) == 0
