@@ -64,8 +64,7 @@ and, unless LOST, those ending far from the map at the predicted pose; with fewe
 judges the estimate (``health``: OK / DEGRADED / LOST from the scan-match score, the see-through
 share and the covariance). While not OK: scan-matching relocalisation in a window around the
 odometry track since the last OK estimate (``n_local_relocalisations``); augmented MCL's random
-particles (``max(0, 1 - w_fast/w_slow)``) are drawn only then — in that window while DEGRADED,
-uniformly when LOST; and when the estimate stays suspect (beams through walls or lost evidence) for
+particles (``max(0, 1 - w_fast/w_slow)``) are drawn only then, in that window; and when the estimate stays suspect (beams through walls or lost evidence) for
 ``global_after_updates`` updates over ``global_after_m`` of driving with no local candidate, the
 next update re-seeds globally (``n_relocalisations``, :meth:`ParticleFilter.relocalise_globally`)
 with the odometry track as one more hypothesis that carries a prior bonus and that the estimate
@@ -570,10 +569,12 @@ class ParticleFilter(MixturePhase):
         self.weights = np.full(n, 1.0 / n)
 
     def _random_poses(self, n: int) -> np.ndarray:
-        """Augmented MCL's random particles: in the local window around the track while DEGRADED
-        (a symmetric look-alike far away cannot enter), uniform over free space when LOST."""
+        """Augmented MCL's random particles, drawn in the local window around the odometry track (a
+        symmetric look-alike far away cannot enter: one uniform particle on the 180° twin of a
+        point-symmetric room can take the whole weight); uniform over free space only without a
+        track. Far-away poses are the job of the global relocalisation, which keeps the track."""
         track = self._track_pose(self._odom_last) if self._odom_last is not None else None
-        if self.monitor.state == Health.LOST or track is None:
+        if track is None:
             return self._uniform_poses(n)
         hc = self.config.health
         radius = min(hc.local_max_m, hc.local_radius_m + hc.local_growth * self._driven_m)
