@@ -230,6 +230,7 @@ class ParticleFilter(MixturePhase):
         self._suspect_m = 0.0  # odometry distance over the current run of suspect updates [m]
         self._step_m = 0.0  # odometry distance of the last update [m]
         self._track_label: int | None = None  # mixture phase: label of the odometry-track hypothesis
+        self._n_idle = 0  # gated scans in a row while not OK (idle checks)
         self._reseed_extra = False
         self._good: tuple[np.ndarray, np.ndarray] | None = None  # (pose, odom) of the last OK update
         self._driven_m = 0.0  # odometry distance since the last OK update [m]
@@ -337,7 +338,7 @@ class ParticleFilter(MixturePhase):
             d = math.hypot(odom[0] - self._odom_last[0], odom[1] - self._odom_last[1])
             a = abs(float(wrap(odom[2] - self._odom_last[2])))
             if d < self.config.update_min_d_m and a < self.config.update_min_a_rad:
-                return False
+                return self._idle_check(odom, scan, people, d, a)
             self.particles = sample(self.particles, self._odom_last, odom, self.config.motion, self.rng)
             self._driven_m += d
             self._step_m = d
@@ -377,6 +378,25 @@ class ParticleFilter(MixturePhase):
         if self._n_updates % self.config.resample_interval == 0:
             self._resample()
         return True
+
+    def _idle_check(self, odom: np.ndarray, scan: ScanData, people: np.ndarray | None, d: float, a: float) -> bool:
+        """A robot standing still gets no filter update (gating); every ``idle_check_scans``-th such
+        scan still runs the health check (and, when it is bad, the local relocalisation) on it, without
+        particle weighting, so a robot pushed while waiting is noticed and found again without motion.
+        True when that moved the cloud."""
+        hc = self.config.health
+        if self._estimate is None or self._mixture is not None or d > hc.idle_max_d_m or a > hc.idle_max_a_rad:
+            self._n_idle = 0
+            return False
+        self._n_idle += 1
+        if self._n_idle % hc.idle_check_scans:
+            return False
+        checked, _, _, _ = reject_beams(self.grid, self.field.distance_m, scan, self.pose_at(odom),
+                                        np.asarray(self.config.sensor_offset_xy_yaw), people, hc)
+        before = self.n_local_relocalisations
+        self._step_m = 0.0  # no driving: the global trigger's distance does not grow
+        self._check_health(checked, self._odom_last)
+        return self.n_local_relocalisations > before
 
     def _mean_pose(self) -> np.ndarray:
         w = self.weights

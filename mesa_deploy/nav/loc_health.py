@@ -89,6 +89,9 @@ class HealthConfig:
     local_margin_nats: float = 0.1  # candidate must beat the estimate by this per scored beam [nat]
     confirm_updates: int = 2  # ... on this many consecutive updates [-]
     confirm_xy_m: float = 0.2  # consecutive candidates agree within this (odometry carried) [m]
+    idle_check_scans: int = 5  # standing still: health check (+ local search if bad) every this many scans [-]
+    idle_max_d_m: float = 0.05  # ... "still": odometry within this of the last update [m]
+    idle_max_a_rad: float = 0.05  # ... and within this rotation [rad]
     global_after_updates: int = 4  # suspect this many updates in a row with no local candidate ... [-]
     global_after_m: float = 1.0  # ... and over this much driving → global relocalisation [m]
     global_max_updates: int = 30  # ... or suspect this many updates whatever the driving [-]
@@ -99,14 +102,15 @@ class HealthConfig:
         for name in ("hit_m", "degraded_score", "degraded_through", "degraded_std_m", "lost_score", "lost_through",
                      "person_margin_m", "person_radius_m", "max_track_age_s", "unknown_margin_m", "unmapped_m", "local_radius_m",
                      "local_growth", "local_max_m", "local_yaw_rad", "local_yaw_growth", "local_step_m",
-                     "local_margin_nats", "confirm_xy_m", "track_prior_nats", "global_after_m", "switch_nats"):
+                     "local_margin_nats", "confirm_xy_m", "track_prior_nats", "global_after_m", "switch_nats",
+                     "idle_max_d_m", "idle_max_a_rad"):
             v = getattr(self, name)
             if not math.isfinite(v) or v < 0:
                 raise ConfigError(f"HealthConfig: field '{name}' must be finite and ≥ 0, got {v!r}")
         if self.local_step_m <= 0:
             raise ConfigError(f"HealthConfig: field 'local_step_m' must be > 0, got {self.local_step_m!r}")
         for name in ("degraded_updates", "lost_updates", "recover_updates", "local_yaw_n", "local_refine",
-                     "confirm_updates", "global_after_updates", "global_max_updates"):
+                     "confirm_updates", "global_after_updates", "global_max_updates", "idle_check_scans"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"HealthConfig: field '{name}' must be ≥ 1, got {getattr(self, name)!r}")
         if not 0.0 <= self.unmapped_max_fraction <= 1.0:

@@ -290,3 +290,26 @@ def test_raycast_unaffected_by_symmetry_helper(sym):
     r1 = raycast(sym, p, angles, 3.5)
     r2 = raycast(sym, twin(p), angles, 3.5)
     assert np.allclose(np.nan_to_num(r1, posinf=9), np.nan_to_num(r2, posinf=9), atol=0.06)
+
+
+def test_a_robot_pushed_while_standing_still_is_relocalised_without_moving(room):
+    """Pushed 0.2 m sideways while waiting (the odometry sees nothing, no filter update passes the
+    gate): the idle checks flag it and the local search moves the cloud back within 30 scans."""
+    rng = np.random.default_rng(9)
+    true = np.array([3.0, 2.0, 0.0])
+    pf = _filter(room)
+    pf.set_pose(true, np.diag([0.05**2, 0.05**2, 0.02**2]))
+    odom = np.zeros(3)
+    step = np.array([0.26, 0.0, 0.0])
+    for _ in range(3):
+        pf.update(odom, synthetic_scan(room, true, sensor_offset=OFFSET, noise_std_m=0.01, rng=rng))
+        true, odom = compose(true, step), compose(odom, step)
+    pf.update(odom, synthetic_scan(room, true, sensor_offset=OFFSET, noise_std_m=0.01, rng=rng))
+    pushed = true + np.array([0.05, 0.2, 0.03])
+    errs = []
+    for _ in range(30):
+        assert not pf.update(odom, synthetic_scan(room, pushed, sensor_offset=OFFSET, noise_std_m=0.01, rng=rng)) \
+            or pf.n_local_relocalisations >= 1
+        errs.append(np.hypot(*(pf.pose_at(odom)[:2] - pushed[:2])))
+    assert errs[0] > 0.15 and pf.n_local_relocalisations >= 1
+    assert errs[-1] < 0.05 and pf.n_relocalisations == 0
