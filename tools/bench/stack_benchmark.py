@@ -196,7 +196,10 @@ def summarise(case: MapCase, recs: list[dict[str, Any]]) -> dict[str, Any]:
         "dijkstra_done_m": max(case.dijkstra_m - case.sim.robot.goal_tolerance_m, 1e-9),
         "loc_mean": float(np.mean(loc)) if loc else math.nan, "loc_max": max(loc_max) if loc_max else math.nan,
         "episodes_loc_over_0_3": sum(v > 0.3 for v in loc_max),
-        "precision": tp / (tp + fp) if tp + fp else math.nan, "recall": tp / (tp + fn) if tp + fn else math.nan,
+        # precision as the summary's (EpisodeResult.precision): a track on any true human, visible or not, is correct
+        "precision": ((tp_all if has_all else tp) / ((tp_all if has_all else tp) + fp)
+                      if (tp_all if has_all else tp) + fp else math.nan),
+        "recall": tp / (tp + fn) if tp + fn else math.nan,
         "recall_all": tp_all / (tp_all + fn_all) if has_all and tp_all + fn_all else math.nan,
         "contacts_robot": sum(int(r.get("contacts_robot") or 0) for r in recs),
         "contacts_human": sum(int(r.get("contacts_human") or 0) for r in recs),
