@@ -34,6 +34,7 @@ def test_files_are_private_and_the_password_is_never_shown(tmp_path):
     cred = RunCredentials.generate()
     assert cred != RunCredentials.generate() and len(cred.password) >= 32
     hub, node = cred.write(tmp_path)
+    assert cred.user in node.read_text() and cred.password in node.read_text()
     d = tmp_path / "zenoh"
     assert stat.S_IMODE(d.stat().st_mode) == 0o700
     assert {p.name: stat.S_IMODE(p.stat().st_mode) for p in d.iterdir()} == {
@@ -64,7 +65,7 @@ def test_a_strangers_cmd_vel_and_goal_pose_are_refused(tmp_path):
         for name, conf in strangers.items():
             try:
                 s = zenoh.open(conf)
-            except Exception:  # noqa: BLE001 - zenoh.ZError: no session, as wanted
+            except Exception:  # noqa: BLE001, S112 - zenoh.ZError: no session, as wanted
                 continue
             opened.append(name)  # a peer opens alone; it must still get nothing to the hub
             for _ in range(20):
