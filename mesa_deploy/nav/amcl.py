@@ -474,7 +474,7 @@ class ParticleFilter(MixturePhase):
         refined = refine_poses(self._dfield, pts, np.vstack([est[None], top]), g.match).poses_xy_yaw
         poses = np.vstack([est[None], refined])  # index 0: the estimate itself, unrefined
         sc = self.field.score(poses, scan, off, allow_skip=False)
-        through, _ = see_through(self.field, poses, scan, off, g)
+        through, checked = see_through(self.field, poses, scan, off, g)
         ll = sc.loglik_all + g.see_through_loglik * through
         # the candidate must stay in the window around the track (refinement may walk out of it)
         inside = np.hypot(poses[:, 0] - track[0], poses[:, 1] - track[1]) <= radius + hc.local_step_m
@@ -487,6 +487,15 @@ class ParticleFilter(MixturePhase):
             self._cand = None
             return False
         pose = poses[best]
+        # the health numbers must not get worse there (a crowd can make a wrong pose's likelihood larger)
+        last = self.monitor.last
+        score_c, _ = hit_score(self.field.distance_at, scan, pose, off, hc.hit_m)
+        frac_c = through[best] / checked[best] if checked[best] >= g.min_checked_beams else float("nan")
+        through_worse = math.isfinite(last.through) and not frac_c <= last.through  # NaN: not checkable there
+        inside_wall = float(self.field.distance_at(pose[None, :2])[0]) < hc.local_clearance_m
+        if score_c < last.score or through_worse or inside_wall:
+            self._cand = None
+            return False
         n = 1
         if self._cand is not None:
             prev_pose, prev_odom, k = self._cand

@@ -33,7 +33,9 @@ odometry since — whose radius grows with the distance driven since (``local_ra
 ``local_growth`` · d, at most ``local_max_m``; yaw likewise). A candidate replaces the estimate only
 when it beats the estimate's own (refined) score by ``local_margin_nats`` per beam on
 ``confirm_updates`` consecutive updates, each time within ``confirm_xy_m`` of the previous candidate
-carried by odometry. A look-alike place far from the track (the 180°-rotated twin of a
+carried by odometry, and when its ``score`` is not lower and its ``through`` not higher than the
+estimate's (people the detector missed can make a wrong pose's likelihood larger; a pose with too
+few checkable beams does not pass), at least ``local_clearance_m`` from an occupied cell. A look-alike place far from the track (the 180°-rotated twin of a
 point-symmetric room) is never inside the window, so it cannot win on one lucky scan.
 """
 
@@ -88,6 +90,7 @@ class HealthConfig:
     local_refine: int = 8  # candidates polished by Gauss–Newton [-]
     local_margin_nats: float = 0.1  # candidate must beat the estimate by this per scored beam [nat]
     confirm_updates: int = 2  # ... on this many consecutive updates [-]
+    local_clearance_m: float = 0.1  # ... and lie at least this far from an occupied cell (the robot's body) [m]
     confirm_xy_m: float = 0.2  # consecutive candidates agree within this (odometry carried) [m]
     idle_check_scans: int = 5  # standing still: health check (+ local search if bad) every this many scans [-]
     idle_max_d_m: float = 0.05  # ... "still": odometry within this of the last update [m]
@@ -103,7 +106,7 @@ class HealthConfig:
                      "person_margin_m", "person_radius_m", "max_track_age_s", "unknown_margin_m", "unmapped_m", "local_radius_m",
                      "local_growth", "local_max_m", "local_yaw_rad", "local_yaw_growth", "local_step_m",
                      "local_margin_nats", "confirm_xy_m", "track_prior_nats", "global_after_m", "switch_nats",
-                     "idle_max_d_m", "idle_max_a_rad"):
+                     "idle_max_d_m", "idle_max_a_rad", "local_clearance_m"):
             v = getattr(self, name)
             if not math.isfinite(v) or v < 0:
                 raise ConfigError(f"HealthConfig: field '{name}' must be finite and ≥ 0, got {v!r}")
