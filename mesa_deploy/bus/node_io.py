@@ -329,14 +329,16 @@ class Bus:
         self._subscriptions.append(sub)
         return sub
 
-    def subscribe_raw(self, key_expr: str, callback: Callable[[str, bytes, str], None]) -> Subscription:
-        """``callback(key, payload, encoding)`` for every sample matching ``key_expr`` (e.g. ``"**"``)."""
+    def subscribe_raw(self, key_expr: str, callback: Callable[..., None], *, with_attachment: bool = False) -> Subscription:
+        """``callback(key, payload, encoding)`` for every sample matching ``key_expr`` (e.g. ``"**"``);
+        ``with_attachment``: ``callback(key, payload, encoding, attachment)`` (bytes or None)."""
         sub = Subscription(None, key_expr)
 
         def handle(sample: Any) -> None:
             sub.received += 1
             try:
-                callback(str(sample.key_expr), sample.payload.to_bytes(), str(sample.encoding))
+                args = (str(sample.key_expr), sample.payload.to_bytes(), str(sample.encoding))
+                callback(*args, _attachment(sample)) if with_attachment else callback(*args)
             except Exception as exc:
                 sub.callback_errors += 1
                 sub.last_error = f"{type(exc).__name__}: {exc}"

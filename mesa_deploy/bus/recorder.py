@@ -14,6 +14,7 @@ and footer, and :func:`mesa_deploy.bus.mcap_tools.recover` rewrites it as a comp
 
 from __future__ import annotations
 
+import collections
 import threading
 import time
 from dataclasses import dataclass
@@ -24,9 +25,11 @@ from mcap.writer import CompressionType, Writer
 
 from ..errors import CodecError, MesaError
 from .codec import Codec, get_codec
+from .stamp_tag import attachment_stamp
 from .topics import Topic, key_for, topic_for_key, topic_table
 
 LIBRARY = "mesa-deploy"
+DEDUP_WINDOW = 16  # recent (stamp, payload) pairs per topic a resent sample is compared with
 
 
 @dataclass(frozen=True)
@@ -194,6 +197,13 @@ class BusRecorder:
     ``cdr`` channel decodes with rosbags and ``mcap_ros2`` (one malformed sample would otherwise stop
     a reader of the whole file at that point). A payload that does not decode is counted in
     :attr:`undecodable` (by topic, with the last reason in :attr:`last_undecodable`), not recorded.
+
+    A resent sample is recorded once: a payload identical to one of the last
+    :data:`DEDUP_WINDOW` of its topic, carrying the same non-zero stamp (its header's, or the
+    answered-scan tag of :mod:`.stamp_tag` on an unstamped ``cmd_vel``), is counted in
+    :attr:`duplicates`, not written. The lockstep sim re-publishes a step's scan and odometry when an
+    answer is late and every node replays its answer; without this the recording of a seeded run
+    would depend on the machine's timing. A sample without a stamp is always written.
     """
 
     def __init__(self, bus: Any, recorder: McapRecorder) -> None:
@@ -202,13 +212,16 @@ class BusRecorder:
         self.skipped: dict[str, int] = {}
         self.undecodable: dict[str, int] = {}
         self.last_undecodable = ""
+        self.duplicates: dict[str, int] = {}
+        self._dedup_lock = threading.Lock()
+        self._recent: dict[str, collections.deque[tuple[int, bytes]]] = {}
         ns = bus.settings.namespace
         self._namespace = ns
-        self.subscription = bus.subscribe_raw(f"{ns}/**" if ns else "**", self._on_sample)
+        self.subscription = bus.subscribe_raw(f"{ns}/**" if ns else "**", self._on_sample, with_attachment=True)
 
-    def feed(self, key: str, payload: bytes, encoding: str) -> None:
+    def feed(self, key: str, payload: bytes, encoding: str, attachment: bytes | None = None) -> None:
         """Handle one sample as if the subscription had delivered it (e.g. a latched topic's query reply)."""
-        self._on_sample(key, payload, encoding)
+        self._on_sample(key, payload, encoding, attachment)
 
     def _msgtype(self, topic_name: str, encoding: str) -> str | None:
         row = self.bus.topics.get(topic_name.lstrip("/"))
@@ -220,19 +233,38 @@ class BusRecorder:
                 return msgtype
         return None
 
-    def _on_sample(self, key: str, payload: bytes, encoding: str) -> None:
+    def _on_sample(self, key: str, payload: bytes, encoding: str, attachment: bytes | None = None) -> None:
         topic_name = topic_for_key(key, self._namespace)
         msgtype = self._msgtype(topic_name, encoding) if topic_name else None
         if topic_name is None or msgtype is None:
             self.skipped[key] = self.skipped.get(key, 0) + 1
             return
         try:
-            self.recorder.codec.decode(msgtype, payload)
+            msg = self.recorder.codec.decode(msgtype, payload)
         except CodecError as exc:
             self.undecodable[topic_name] = self.undecodable.get(topic_name, 0) + 1
             self.last_undecodable = f"{topic_name}: {exc}"
             return
+        stamp = _stamp_of(msg, attachment)
+        if stamp:
+            with self._dedup_lock:
+                recent = self._recent.setdefault(topic_name, collections.deque(maxlen=DEDUP_WINDOW))
+                if (stamp, payload) in recent:
+                    self.duplicates[topic_name] = self.duplicates.get(topic_name, 0) + 1
+                    return
+                recent.append((stamp, payload))
         self.recorder.write(topic_name, msgtype, payload)
+
+
+def _stamp_of(msg: Any, attachment: bytes | None) -> int:
+    """A decoded sample's stamp [ns]: its header's, else the answered-scan tag; 0 when it has none."""
+    header = getattr(msg, "header", None)
+    transforms = getattr(msg, "transforms", None)  # tf2_msgs/TFMessage: the first transform's header
+    if header is None and transforms:
+        header = transforms[0].header
+    if header is not None:
+        return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+    return attachment_stamp(attachment) or 0
 
 
 def fetch_latched(bus: Any, topics: list[Any], feed: BusRecorder, timeout_s: float = 0.2) -> None:

@@ -39,7 +39,7 @@ class LatchedOnceRecorder(BusRecorder):
         self.heard: set[str] = set()  # names of the nodes whose diagnostics were recorded
         super().__init__(bus, recorder)
 
-    def _on_sample(self, key: str, payload: bytes, encoding: str) -> None:
+    def _on_sample(self, key: str, payload: bytes, encoding: str, attachment: bytes | None = None) -> None:
         name = (topic_for_key(key, self._namespace) or "").lstrip("/")
         if name in self._latched:
             with self._guard:
@@ -54,7 +54,7 @@ class LatchedOnceRecorder(BusRecorder):
                 names = set()
             with self._guard:
                 self.heard |= names
-        super()._on_sample(key, payload, encoding)
+        super()._on_sample(key, payload, encoding, attachment)
 
 
 # Niceness increment of the recorder process. It hears every sample and compresses a chunk every flush
@@ -106,7 +106,8 @@ def setup(ctx: NodeContext) -> Any:
             while not ctx.stop.wait(0.2):
                 fetch_latched(ctx.bus, [t for t in latched if t.name not in sink.seen], sink)
                 ctx.health.values.update(messages=rec.count, skipped=sum(sink.skipped.values()),
-                                         undecodable=sum(sink.undecodable.values()))
+                                         undecodable=sum(sink.undecodable.values()),
+                                         duplicates=sum(sink.duplicates.values()))
         finally:
             sink.subscription.undeclare()
             rec.close()

@@ -406,3 +406,24 @@ def test_bus_recorder_records_only_payloads_that_decode(tmp_path):
     assert sink.undecodable == {"/scan": 80, "/cmd_vel": 40} and "Twist" in sink.last_undecodable
     rb, mc = read_both(path)
     assert {k: len(v) for k, v in rb.items()} == {k: len(v) for k, v in mc.items()} == {"/scan": 40, "/cmd_vel": 40}
+
+
+def test_bus_recorder_records_a_resent_stamped_sample_once(tmp_path):
+    """A lockstep resend re-publishes identical stamped samples: recorded once. Unstamped samples
+    (a Humble Twist without the answered-scan tag) are always recorded."""
+    from mesa_deploy.bus.stamp_tag import stamp_attachment
+
+    path = tmp_path / "dups.mcap"
+    with Bus(hub_settings(free_loopback_port())) as bus:
+        rec = McapRecorder(path, bus.codec)
+        sink = BusRecorder(bus, rec)
+        for i in range(1, 11):
+            for _ in range(3):  # the original and two resends
+                sink.feed("scan", encode(scan(i)), "")
+                sink.feed("cmd_vel", encode(CmdVel(0.2, 0.0)), "", stamp_attachment(i))
+            sink.feed("cmd_vel", encode(CmdVel(0.2, 0.0)), "")  # untagged, same payload: kept every time
+        sink.feed("scan", encode(scan(3)), "")  # an older stamp again, still in the window: a duplicate
+        rec.close()
+    assert sink.duplicates == {"/scan": 21, "/cmd_vel": 20}
+    rb, mc = read_both(path)
+    assert {k: len(v) for k, v in rb.items()} == {k: len(v) for k, v in mc.items()} == {"/scan": 10, "/cmd_vel": 20}
