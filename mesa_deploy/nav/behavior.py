@@ -23,8 +23,9 @@ BACK_UP    Nav2 ``BackUp``: reverse ``backup_dist_m`` at ``backup_speed_mps``, a
 SPIN       Nav2 ``Spin``: rotate ``spin_dist_rad`` in place at ``spin_speed_radps`` toward the sub-goal
            side, at most ``spin_time_allowance_s`` (the burger's circular footprint cannot hit anything
            by rotating in place).
-REPLAN     Nav2 ``ClearEntireCostmap`` + ``ComputePathToPose``: one stopped step that asks the planner
-           for a new path with the people as temporary cost (an alternative route if one exists).
+REPLAN     Nav2 ``ClearEntireCostmap`` + ``ComputePathToPose``: asks the planner for a new path with
+           the people as temporary cost (an alternative route if one exists) and stands still for
+           ``replan_wait_s`` while it comes.
 GIVE_UP    terminal: the robot stops; :attr:`BehaviorOutput.give_up` says why
            (``blocked by people at door/narrow passage (6.0, 4.3) for 60 s``, ``localisation lost``,
            ``goal in an obstacle``, ``no path to goal``, ``no progress at (x, y) after 6 recoveries``).
@@ -82,6 +83,7 @@ class BehaviorConfig:
     spin_dist_rad: float = math.pi / 2  # Nav2 Spin spin_dist (default tree: 1.57 rad) [rad]
     spin_speed_radps: float = 1.0  # Nav2 behavior_server max_rotational_vel [rad/s]
     spin_time_allowance_s: float = 10.0  # Nav2 Spin time_allowance [s]
+    replan_wait_s: float = 0.6  # REPLAN stands still this long: the planner replans 0.5 s after the request [s]
     max_recoveries: int = 6  # Nav2 RecoveryNode number_of_retries (default tree: 6) [-]
     loc_lost_s: float = 20.0  # localisation LOST this long in a row → GIVE_UP (its own recovery needs ~10 s) [s]
     plan_error_s: float = 5.0  # the planner failing this long → GIVE_UP with its reason [s]
@@ -364,7 +366,9 @@ class BehaviorMachine:
                                                             "replanning with people as cost"), "clear")  # fmt: skip
             return self._out(None)
         if self.mode is Mode.REPLAN:
-            return self._out(self._go(inp, Mode.FOLLOW, "new path requested"))
+            if elapsed >= cfg.replan_wait_s - 1e-9:
+                return self._out(self._go(inp, Mode.FOLLOW, "new path requested"))
+            return self._out(None)
         assert self._mode_pose is not None
         if self.mode is Mode.BACK_UP:
             moved = float(np.hypot(*(pose[:2] - self._mode_pose[:2])))

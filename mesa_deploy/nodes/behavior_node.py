@@ -16,7 +16,9 @@ transition (before the ``cmd_vel`` of that step), status ``policy/behavior``: me
 ``t=… s FROM -> TO: why``, values ``stamp_ns`` (the scan stamp it answers), ``from``, ``to``, ``why``,
 ``replan`` (``clear`` when the planner must clear and replan), ``people`` (``x,y,r;…`` of the tracked
 humans, the replan's temporary cost) and ``give_up`` (the reason, in GIVE_UP). The planner node reacts
-to ``replan``, the sim node ends the episode on ``give_up`` and the launcher prints the reason in the
+to ``replan`` at its first pose stamped at least :data:`REPLAN_DELAY_S` after the request (in
+lockstep the request has that much sim time to arrive, so the new path starts at the same step in
+every run; the behaviour stands still in REPLAN meanwhile), the sim node ends the episode on ``give_up`` and the launcher prints the reason in the
 episode summary. No new topic and no new message type: a Nav2 user reads the same transitions in
 ``rqt_robot_monitor``.
 
@@ -38,6 +40,7 @@ from ..nav.behavior import BehaviorConfig, BehaviorInput, BehaviorMachine, Behav
 from ..nav.scan import ScanData, scan_to_points
 
 STATUS_NAME = "policy/behavior"
+REPLAN_DELAY_S = 0.5  # the planner applies a replan request at its first pose this much later (sim time) [s]
 _LEVEL = {Mode.FOLLOW: DiagnosticStatus.OK, Mode.GIVE_UP: DiagnosticStatus.ERROR}
 
 
@@ -126,4 +129,4 @@ class BehaviorWiring:
         return out
 
 
-__all__ = ["STATUS_NAME", "BehaviorWiring", "parse_people", "people_value", "stamp_value"]
+__all__ = ["REPLAN_DELAY_S", "STATUS_NAME", "BehaviorWiring", "parse_people", "people_value", "stamp_value"]

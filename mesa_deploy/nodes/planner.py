@@ -11,8 +11,9 @@ goal``, ``goal outside the map``, ``start in an obstacle`` (usually a lost local
 ``start outside the map``.
 
 Replan requests come from the behaviour layer (:mod:`.behavior_node`): a ``policy/behavior`` status on
-``diagnostics`` with ``replan`` = ``clear`` makes the next pose replan with its ``people`` as temporary
-cost (:meth:`~mesa_deploy.nav.subgoal.Navigator.request_replan`). Every replan and every change of the
+``diagnostics`` with ``replan`` = ``clear`` makes the first pose stamped ``REPLAN_DELAY_S`` (0.5 s) or
+more after the request replan with its ``people`` as temporary cost (a fixed sim-time delay, so a
+lockstep run replans at the same step whenever the request arrives) (:meth:`~mesa_deploy.nav.subgoal.Navigator.request_replan`). Every replan and every change of the
 planning error is one line in the node's log.
 """
 
@@ -29,7 +30,7 @@ from ..nav.costmap import InflationConfig, inflate
 from ..nav.planner import GoalOccupied, GoalOutsideMap, StartOccupied, StartOutsideMap, Unreachable
 from ..nav.pose_input import check_pose_input
 from ..nav.subgoal import Navigator, SubgoalConfig
-from .behavior_node import STATUS_NAME, parse_people, stamp_value
+from .behavior_node import REPLAN_DELAY_S, STATUS_NAME, parse_people, stamp_value
 from .convert import grid_from_record, pose_to_xy_yaw
 from .runtime import NodeContext, run_node
 from .sync import AnswerCache
@@ -83,6 +84,7 @@ def setup(ctx: NodeContext) -> None:
     counts = {"replans": 0, "failures": 0}
     last: dict[str, np.ndarray | None] = {"subgoal": None}
     state = {"plan_error": "", "request_ns": 0}
+    requests: list[tuple[int, np.ndarray, np.ndarray, str]] = []  # (apply at stamp, people, radii, reason)
     ctx.health.values["plan_error"] = ""
 
     def set_plan_error(reason: str, detail: str, stamp_ns: int) -> None:
@@ -100,6 +102,9 @@ def setup(ctx: NodeContext) -> None:
             return
         xy = pose_to_xy_yaw(p.pose)[:2]
         answers = []
+        while requests and p.stamp_ns >= requests[0][0]:
+            _, people, radius, why = requests.pop(0)
+            nav.request_replan(people, radius, reason=why)
         try:
             step = nav.update(xy)
         except PlanningError as exc:
@@ -142,6 +147,7 @@ def setup(ctx: NodeContext) -> None:
             return
         nav.set_goal(np.array([g.pose.position_m.x, g.pose.position_m.y]))
         cache.reset()
+        requests.clear()
         ctx.health.values["goal"] = f"{g.pose.position_m.x:.2f},{g.pose.position_m.y:.2f}"
         ctx.log(f"new goal ({g.pose.position_m.x:.2f}, {g.pose.position_m.y:.2f})")
 
@@ -154,7 +160,7 @@ def setup(ctx: NodeContext) -> None:
             if v.get("replan") and stamp > state["request_ns"]:  # each request once (retries re-send it)
                 state["request_ns"] = stamp
                 people, radius = parse_people(v.get("people", ""))
-                nav.request_replan(people, radius, reason=v["replan"])
+                requests.append((stamp + round(REPLAN_DELAY_S * 1e9), people, radius, v["replan"]))
                 ctx.log(f"replan '{v['replan']}' requested at stamp {stamp} with {len(people)} people as cost")
 
     ctx.subscribe("goal_pose", on_goal)

@@ -78,8 +78,12 @@ def test_no_progress_triggers_back_up_then_spin_then_replan():
         if out.mode is not Mode.FOLLOW:
             break
     assert out.mode is Mode.REPLAN and out.replan == "clear" and out.command == (0.0, 0.0)
-    out = m.step(inp(t + (k + 1) * DT, xy=(x, 0.0), yaw=yaw))
-    assert out.mode is Mode.FOLLOW and not out.replan
+    t_replan, t = t + k * DT, t + k * DT
+    while m.mode is Mode.REPLAN:  # stands still while the planner's new path comes
+        t += DT
+        out = m.step(inp(t, xy=(x, 0.0), yaw=yaw))
+        assert not out.replan and (out.mode is Mode.FOLLOW or out.command == (0.0, 0.0))
+    assert out.mode is Mode.FOLLOW and t - t_replan == pytest.approx(0.6, abs=1e-6)
 
 
 def test_deadlock_against_the_filter_recovers_within_deadlock_time():
