@@ -42,6 +42,7 @@ stack-figures: $(STAMP)
 	nice -n 10 $(PY) tools/bench/stack_benchmark.py
 
 test: $(STAMP)
+	$(VENV)/bin/ruff check mesa_deploy tests tools robot_side
 	$(PY) -m pytest -q
 
 test-fast: $(STAMP)
@@ -51,7 +52,7 @@ bench: $(STAMP)
 	for f in tools/bench/*.py; do echo "== $$f"; $(PY) $$f; done
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check mesa_deploy tests tools
+	$(VENV)/bin/ruff check mesa_deploy tests tools robot_side
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -1,5 +1,5 @@
-# Imitation only (what the shipped models are, this session): 3000 ORCA demonstrations, 3 epochs of Adam.
-# The RL phase (configs/train/mesa-paper.yaml) degraded every policy in this session's runs; see the model cards.
+# Imitation only: 3000 ORCA demonstrations, 3 epochs of Adam.
+# The paper's RL phase on top of it is configs/train/mesa-paper.yaml; see the model cards.
 il_episodes: 3000
 il_epochs: 3
 il_batch_size: 128

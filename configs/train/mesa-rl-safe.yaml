@@ -1,6 +1,6 @@
 # MeSA value RL on grouped-10 from the imitation result, as mesa-rl.yaml (16-step TD targets, half of each
 # mini-batch from the demonstrations, ε 0.05), but a collision costs -2.5 instead of the paper's -0.25 during
-# training (evaluation keeps the paper's reward). Session 3 experiment: does pricing collisions 10x higher
+# training (evaluation keeps the paper's reward). The question it answers: does pricing collisions 10x higher
 # buy the SR the paper reports, and at what time cost?
 world:
   reward:

@@ -1,6 +1,6 @@
 # Continuation of mesa-rl-safe2.yaml from its shipped state (episode 960): 3200 more RL episodes, run seed 2
 # (new training episodes), collision -5 during training (20x the paper's -0.25), every validated state kept.
-# Session 4 shipped its state after 640 episodes (picked on 500 validation episodes, docs/learning.md).
+# The shipped model is its state after 640 episodes (picked on 500 validation episodes, docs/learning.md).
 world:
   reward:
     collision_penalty: -5.0

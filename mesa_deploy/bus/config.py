@@ -2,7 +2,7 @@
 
 How local processes find each other (no multicast, no gossip)
 -------------------------------------------------------------
-Multicast and gossip scouting are both off (DESIGN §8, issue 8), so discovery needs one known
+Multicast and gossip scouting are both off (loopback-only defaults), so discovery needs one known
 address. The launcher picks a free loopback port ``P`` (:func:`free_loopback_port`); its own
 session is a zenoh **router** listening on ``tcp/127.0.0.1:P`` (:func:`hub_settings`) and every
 node is a zenoh **client** of it (:func:`node_settings`: ``--mode client --connect

@@ -62,7 +62,7 @@ class FoxgloveSink:
         self.subscribers = 0
         try:
             self.server = fg.start_server(name="mesa-deploy", host=LOOPBACK, port=port, server_listener=self)
-        except Exception as exc:  # noqa: BLE001  # the SDK raises its own error types (port in use, ...)
+        except Exception as exc:  # the SDK raises its own error types (port in use, ...)
             raise MesaError(f"foxglove server on {LOOPBACK}:{port}: {exc}") from exc
         self.port = int(self.server.port)
 

@@ -370,7 +370,7 @@ class Bus:
         return None
 
     def wait_for_peers(self, n: int = 1, timeout_s: float = 5.0) -> bool:
-        """Block until this session sees at least ``n`` peers or routers; False on timeout."""
+        """Block until the zenoh session sees at least ``n`` peers or routers; False on timeout."""
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             info = self.session.info

@@ -196,12 +196,12 @@ def human_velocities(cfg: WorldConfig, state: CrowdState) -> np.ndarray:
     extra = {}
     if cfg.robot.visible:
         B = state.batch_size
-        extra = dict(
-            extra_pos=state.robot_pos[:, None, :],
-            extra_vel=state.robot_vel[:, None, :],
-            extra_radius=np.full((B, 1), cfg.robot.radius_m),
-            extra_active=~state.done[:, None],
-        )
+        extra = {
+            "extra_pos": state.robot_pos[:, None, :],
+            "extra_vel": state.robot_vel[:, None, :],
+            "extra_radius": np.full((B, 1), cfg.robot.radius_m),
+            "extra_active": ~state.done[:, None],
+        }
     args = (state.human_pos, state.human_vel, pref, state.human_radius, state.human_v_pref, state.human_active)
     if cfg.human_model == "orca":
         return orca_velocities(*args, cfg.dt_s, cfg.orca, walls=walls, **extra)

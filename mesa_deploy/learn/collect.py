@@ -3,6 +3,7 @@ the joint-state transitions (s, r, s', terminal, action label) of every live ste
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -113,7 +114,7 @@ def n_step_transitions(c: Collected, n: int, discount: float) -> tuple[np.ndarra
     starts = np.r_[True, c.episode[1:] != c.episode[:-1]]
     ends = np.zeros(K, dtype=np.int64)
     bounds = np.r_[np.nonzero(starts)[0], K]
-    for a, b in zip(bounds[:-1], bounds[1:]):
+    for a, b in itertools.pairwise(bounds):
         ends[a:b] = b
     for k in range(n):
         j = np.arange(K) + k

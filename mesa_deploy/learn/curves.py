@@ -19,7 +19,8 @@ def plot_curves(log_csv: str | Path, out_png: str | Path, title: str = "") -> Pa
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = list(csv.DictReader(open(log_csv)))
+    with open(log_csv, newline="") as f:
+        rows = list(csv.DictReader(f))
     il = [r for r in rows if r["phase"] == "il"]
     rl = [r for r in rows if r["phase"] == "rl"]
     val = [r for r in rows if r["val_sr"] not in ("", None)]

@@ -28,10 +28,9 @@ def score(path: str, episodes: int) -> dict[str, Any]:
     """Validation figures of one checkpoint (``val_sr``, ``val_cr``, ``val_to``, ``val_time_s``, ``val_return``)."""
     import torch
 
+    from .. import malloc_tuning
     from ..policy.checkpoint import load_checkpoint
     from .trainer import validate
-
-    from .. import malloc_tuning
 
     malloc_tuning.tune()
     torch.set_num_threads(1)

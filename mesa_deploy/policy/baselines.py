@@ -35,14 +35,14 @@ def _robot_as_agent(cfg: WorldConfig, state: CrowdState):
     dist = np.hypot(to_goal[:, 0], to_goal[:, 1])
     speed = np.minimum(cfg.robot.v_pref_mps, dist / cfg.dt_s)
     pref = to_goal / np.maximum(dist, 1e-9)[:, None] * speed[:, None]
-    return dict(
-        pos=state.robot_pos[:, None],
-        vel=state.robot_vel[:, None],
-        pref_vel=pref[:, None],
-        radius=np.full((B, 1), cfg.robot.radius_m),
-        max_speed=np.full((B, 1), cfg.robot.v_pref_mps),
-        active=~state.done[:, None],
-    )
+    return {
+        "pos": state.robot_pos[:, None],
+        "vel": state.robot_vel[:, None],
+        "pref_vel": pref[:, None],
+        "radius": np.full((B, 1), cfg.robot.radius_m),
+        "max_speed": np.full((B, 1), cfg.robot.v_pref_mps),
+        "active": ~state.done[:, None],
+    }
 
 
 def _finish(cfg: WorldConfig, state: CrowdState, vel: np.ndarray) -> np.ndarray:

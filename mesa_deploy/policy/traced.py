@@ -49,7 +49,7 @@ class TracedCall:
 
     def __init__(self, network: nn.Module, method: str = "forward") -> None:
         if not callable(getattr(network, method, None)):
-            raise ValueError(f"{type(network).__name__} has no method {method!r}")
+            raise TypeError(f"{type(network).__name__} has no method {method!r}")
         self.network = network
         self.method = method
         self._bound = getattr(network, method)

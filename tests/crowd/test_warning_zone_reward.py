@@ -67,15 +67,15 @@ def test_distance_to_sector_matches_brute_force():
 
 
 def _terms(**kw):
-    base = dict(
-        goal_dist_before=np.array([5.0]),
-        goal_dist_after=np.array([4.75]),
-        min_gap=np.array([np.inf]),
-        min_wz_gap=np.array([np.inf]),
-        reached=np.array([False]),
-        collided=np.array([False]),
-        timed_out=np.array([False]),
-    )
+    base = {
+        "goal_dist_before": np.array([5.0]),
+        "goal_dist_after": np.array([4.75]),
+        "min_gap": np.array([np.inf]),
+        "min_wz_gap": np.array([np.inf]),
+        "reached": np.array([False]),
+        "collided": np.array([False]),
+        "timed_out": np.array([False]),
+    }
     base.update({k: np.array([v]) for k, v in kw.items()})
     return reward_terms(RewardConfig(), **base)
 

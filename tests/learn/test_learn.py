@@ -80,9 +80,9 @@ def test_n_step_refuses_cut_off_episodes():
         n_step_transitions(c, 3, 0.9)
 
 
-TINY = dict(il_episodes=6, il_epochs=2, il_batch_size=50, rl_episodes=8, rl_warmup_episodes=0,
-            updates_per_episode=1, parallel_episodes=4, val_episodes=3, val_interval_episodes=4,
-            checkpoint_interval_episodes=4, target_update_episodes=4, memory_capacity=5000, threads=1)
+TINY = {"il_episodes": 6, "il_epochs": 2, "il_batch_size": 50, "rl_episodes": 8, "rl_warmup_episodes": 0,
+            "updates_per_episode": 1, "parallel_episodes": 4, "val_episodes": 3, "val_interval_episodes": 4,
+            "checkpoint_interval_episodes": 4, "target_update_episodes": 4, "memory_capacity": 5000, "threads": 1}
 
 
 @pytest.mark.parametrize("policy", ["mesa", "sarl", "lstm_rl", "cadrl", "cam_rl"])
@@ -90,12 +90,13 @@ def test_tiny_training_run_of_every_policy(tmp_path, policy):
     cfg = TrainConfig(policy=policy, scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3),
                       **TINY)
     out = Trainer(cfg, tmp_path).run()
-    rows = list(csv.DictReader(open(out / "log.csv")))
+    with open(out / "log.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
     phases = [r["phase"] for r in rows]
     assert phases.count("il") == 2 and "il_val" in phases and phases.count("rl") == 2
     assert all(np.isfinite(float(r["value_loss"])) for r in rows if r["phase"] == "il")
     assert (out / "curves.png").stat().st_size > 1000
-    net, meta = load_checkpoint(out / "best.pt", expected_policy=policy)
+    _net, meta = load_checkpoint(out / "best.pt", expected_policy=policy)
     assert meta is not None
 
 
@@ -103,7 +104,8 @@ def test_imitation_lowers_the_value_loss(tmp_path):
     cfg = TrainConfig(scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3),
                       **{**TINY, "il_episodes": 20, "il_epochs": 8, "rl_episodes": 0})
     Trainer(cfg, tmp_path).run()
-    il = [float(r["value_loss"]) for r in csv.DictReader(open(tmp_path / "log.csv")) if r["phase"] == "il"]
+    with open(tmp_path / "log.csv", newline="") as f:
+        il = [float(r["value_loss"]) for r in csv.DictReader(f) if r["phase"] == "il"]
     assert il[-1] < 0.5 * il[0]
 
 

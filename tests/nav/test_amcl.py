@@ -352,7 +352,7 @@ def test_kidnapping_triggers_random_particles(room):
 
 
 def _numpy_endpoint_cells(field: LikelihoodField, particles, angles, ranges, offset) -> np.ndarray:
-    """The endpoint cells as the numpy expression the kernel replaced (session 6 code, kept as reference)."""
+    """The endpoint cells as the numpy expression the kernel replaced (the earlier code, kept as reference)."""
     ox, oy, oyaw = offset
     cp, sp = np.cos(particles[:, 2]), np.sin(particles[:, 2])
     bx, by = ox + ranges * np.cos(angles + oyaw), oy + ranges * np.sin(angles + oyaw)

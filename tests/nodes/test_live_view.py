@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 pytest.importorskip("foxglove", reason="the live view is optional (foxglove extra)")
-from websockets.sync.client import connect  # noqa: E402
+from websockets.sync.client import connect
 
-from mesa_deploy.bus import Bus, free_loopback_port, hub_settings, node_settings, settings_to_argv  # noqa: E402
-from mesa_deploy.bus.messages import LaserScan, OccupancyGrid, decode  # noqa: E402
+from mesa_deploy.bus import Bus, free_loopback_port, hub_settings, node_settings, settings_to_argv
+from mesa_deploy.bus.messages import LaserScan, OccupancyGrid, decode
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(120)]
 MESSAGE_DATA = 0x01  # server → client binary opcode: u8 op, u32 subscription id, u64 log time, payload

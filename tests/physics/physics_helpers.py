@@ -14,8 +14,8 @@ RES = 0.05
 
 def room_map(width_m: float = 6.0, height_m: float = 4.0, wall_m: float = 0.2) -> OccupancyMap:
     """Free rectangle [0, width] x [0, height] surrounded by ``wall_m`` thick walls; origin at (-wall, -wall)."""
-    k = int(round(wall_m / RES))
-    w, h = int(round(width_m / RES)) + 2 * k, int(round(height_m / RES)) + 2 * k
+    k = round(wall_m / RES)
+    w, h = round(width_m / RES) + 2 * k, round(height_m / RES) + 2 * k
     data = np.full((h, w), 100, dtype=np.int8)
     data[k:-k, k:-k] = 0
     return OccupancyMap(data, RES, (-wall_m, -wall_m, 0.0), "<room>")

@@ -65,7 +65,6 @@ def test_zero_noise_odometry_equals_ground_truth(room) -> None:
             x, y, th = _odom_in_map(start, res.odom)
             worst_xy = max(worst_xy, math.hypot(x - res.robot.x_m, y - res.robot.y_m))
             worst_yaw = max(worst_yaw, abs(_wrap(th - res.robot.yaw_rad)))
-        travelled = res.odom.pose_cov_diag
         assert worst_xy < 0.01 and worst_yaw < 0.01, (worst_xy, worst_yaw)
         assert res.odom.stamp_ns == res.robot.stamp_ns == 12 * 10**9
 

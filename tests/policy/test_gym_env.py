@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from mesa_deploy.policy.gym_env import ENV_ID, CrowdNavEnv
 from mesa_deploy.crowd.scenarios import ScenarioConfig, make_episode
 from mesa_deploy.crowd.world import RobotConfig, WorldConfig, reset, step
 from mesa_deploy.errors import ConfigError, ScenarioError
 from mesa_deploy.policy.actions import ActionSpace
+from mesa_deploy.policy.gym_env import ENV_ID, CrowdNavEnv
 from mesa_deploy.policy.lookahead import current_joint_state
 
 STRAIGHT_FULL_SPEED = 1 + 4 * 16  # fastest speed, heading 0 (= towards the goal)

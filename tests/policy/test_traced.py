@@ -53,7 +53,7 @@ def test_traces_are_dropped_when_the_weights_change() -> None:
 def test_warm_builds_the_traces_ahead() -> None:
     net = make_network("mesa", robot_dim=6).eval()
     traced = TracedCall(net, "forward")
-    traced.warm(6, 81, range(0, 4))
+    traced.warm(6, 81, range(4))
     assert traced.n_traces == 3  # n = 1, 2, 3 (no trace for an empty crowd)
 
 

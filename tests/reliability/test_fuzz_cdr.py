@@ -1,4 +1,4 @@
-"""Fuzz the CDR decoding of every type on the bus (issue 8, "bad input"): only CodecError, no huge allocation.
+"""Fuzz the CDR decoding of every type on the bus ("bad input"): only CodecError, no huge allocation.
 
 The types come from the topic table of both distros (:func:`~mesa_deploy.bus.topics.topic_table`), so a
 topic added there is fuzzed without touching this file. For each type a *rich* valid payload is built
@@ -37,7 +37,7 @@ from mesa_deploy.bus.codec import Codec, Distro, get_codec
 from mesa_deploy.bus.topics import topic_table
 from mesa_deploy.errors import CodecError
 
-MIN_CASES = 10_000  # issue 8: at least this many malformed payloads in total
+MIN_CASES = 10_000  # at least this many malformed payloads in total
 PEAK_LIMIT_B = 32 * 2**20
 
 

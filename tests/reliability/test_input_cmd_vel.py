@@ -1,4 +1,4 @@
-"""cmd_vel never exceeds the TurtleBot3's limits, whatever the policy is fed (issue 8, DESIGN §8).
+"""cmd_vel never exceeds the TurtleBot3's limits, whatever the policy is fed .
 
 Property test over the whole pure decision path of the policy node: :func:`crowd_state` →
 :meth:`PolicyCore.decide` (value policy + action conversion + :class:`SafetyFilter`) with arbitrary —

@@ -1,4 +1,4 @@
-"""Every file a user hands in is validated with a clear error (issue 8, DESIGN §8).
+"""Every file a user hands in is validated with a clear error .
 
 One table of bad files — map YAML/PGM, physics scenarios (``sim/*.yaml``), training configs
 (``configs/train/*.yaml``, crowd scenario options included), checkpoints — each built from a shipped,

@@ -1,4 +1,4 @@
-"""Bad sensor streams (issue 8): NaN/inf/negative ranges, wrong beam count, stamps going backwards,
+"""Bad sensor streams: NaN/inf/negative ranges, wrong beam count, stamps going backwards,
 odometry jumps — handled in the pure layers (nav/scan.py, nodes/convert.py, nav/safety.py).
 
 Rules under test (docs: nav/scan.py and nodes/convert.py module/class docstrings):

@@ -1,4 +1,4 @@
-"""Benchmark: navigation accuracy against the physics world's ground truth (issue 6 acceptance).
+"""Benchmark: navigation accuracy against the physics world's ground truth (the navigation accuracy targets).
 
 Drives the TurtleBot3 along the planner's path through ``sim/corridor.yaml`` (humans walking in
 both directions) with a pure-pursuit controller on the *ground-truth* pose (so the measurement does

@@ -58,7 +58,7 @@ def main() -> int:
     for _ in range(20):  # warm-up: numba compilation of ORCA, caches
         world.step((0.22, 0.0))
 
-    steps = int(round(args.sim_s / sim.physics.control_period_s))
+    steps = round(args.sim_s / sim.physics.control_period_s)
     block = 10
     blocks_wall, blocks_cpu, counts, scans, collisions = [], [], [], 0, 0
     w0, c0 = time.perf_counter(), time.process_time()
