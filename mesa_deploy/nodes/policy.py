@@ -9,7 +9,11 @@ Outside ``--lockstep`` a watchdog publishes a stop every ``--watchdog-period`` s
 newest decision is older than ``input_timeout_s − watchdog_period`` (the safety filter's stale-input
 rule on wall time): it checks once per period, so the first stop leaves at most ``input_timeout_s``
 (0.5 s) after the last complete input set, not one period later. A robot whose pipeline stalls (a
-node killed, samples lost) stops within 0.5 s; measured in docs/reliability.md. In lockstep the sim
+node killed, samples lost) stops within 0.5 s; measured in docs/reliability.md. While the newest
+decision is fresh, the same thread re-sends it once per period: the robot-side watchdog's 0.3 s
+timeout must not fire between two decisions of a slow LiDAR (LDS-01 at 5 Hz leaves 0.2 s between
+scans, and a loaded computer more), so the watchdog stops the robot only when this node or the link
+is gone, not when the pipeline is merely slower than 3.3 Hz. In lockstep the sim
 waits for each command instead. If this node itself dies, the robot-side watchdog stops the robot
 (``robot_side/mesa_cmd_watchdog``: no command for 0.3 s → zero; the sim models it, ``--watchdog``): the
 TurtleBot3 firmware alone keeps the last command. ``--cmd-topic`` names the topic the command goes
@@ -99,7 +103,8 @@ def setup(ctx: NodeContext) -> None:
     pub = ctx.bus.publisher(cmd_topic(ctx.bus.topic("cmd_vel"), a.cmd_topic))
     join = StampJoin(("amcl_pose", "humans", "subgoal", "scan"))
     cache = AnswerCache()
-    state = {"v": 0.0, "last_ns": time.monotonic_ns(), "decisions": 0, "stops": 0, "compute_ms": 0.0, "odom_ns": 0}
+    state: dict = {"v": 0.0, "last_ns": time.monotonic_ns(), "decisions": 0, "stops": 0, "compute_ms": 0.0,
+                   "odom_ns": 0, "last_cmd": None, "sent_ns": 0, "resends": 0}
     reasons: dict[str, int] = {}
     ctx.health.values["policy"] = desc
     bcfg = BehaviorConfig(movement_time_allowance_s=a.movement_time_allowance,
@@ -141,12 +146,13 @@ def setup(ctx: NodeContext) -> None:
             return
         rec = CmdVel(v_mps=v_out, w_radps=w_out, stamp_ns=stamp)
         cache.remember(stamp, [(send, send(rec))])
-        state["last_ns"] = time.monotonic_ns()
+        state["last_ns"] = state["sent_ns"] = time.monotonic_ns()
+        state["last_cmd"] = (send, rec)
         state["decisions"] += 1
         state["compute_ms"] = round((time.perf_counter() - t0) * 1e3, 2)
         reasons[d.reason] = reasons.get(d.reason, 0) + 1
         ctx.health.values.update(decisions=state["decisions"], compute_ms=state["compute_ms"], replays=cache.replays,
-                                 stops=state["stops"], behavior=b.mode.name,
+                                 stops=state["stops"], resends=state["resends"], behavior=b.mode.name,
                                  behavior_transitions=len(behavior.machine.transitions),
                                  **{f"safety/{k}": v for k, v in reasons.items()})  # fmt: skip
         if b.give_up:
@@ -188,14 +194,22 @@ def setup(ctx: NodeContext) -> None:
         # checked once per period: stopping at age > timeout − period puts the first stop at most
         # `input_timeout` after the last decision (else it could be up to one period later)
         stale_after_s = max(0.0, a.input_timeout - a.watchdog_period)
+        resend_s = 0.9 * a.watchdog_period  # a decision older than one period is re-sent at the next check
 
         def watchdog() -> None:
             while not ctx.stop.wait(a.watchdog_period):
                 with ctx.lock:
-                    if (time.monotonic_ns() - state["last_ns"]) * 1e-9 > stale_after_s:
+                    now_ns = time.monotonic_ns()
+                    if (now_ns - state["last_ns"]) * 1e-9 > stale_after_s:
                         pub.publish(CmdVel(0.0, 0.0, time.time_ns()))
                         state["stops"] += 1
                         ctx.health.warn("inputs stale: stopping")
+                    elif state["last_cmd"] is not None and (now_ns - state["sent_ns"]) * 1e-9 >= resend_s:
+                        # fresh decision, no newer one yet: keep the robot-side watchdog fed (module docstring)
+                        send, rec = state["last_cmd"]
+                        send(rec)
+                        state["sent_ns"] = now_ns
+                        state["resends"] += 1
 
         threading.Thread(target=watchdog, name="policy-watchdog", daemon=True).start()
 

@@ -100,6 +100,9 @@ def test_twin_drives_to_the_goal(rclpy_env, tmp_path, distro, lidar, offset_s):
     gaps = [b[0] - a[0] for a, b in zip(twin.received, twin.received[1:])]
     print(f"{len(twin.received)} commands, gap p50 {sorted(gaps)[len(gaps) // 2]:.3f} s max {max(gaps):.3f} s; "
           f"watchdog stops with the link up: {twin.wd.timeouts}")
+    # the policy re-sends its fresh decision every 0.1 s between scans (LDS-02 at 5-10 Hz, a loaded
+    # computer): the robot-side watchdog's 0.3 s rule must not make the robot stutter with the link up
+    assert sorted(gaps)[len(gaps) // 2] < 0.16, f"command gap p50 {sorted(gaps)[len(gaps) // 2]:.3f} s"
 
 
 def test_twin_link_outage_and_policy_kill_stop_within_0_1_m(rclpy_env, tmp_path):
