@@ -13,6 +13,7 @@ inputs go stale, and stopping the stack sends a final stop. The command goes on 
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from pathlib import Path
 
@@ -72,6 +73,7 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
         Path(args.record).parent.mkdir(parents=True, exist_ok=True)
     if args.start is None and args.goal is not None:
         raise ConfigError("--goal given without --start: localisation needs an initial pose first")
+    check_start_goal(args.map, args.start, args.goal)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     if args.foxglove is not None:
         check_available(args.foxglove)
@@ -82,6 +84,36 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
         goal=tuple(args.goal) if args.goal else None,
         foxglove_port=args.foxglove, robot=args.robot, extra_args={"policy": ["--cmd-topic", args.cmd_topic]},
     )  # fmt: skip
+
+
+# The goal keeps Nav2's TB3 footprint radius from walls and unknown cells; the start is where the robot
+# stands, so it must only lie in a free cell (a map a few cm off must not refuse a real robot).
+GOAL_CLEARANCE_M = 0.105  # Nav2 turtlebot3 robot_radius [m]
+
+
+def check_start_goal(map_arg: str, start: list[float] | None, goal: list[float] | None) -> None:
+    """ConfigError (file, field, value) before anything starts: ``--start`` finite, on the map and in a
+    free cell; ``--goal`` finite, free for the footprint and reachable from the start on the inflated map."""
+    if start is None and goal is None:
+        return
+    from ..nav.map_file import load_map
+    from ..physics.placement import FreeSpace, check_pose, reachable
+    from .map import resolve_map
+
+    space = FreeSpace.of(load_map(resolve_map(map_arg)))  # MapError names file and field
+    if start is not None:
+        check_pose(space, start[:2], 0.0, f"--start {list(start)}")
+        if not math.isfinite(float(start[2])):
+            raise ConfigError(f"--start yaw must be a finite number, got {start[2]}")
+    if goal is not None:
+        check_pose(space, goal, GOAL_CLEARANCE_M, f"--goal {list(goal)}")
+        # a start closer to a wall than the footprint is left to the planner's start escape
+        clear_start = start is not None and space.point_clearance(start[:2]) >= GOAL_CLEARANCE_M
+        if clear_start and not reachable(space, start[:2], goal, GOAL_CLEARANCE_M):
+            raise ConfigError(
+                f"--goal {list(goal)} is not reachable from --start {list(start[:2])} on map "
+                f"{space.occ_map.source} for a footprint radius of {GOAL_CLEARANCE_M} m"
+            )
 
 
 def run(args: argparse.Namespace) -> int:
