@@ -4,6 +4,7 @@ published on the bus, including a latched map published before the client connec
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import struct
 import subprocess
@@ -95,8 +96,16 @@ def test_a_foxglove_client_gets_every_topic_and_the_latched_map(tmp_path):
                     return pick
 
                 assert _recv_until(ws, data(1)) == map_bytes  # the latched map, sent again for this client
-                got = _recv_until(ws, data(2), before_each=lambda: pub_scan.publish(scan))
-                assert got == scan_bytes
+                # fresh scans (new stamps), as a sensor sends them: a resent sample with the same stamp and
+                # payload is forwarded once (the recorder's rule, mesa_deploy.bus.recorder)
+                sent = {scan_bytes}
+                stamps = iter(range(8, 10_000))
+
+                def send_fresh_scan():
+                    sent.add(pub_scan.publish(dataclasses.replace(scan, stamp_ns=next(stamps))))
+
+                got = _recv_until(ws, data(2), before_each=send_fresh_scan)
+                assert got in sent
                 np.testing.assert_array_equal(decode(LaserScan, got).ranges_m, scan.ranges_m)
         finally:
             node.terminate()
