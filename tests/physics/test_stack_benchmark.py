@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from mesa_deploy.robot_description import BURGER
+
 ROOT = Path(__file__).resolve().parents[2]
 SHORT = ROOT / "tests" / "nodes" / "short_corridor.yaml"
 
@@ -51,7 +53,7 @@ def test_report_block_is_replaced_and_the_rest_kept(tmp_path: Path) -> None:
 def test_summary_figures_from_records() -> None:
     case = sb.MapCase.load(str(SHORT))
     assert case.straight_m == pytest.approx(2.0) and case.dijkstra_m >= case.straight_m
-    assert case.floor_s(2.0) == pytest.approx((2.0 - 0.25) / 0.22)
+    assert case.floor_s(2.0) == pytest.approx((2.0 - 0.25) / BURGER.max_linear_mps)  # the firmware's clamp
     recs = [
         {"seed": 1, "outcome": "success", "success": True, "time_s": 10.0, "path_length_m": 2.1, "collisions": 0,
          "loc_error_mean_m": 0.02, "loc_error_max_m": 0.05, "det_tp": 8, "det_fp": 2, "det_fn": 0,
