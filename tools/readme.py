@@ -4,12 +4,15 @@
 ``mesa-deploy report`` writes): success, collision and timeout rates and the time of successes of every
 method on the 500 grouped-10 and grouped-15 test episodes.
 
+``stack``: the deployment stack's per-map table, a selection of the columns of the generated
+``docs/stack-benchmark.md`` (``tools/bench/stack_benchmark.py`` writes it).
+
 ``demo`` (only with ``--demo``): the episode summary that ``make demo`` prints, from a fresh run of
 ``mesa-deploy sim --map corridor`` (about a minute and a half of wall time).
 
     python tools/readme.py            # rewrite the results block
     python tools/readme.py --demo     # also run the demo and rewrite its block
-    python tools/readme.py --check    # exit 1 if the README's results block is stale (used by the tests)
+    python tools/readme.py --check    # exit 1 if the README's results or stack block is stale (used by the tests)
 """
 
 from __future__ import annotations
@@ -26,6 +29,9 @@ README = ROOT / "README.md"
 BENCHMARK = ROOT / "docs" / "benchmark.md"
 SCENARIOS = (("grouped-10", "10 humans"), ("grouped-15", "15 humans"))
 COLUMNS = ("SR", "CR", "TO", "NT [s]")
+STACK_BENCHMARK = ROOT / "docs" / "stack-benchmark.md"
+STACK_COLUMNS = ("map", "episodes", "SR", "collisions (episodes)", "median time of successes [s]", "÷ straight-line floor",
+                 "loc. mean / max [m]", "det. P / R visible / R all", "wz events / ep.")  # fmt: skip
 
 
 def marker(name: str) -> tuple[str, str]:
@@ -64,6 +70,29 @@ def results_block(benchmark: str) -> str:
     return "\n".join(lines)
 
 
+def stack_block(report: str) -> str:
+    """The per-map table of docs/stack-benchmark.md, :data:`STACK_COLUMNS` only."""
+    rows = [line for line in report.splitlines() if line.startswith("| map | episodes |")]
+    if not rows:
+        raise SystemExit(f"error: {STACK_BENCHMARK}: no per-map table ('| map | episodes | ...')")
+    lines = report.splitlines()
+    i = lines.index(rows[0])
+    header = [c.strip() for c in lines[i].strip("|").split("|")]
+    missing = [c for c in STACK_COLUMNS if c not in header]
+    if missing:
+        raise SystemExit(f"error: {STACK_BENCHMARK}: the per-map table has no column {missing}")
+    keep = [header.index(c) for c in STACK_COLUMNS]
+    labels = [{"collisions (episodes)": "collisions"}.get(c, c) for c in STACK_COLUMNS]
+    out = ["| " + " | ".join(labels) + " |", "|" + "---|" * len(STACK_COLUMNS)]
+    for line in lines[i + 2:]:
+        if not line.startswith("|"):
+            break
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        cells[header.index("collisions (episodes)")] = cells[header.index("collisions (episodes)")].split(" (")[0]
+        out.append("| " + " | ".join(cells[k] for k in keep) + " |")
+    return "\n".join(out)
+
+
 def demo_block() -> str:
     with tempfile.TemporaryDirectory(prefix="mesa-readme-") as tmp:
         out = subprocess.run(
@@ -92,9 +121,11 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     text = README.read_text()
     new = replace_block(text, "results", results_block(BENCHMARK.read_text()))
+    new = replace_block(new, "stack", stack_block(STACK_BENCHMARK.read_text()))
     if a.check:
         if new != text:
-            print(f"{README}: the results block differs from {BENCHMARK}; run python tools/readme.py")
+            print(f"{README}: the results or stack block differs from {BENCHMARK} / {STACK_BENCHMARK}; "
+                  "run python tools/readme.py")
             return 1
         return 0
     if a.demo:
