@@ -5,7 +5,8 @@ and the episode still reaches the goal. The recorder's kill loses at most 1 s of
 
 Measured on the listener's clock (see conftest): last sample of the killed node's output → first zero
 ``cmd_vel``. For the policy itself there is nobody left to publish a stop: the sim's robot-side
-``cmd_vel`` timeout (0.5 s of sim time, as the TurtleBot3 firmware) stops the robot, checked from
+watchdog (``robot_side/mesa_cmd_watchdog``, modelled by the sim: no command for 0.3 s of sim time →
+zero; the TurtleBot3 firmware alone keeps the last command) stops the robot, checked from
 the sim's own episode report. The map node's output is latched (every consumer holds the map), so
 its death makes nothing stale: it is only restarted.
 """
@@ -98,7 +99,7 @@ def test_killing_sim_policy_and_recorder_stops_the_robot_loses_under_a_second(tm
     starts = [e for e in run.episode_events if e["event"] == "start"]
     assert len(starts) == 2  # the killed attempt and the rerun (only the rerun is scored)
 
-    # policy: nobody publishes cmd_vel; the robot's own cmd_vel timeout stops it (sim time)
+    # policy: nobody publishes cmd_vel; the robot-side watchdog (modelled by the sim) stops it (sim time)
     end = sim_episode_end(run)
     assert int(end["cmd_timeout_steps"]) > 0, end  # the timeout did stop a moving command
     assert float(end["cmd_age_max_s"]) <= STOP_BOUND_S, end  # no command drove the robot for longer
