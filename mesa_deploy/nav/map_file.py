@@ -121,6 +121,12 @@ class OccupancyMap:
         """(H, W) bool: cells with value -1."""
         return self.data == UNKNOWN
 
+    def solid(self, threshold: int = 50, unknown_solid: bool = True) -> np.ndarray:
+        """(H, W) bool: cells nothing passes: occupied (≥ ``threshold``) and, with ``unknown_solid``, unknown
+        (a SLAM map's unseen space is treated as wall by the physics, the LiDAR models and the costmap)."""
+        occ = self.occupied(threshold)
+        return occ | self.unknown() if unknown_solid else occ
+
     def _to_grid_frame(self, xy: np.ndarray) -> np.ndarray:
         ox, oy, yaw = self.origin_xy_yaw
         d = np.asarray(xy, dtype=np.float64) - np.array([ox, oy])

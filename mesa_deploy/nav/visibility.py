@@ -49,10 +49,7 @@ class VisibilityConfig:
 
 def solid_cells(grid: OccupancyMap, occupied_threshold: int = 65, unknown_blocks: bool = True) -> np.ndarray:
     """(H, W) bool: cells a LiDAR beam stops at (occupied ≥ threshold, and unknown when ``unknown_blocks``)."""
-    solid = grid.data >= occupied_threshold
-    if unknown_blocks:
-        solid |= grid.data < 0
-    return solid
+    return grid.solid(occupied_threshold, unknown_solid=unknown_blocks)
 
 
 def _wall_blocks(grid: OccupancyMap, solid: np.ndarray, sx: float, sy: float, dirs: np.ndarray,

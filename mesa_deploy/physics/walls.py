@@ -22,12 +22,12 @@ import math
 import numba
 import numpy as np
 
-from ..nav.map_file import UNKNOWN, OccupancyMap
+from ..nav.map_file import OccupancyMap
 
 
 def blocked_cells(occ_map: OccupancyMap, occupied_threshold: int = 50) -> np.ndarray:
     """(H, W) bool: cells that are solid in the simulated world (occupied ≥ threshold, or unknown)."""
-    return (occ_map.data >= occupied_threshold) | (occ_map.data == UNKNOWN)
+    return occ_map.solid(occupied_threshold)
 
 
 @numba.njit(cache=True)
