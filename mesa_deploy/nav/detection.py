@@ -221,9 +221,7 @@ class HumanDetector:
         self.grid = grid
         self._field: DistanceField | None = None
         if grid is not None:
-            occ = grid.data >= self.config.occupied_threshold
-            if self.config.unknown_is_static:
-                occ = occ | (grid.data < 0)
+            occ = grid.solid(self.config.occupied_threshold, unknown_solid=self.config.unknown_is_static)
             self._dist = (ndimage.distance_transform_edt(~occ) * grid.resolution_m if occ.any()
                           else np.full(grid.shape, np.inf))
             self._field = DistanceField(grid, self._dist) if occ.any() else None
