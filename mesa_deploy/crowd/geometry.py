@@ -68,7 +68,3 @@ def segment_segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1:
     )
     return np.where(segments_intersect(p0, p1, q0, q1), 0.0, d)
 
-
-def wrap_angle(a: np.ndarray | float) -> np.ndarray:
-    """Wrap angles to [-π, π)."""
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi

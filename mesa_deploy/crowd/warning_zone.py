@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..se2 import wrap
+
 
 @dataclass(frozen=True)
 class WarningZoneConfig:
@@ -59,7 +61,7 @@ def distance_to_sector(
     rel = point - apex
     dist = np.hypot(rel[..., 0], rel[..., 1])
     bearing = np.arctan2(rel[..., 1], rel[..., 0]) - heading
-    bearing = (bearing + np.pi) % (2 * np.pi) - np.pi
+    bearing = wrap(bearing)
     half = 0.5 * angle
     in_wedge = np.abs(bearing) <= half
     d_wedge = np.maximum(dist - radius, 0.0)

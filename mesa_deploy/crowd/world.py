@@ -21,6 +21,7 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 
+from ..se2 import wrap
 from .geometry import closest_approach, segment_segment_distance
 from .orca import OrcaConfig, orca_velocities
 from .reward import RewardConfig, RewardTerms, reward_terms
@@ -226,7 +227,7 @@ def robot_kinematics(cfg: WorldConfig, theta: np.ndarray, action: np.ndarray) ->
     v = np.clip(action[..., 0], 0.0, rc.v_pref_mps)
     dmax = rc.w_max_radps * cfg.dt_s
     new_theta = theta + np.clip(action[..., 1], -dmax, dmax)
-    new_theta = (new_theta + np.pi) % (2 * np.pi) - np.pi
+    new_theta = wrap(new_theta)
     return v[..., None] * np.stack([np.cos(new_theta), np.sin(new_theta)], axis=-1), new_theta
 
 

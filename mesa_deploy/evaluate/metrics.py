@@ -20,6 +20,7 @@ import numpy as np
 
 from ..crowd.rollout import Trajectory
 from ..crowd.world import COLLISION, OUTCOME_NAMES, SUCCESS, TIMEOUT
+from ..se2 import wrap
 
 
 @dataclass(frozen=True)
@@ -64,10 +65,6 @@ def seq_sum(x: np.ndarray) -> np.ndarray:
     return np.cumsum(x, axis=0)[-1] if x.shape[0] else np.zeros(x.shape[1:], dtype=x.dtype)
 
 
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2 * np.pi) - np.pi
-
-
 def distance_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Euclidean distance of points ``p`` (..., 2) to the segments ``a → b`` (..., 2) (broadcast) [m]."""
     ab = b - a
@@ -88,9 +85,9 @@ def path_irregularity(
 
     Shapes: theta (T+1, B) [rad], pos (T+1, B, 2), goal (B, 2), running (T, B) bool, path_length (B,).
     """
-    turn = np.abs(_wrap(np.diff(theta, axis=0))) * running
+    turn = np.abs(wrap(np.diff(theta, axis=0))) * running
     d = goal - pos[0]
-    needed = np.abs(_wrap(np.arctan2(d[:, 1], d[:, 0]) - theta[0]))
+    needed = np.abs(wrap(np.arctan2(d[:, 1], d[:, 0]) - theta[0]))
     excess = np.maximum(seq_sum(turn) - needed, 0.0)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(path_length > 0, excess / np.where(path_length > 0, path_length, 1.0), np.nan)

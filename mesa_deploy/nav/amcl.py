@@ -84,6 +84,7 @@ from scipy.sparse.csgraph import connected_components
 
 from ..errors import ConfigError
 from ..robot_description import BURGER
+from ..se2 import compose, inverse, wrap
 from .global_loc import GlobalLocConfig, candidate_poses, coarse_scores, coarse_table, see_through, suppress
 from .laser_model import BeamScore, LaserModelConfig, LikelihoodField
 from .loc_health import (
@@ -97,9 +98,9 @@ from .loc_health import (
 )
 from .map_file import OccupancyMap
 from .mixture import Mixture, MixturePhase
-from .motion_model import MotionModelConfig, sample, wrap
+from .motion_model import MotionModelConfig, sample
 from .resampling import kld_bound, low_variance_resample
-from .scan import ScanData, compose, scan_to_points
+from .scan import ScanData, scan_to_points
 from .scan_match import DistanceField, refine_poses
 
 
@@ -183,12 +184,6 @@ class PoseEstimate:
 # (26, 3) offsets (dx, dy, dyaw) of a histogram bin's neighbours (faces, edges and corners)
 _NEIGHBOUR_OFFSETS = np.array([(dx, dy, dt) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dt in (-1, 0, 1)
                                if (dx, dy, dt) != (0, 0, 0)], dtype=np.int64)
-
-
-def inverse(pose: np.ndarray) -> np.ndarray:
-    """Inverse of a (3,) pose: ``compose(pose, inverse(pose)) = 0``."""
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    return np.array([-c * pose[0] - s * pose[1], s * pose[0] - c * pose[1], -pose[2]])
 
 
 class ParticleFilter(MixturePhase):

@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ConfigError
+from ..se2 import wrap
 
 
 class Mode(enum.Enum):
@@ -296,7 +297,7 @@ class BehaviorMachine:
                 continue
             if choice is Mode.SPIN:
                 g = np.asarray(inp.subgoal_xy, dtype=np.float64) - np.asarray(inp.pose_xy_yaw[:2], dtype=np.float64)
-                rel = math.remainder(math.atan2(g[1], g[0]) - float(inp.pose_xy_yaw[2]), 2 * math.pi)
+                rel = wrap(math.atan2(g[1], g[0]) - float(inp.pose_xy_yaw[2]))
                 self._spin_dir = 1.0 if rel >= 0 else -1.0
                 self._spin_turned = 0.0
             if choice is Mode.REPLAN:
@@ -380,7 +381,7 @@ class BehaviorMachine:
                 return self._out(self._go(inp, Mode.FOLLOW, f"back-up stopped after {moved:.2f} m: obstacle behind"))
             return self._out(None)
         # SPIN
-        self._spin_turned += abs(math.remainder(float(pose[2] - self._mode_pose[2]), 2 * math.pi))
+        self._spin_turned += abs(wrap(float(pose[2] - self._mode_pose[2])))
         self._mode_pose = pose.copy()
         if self._spin_turned >= cfg.spin_dist_rad - 1e-3:
             return self._out(self._go(inp, Mode.FOLLOW, f"spun {math.degrees(self._spin_turned):.0f} deg"))

@@ -35,9 +35,10 @@ import numba
 import numpy as np
 
 from ..errors import ConfigError
+from ..se2 import compose, wrap
 from .laser_model import LikelihoodField
 from .map_file import OccupancyMap
-from .scan import ScanData, compose, scan_to_points
+from .scan import ScanData, scan_to_points
 from .scan_match import DistanceField, ScanMatchConfig, refine_poses
 
 
@@ -135,7 +136,7 @@ def suppress(poses: np.ndarray, order: np.ndarray, n_max: int, xy_m: float, yaw_
         if taken:
             t = poses[taken]
             close = (np.hypot(t[:, 0] - poses[i, 0], t[:, 1] - poses[i, 1]) < xy_m) & (
-                np.abs(np.arctan2(np.sin(t[:, 2] - poses[i, 2]), np.cos(t[:, 2] - poses[i, 2]))) < yaw_rad)
+                np.abs(wrap(t[:, 2] - poses[i, 2])) < yaw_rad)
             if close.any():
                 continue
         taken.append(int(i))

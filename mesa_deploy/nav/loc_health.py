@@ -48,8 +48,9 @@ from enum import Enum
 import numpy as np
 
 from ..errors import ConfigError
+from ..se2 import compose, wrap
 from .map_file import OccupancyMap
-from .scan import ScanData, compose
+from .scan import ScanData
 
 
 class Health(str, Enum):
@@ -271,7 +272,7 @@ def local_candidates(center_xy_yaw: np.ndarray, radius_m: float, yaw_half_rad: f
     xy = np.column_stack([gx[keep], gy[keep]]) + c[:2]
     yaw = c[2] + np.linspace(-yaw_half_rad, yaw_half_rad, config.local_yaw_n)
     poses = np.column_stack([np.repeat(xy, len(yaw), axis=0), np.tile(yaw, len(xy))])
-    poses[:, 2] = np.arctan2(np.sin(poses[:, 2]), np.cos(poses[:, 2]))
+    poses[:, 2] = wrap(poses[:, 2])
     if free is not None and len(poses):
         poses = poses[free(poses)]
     return poses

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError
+from ..se2 import wrap
 from .global_loc import GlobalLocConfig, candidate_poses, coarse_table, scan_hypotheses, see_through
-from .motion_model import wrap
 from .resampling import low_variance_resample
 from .scan import ScanData, scan_to_points
 from .scan_match import refine_poses

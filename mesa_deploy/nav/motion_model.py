@@ -23,11 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError
-
-
-def wrap(a: np.ndarray | float) -> np.ndarray:
-    """Angle(s) wrapped to (-π, π] [rad]."""
-    return np.arctan2(np.sin(a), np.cos(a))
+from ..se2 import wrap
 
 
 @dataclass(frozen=True)

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..se2 import compose
 from .map_file import OccupancyMap
-from .scan import ScanData, compose
+from .scan import ScanData
 
 
 def raycast(grid: OccupancyMap | None, sensor_xy_yaw: np.ndarray, angles_rad: np.ndarray, range_max_m: float,

@@ -46,6 +46,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..se2 import compose
+
 log = logging.getLogger(__name__)
 
 #: slack of the beam-count rule for a float32 header [beams] (see module doc)
@@ -162,17 +164,6 @@ def beam_count_bounds(scan: ScanData) -> tuple[int, int] | None:
     if not math.isfinite(k) or k < -COUNT_EPS_BEAMS or k > 1e6:
         return (1, 0)
     return max(math.ceil(k - 1 - COUNT_EPS_BEAMS), 0), math.floor(k + 2 + COUNT_EPS_BEAMS)
-
-
-def compose(pose_xy_yaw: np.ndarray, offset_xy_yaw: np.ndarray) -> np.ndarray:
-    """Pose composition ``pose ⊕ offset`` for (..., 3) poses (x [m], y [m], yaw [rad]); broadcasts."""
-    p = np.asarray(pose_xy_yaw, dtype=np.float64)
-    o = np.asarray(offset_xy_yaw, dtype=np.float64)
-    c, s = np.cos(p[..., 2]), np.sin(p[..., 2])
-    x = p[..., 0] + c * o[..., 0] - s * o[..., 1]
-    y = p[..., 1] + s * o[..., 0] + c * o[..., 1]
-    yaw = np.arctan2(np.sin(p[..., 2] + o[..., 2]), np.cos(p[..., 2] + o[..., 2]))
-    return np.stack(np.broadcast_arrays(x, y, yaw), axis=-1)
 
 
 def scan_to_points(scan: ScanData, pose_xy_yaw: np.ndarray = (0.0, 0.0, 0.0),

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError
+from ..se2 import wrap
 from .map_file import OccupancyMap
 
 
@@ -182,12 +183,12 @@ def refine_pose(field: DistanceField, points_xy: np.ndarray, pose_xy_yaw: np.nda
         h11, h12, h22 = float(wy @ gy) + prior_xy, float(wy @ gt), float(wt @ gt) + prior_yaw
         b0 = -(float(wx @ d) + prior_xy * (x - x0[0]))
         b1 = -(float(wy @ d) + prior_xy * (y - x0[1]))
-        b2 = -(float(wt @ d) + prior_yaw * math.atan2(math.sin(a), math.cos(a)))
+        b2 = -(float(wt @ d) + prior_yaw * wrap(a))
         s0, s1, s2 = _solve_sym3(h00, h01, h02, h11, h12, h22, b0, b1, b2)
         x, y, th = x + s0, y + s1, th + s2
         converged = max(abs(s0), abs(s1)) < 1e-4 and abs(s2) < 1e-5
     rms = math.sqrt(float(d @ d) / n_in) if n_in else 0.0
-    return MatchResult(np.array([x, y, math.atan2(math.sin(th), math.cos(th))]), n_in, rms, True)
+    return MatchResult(np.array([x, y, wrap(th)]), n_in, rms, True)
 
 
 def _solve_sym3(h00: float, h01: float, h02: float, h11: float, h12: float, h22: float,
@@ -261,7 +262,7 @@ def refine_poses(field: DistanceField, points_robot_xy: np.ndarray, poses_xy_yaw
         jac = np.concatenate([g, (-g[..., 0] * rel[..., 1] + g[..., 1] * rel[..., 0])[..., None]], axis=-1)
         hess = np.einsum("mpi,mp,mpj->mij", jac, w, jac) + np.diag(prior_inv)[None]
         dx = x - x0
-        dx[:, 2] = np.arctan2(np.sin(dx[:, 2]), np.cos(dx[:, 2]))
+        dx[:, 2] = wrap(dx[:, 2])
         rhs = -(np.einsum("mpi,mp->mi", jac, w * d) + prior_inv[None] * dx)
         step = np.linalg.solve(hess, rhs[..., None])[..., 0]
         step[inl.sum(axis=1) < cfg.min_inliers] = 0.0
@@ -271,5 +272,5 @@ def refine_poses(field: DistanceField, points_robot_xy: np.ndarray, poses_xy_yaw
     n_in = inl.sum(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         rms = np.where(n_in > 0, np.sqrt(np.where(inl, d * d, 0.0).sum(axis=1) / np.maximum(n_in, 1)), np.inf)
-    x[:, 2] = np.arctan2(np.sin(x[:, 2]), np.cos(x[:, 2]))
+    x[:, 2] = wrap(x[:, 2])
     return BatchMatch(x, n_in, rms)

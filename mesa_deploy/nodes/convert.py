@@ -17,8 +17,9 @@ import numpy as np
 from ..bus import messages as msg
 from ..bus.messages import Pose, Quat, Vec3
 from ..nav.map_file import OccupancyMap
-from ..nav.scan import ScanData, compose
+from ..nav.scan import ScanData
 from ..physics import types as phys
+from ..se2 import compose, inverse, wrap
 
 _PLANAR = (0, 1, 5)  # x, y, yaw rows/cols of the 6×6 ROS covariance
 _UNUSED_VARIANCE = 1e6  # z, roll, pitch of a planar estimate (what TurtleBot3 odometry reports)
@@ -151,12 +152,6 @@ class OdomGuardConfig:
     slack_rad: float = 0.2  # [rad]
 
 
-def _invert(p: np.ndarray) -> np.ndarray:
-    """Inverse of a (3,) planar transform: ``_invert(p) ⊕ p = identity``."""
-    c, s = math.cos(p[2]), math.sin(p[2])
-    return np.array([-c * p[0] - s * p[1], s * p[0] - c * p[1], -p[2]])
-
-
 class OdomGuard:
     """Gate for a node's odometry stream: drops what cannot be used, absorbs jumps.
 
@@ -204,10 +199,10 @@ class OdomGuard:
             dt = (stamp - last_stamp) * 1e-9
             cfg = self.config
             d = math.hypot(raw[0] - last_raw[0], raw[1] - last_raw[1])
-            a = abs(math.remainder(raw[2] - last_raw[2], 2 * math.pi))
+            a = abs(wrap(raw[2] - last_raw[2]))
             if d > cfg.max_speed_mps * dt + cfg.slack_m or a > cfg.max_yaw_rate_radps * dt + cfg.slack_rad:
                 self.counts["jumps"] += 1
-                self.offset_xy_yaw = compose(last_out, _invert(raw))
+                self.offset_xy_yaw = compose(last_out, inverse(raw))
         out = compose(self.offset_xy_yaw, raw)
         self._last = (stamp, raw, out)
         self.counts["accepted"] += 1

@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import sys
 from collections import deque
 from typing import Any
@@ -62,8 +61,9 @@ from ..nav.amcl import AmclConfig, ParticleFilter
 from ..nav.global_loc import cast_rays
 from ..nav.loc_health import Health, people_xy_r
 from ..nav.pose_input import check_pose_input
-from ..nav.scan import ScanGuard, compose
+from ..nav.scan import ScanGuard
 from ..robot_description import robot_description
+from ..se2 import compose, wrap
 from .convert import (
     OdomGuard,
     cov3_from_ros,
@@ -125,7 +125,7 @@ def odom_at(odoms: list[Odometry], stamp_ns: int) -> Odometry:
     a, b = odoms[i - 1], odoms[i]
     f = (stamp_ns - a.stamp_ns) / max(b.stamp_ns - a.stamp_ns, 1)
     pa, pb = odom_xy_yaw(a), odom_xy_yaw(b)
-    yaw = pa[2] + f * math.remainder(pb[2] - pa[2], 2 * math.pi)
+    yaw = pa[2] + f * wrap(pb[2] - pa[2])
     xy = pa[:2] + f * (pb[:2] - pa[:2])
     return dataclasses.replace(a, stamp_ns=stamp_ns, pose=xy_yaw_to_pose(np.array([xy[0], xy[1], yaw])))
 

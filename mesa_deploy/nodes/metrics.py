@@ -36,8 +36,8 @@ from scipy.optimize import linear_sum_assignment
 
 from ..crowd.warning_zone import WarningZoneConfig, warning_zone_gap
 from ..nav.map_file import OccupancyMap
-from ..nav.scan import compose
 from ..nav.visibility import VisibilityConfig, solid_cells, visible_humans
+from ..se2 import compose, wrap
 
 # TurtleBot3 burger collision geometry in base_footprint (robots/turtlebot3_urdf/burger.urdf): the base
 # box 0.140 x 0.140 m centred at x = -0.032 m, the wheel collision spheres (r 0.033 m) at y = ±0.080 m.
@@ -226,7 +226,7 @@ class EpisodeMeter:
             est = self._estimate.get(s)
             if est is not None:
                 loc_err.append(float(np.hypot(*(est[:2] - robot[:2]))))
-                yaw_err.append(abs(math.remainder(float(est[2] - robot[2]), 2 * math.pi)))
+                yaw_err.append(abs(wrap(float(est[2] - robot[2]))))
             robot_vel = np.zeros(2) if prev is None else (robot[:2] - prev[1][:2]) / max((s - prev[0]) * 1e-9, 1e-9)
             prev = (s, robot)
             truth = self._humans.get(s)

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError
+from ..se2 import wrap
 
 #: variance reported for the unobserved z / roll / pitch of a planar robot
 UNOBSERVED_VAR = 1.0e6
@@ -98,7 +99,7 @@ class WheelOdometry:
         heading = self.yaw + half
         self.x += chord * math.cos(heading)
         self.y += chord * math.sin(heading)
-        self.yaw = math.atan2(math.sin(self.yaw + dth), math.cos(self.yaw + dth))
+        self.yaw = wrap(self.yaw + dth)
         self.distance_m += abs(ds)
 
     def twist(self, omega_left_radps: float, omega_right_radps: float) -> tuple[float, float]:

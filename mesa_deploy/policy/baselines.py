@@ -16,13 +16,14 @@ import numpy as np
 from ..crowd.orca import OrcaConfig, orca_velocities
 from ..crowd.social_force import SocialForceConfig, social_force_velocities
 from ..crowd.world import CrowdState, WorldConfig
+from ..se2 import wrap
 
 
 def velocity_to_unicycle(cfg: WorldConfig, theta: np.ndarray, vel: np.ndarray) -> np.ndarray:
     """Desired world velocity (B, 2) → unicycle action (v, Δθ): turn towards it, drive its projection."""
     speed = np.hypot(vel[:, 0], vel[:, 1])
     want = np.where(speed > 1e-9, np.arctan2(vel[:, 1], vel[:, 0]), theta)
-    err = (want - theta + np.pi) % (2 * np.pi) - np.pi
+    err = wrap(want - theta)
     dmax = cfg.robot.w_max_radps * cfg.dt_s
     turn = np.clip(err, -dmax, dmax)
     v = np.maximum(speed * np.cos(err - turn), 0.0)

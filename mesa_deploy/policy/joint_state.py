@@ -18,6 +18,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..se2 import wrap
+
 ROBOT_DIM_HOLONOMIC = 5
 ROBOT_DIM_UNICYCLE = 6
 HUMAN_DIM = 7
@@ -69,7 +71,7 @@ def joint_state(
     robot[..., 3] = robot_radius
     robot[..., 4] = v_pref
     if unicycle:
-        robot[..., 5] = (robot_theta - rot + np.pi) % (2 * np.pi) - np.pi
+        robot[..., 5] = wrap(robot_theta - rot)
 
     rel = human_pos - robot_pos[..., None, :]
     cn, sn = c[..., None], s[..., None]

@@ -10,12 +10,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mesa_deploy.errors import ConfigError
-from mesa_deploy.nav.amcl import AmclConfig, ParticleFilter, inverse, kld_bound, low_variance_resample
+from mesa_deploy.nav.amcl import AmclConfig, ParticleFilter, kld_bound, low_variance_resample
 from mesa_deploy.nav.laser_model import LaserModelConfig, LikelihoodField
 from mesa_deploy.nav.map_file import OccupancyMap
-from mesa_deploy.nav.motion_model import MotionModelConfig, decompose, sample, wrap
+from mesa_deploy.nav.motion_model import MotionModelConfig, decompose, sample
 from mesa_deploy.nav.raycast import synthetic_scan
-from mesa_deploy.nav.scan import compose
+from mesa_deploy.se2 import compose, inverse, wrap
 
 OFFSET = (-0.032, 0.0, 0.0)
 NO_NOISE = MotionModelConfig(alpha1=0.0, alpha2=0.0, alpha3=0.0, alpha4=0.0)

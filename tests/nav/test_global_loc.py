@@ -25,9 +25,8 @@ from mesa_deploy.nav.global_loc import (
 from mesa_deploy.nav.laser_model import LaserModelConfig, LikelihoodField
 from mesa_deploy.nav.map_file import OccupancyMap
 from mesa_deploy.nav.mixture import mixture_allocation
-from mesa_deploy.nav.motion_model import wrap
 from mesa_deploy.nav.raycast import raycast, synthetic_scan
-from mesa_deploy.nav.scan import compose
+from mesa_deploy.se2 import compose, wrap
 
 OFFSET = (-0.032, 0.0, 0.0)
 RANGE = 3.5  # [m] synthetic LiDAR range: the pillar is out of view from the left end

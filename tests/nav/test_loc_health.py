@@ -25,9 +25,8 @@ from mesa_deploy.nav.loc_health import (
     reject_beams,
 )
 from mesa_deploy.nav.map_file import OccupancyMap
-from mesa_deploy.nav.motion_model import wrap
 from mesa_deploy.nav.raycast import raycast, synthetic_scan
-from mesa_deploy.nav.scan import compose
+from mesa_deploy.se2 import compose, wrap
 
 OFFSET = (-0.032, 0.0, 0.0)
 GOOD = HealthSample(score=1.0, through=0.0, std_xy_m=0.05)

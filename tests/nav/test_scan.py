@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from mesa_deploy.nav.raycast import raycast, synthetic_scan
-from mesa_deploy.nav.scan import ScanData, classify_beams, compose, scan_to_points
+from mesa_deploy.nav.scan import ScanData, classify_beams, scan_to_points
+from mesa_deploy.se2 import compose
 
 
 def scan(ranges, inc=math.pi / 2, amin=0.0) -> ScanData:
@@ -47,7 +48,7 @@ def test_wrong_beam_count_and_bad_header_reject_the_scan():
 
 
 def test_compose_inverse_roundtrip():
-    from mesa_deploy.nav.amcl import inverse
+    from mesa_deploy.se2 import inverse
 
     p = np.array([1.0, -2.0, 2.5])
     assert np.allclose(compose(p, inverse(p)), 0.0, atol=1e-12)

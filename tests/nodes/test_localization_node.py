@@ -60,7 +60,7 @@ def _drive(loc, grid, teleport_at=None, bad_scan_at=None, steps=30):
     """Robot drives +x at 0.2 m/s from (2, 2); odometry = truth (+5 m after ``teleport_at``)."""
     import dataclasses as dc
 
-    from mesa_deploy.nav.scan import compose
+    from mesa_deploy.se2 import compose
 
     errs, outs = [], []
     for k in range(steps):

@@ -38,6 +38,7 @@ from mesa_deploy.nav.amcl import AmclConfig, ParticleFilter
 from mesa_deploy.nav.motion_model import MotionModelConfig
 from mesa_deploy.nodes.convert import cov3_from_ros, grid_from_record, odom_xy_yaw, pose_to_xy_yaw
 from mesa_deploy.nodes.localization import Localizer
+from mesa_deploy.se2 import wrap
 
 TOPICS = {"/map": msg.OccupancyGrid, "/initialpose": msg.PoseWithCovarianceStamped, "/scan": msg.LaserScan,
           "/odom": msg.Odometry, "/humans": msg.TrackedHumans, "/ground_truth/pose": msg.Odometry,
@@ -93,7 +94,7 @@ def replay(path: Path, people: str, config: AmclConfig, trace: int | None = None
             pose = pose_to_xy_yaw(next(rec for topic, rec in out if topic == "amcl_pose").pose)
             gt = odom_xy_yaw(truth)
             ep["err"].append(math.hypot(*(pose[:2] - gt[:2])))
-            ep["yaw"].append(abs(math.remainder(pose[2] - gt[2], 2 * math.pi)))
+            ep["yaw"].append(abs(wrap(pose[2] - gt[2])))
             ep["states"][loc.pf.health.value] += 1
             rec = by_stamp["/amcl_pose"].get(r.stamp_ns)
             if rec is not None:

@@ -41,7 +41,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from mesa_deploy.nav.amcl import AmclConfig, ParticleFilter
 from mesa_deploy.nav.costmap import inflate
 from mesa_deploy.nav.detection import HumanDetector
-from mesa_deploy.nav.motion_model import wrap
 from mesa_deploy.nav.planner import plan
 from mesa_deploy.nav.scan import ScanData
 from mesa_deploy.nav.subgoal import arclength, point_at, project
@@ -50,6 +49,7 @@ from mesa_deploy.nav.visibility import VisibilityConfig, visible_humans
 from mesa_deploy.physics.odometry import OdometryErrorConfig
 from mesa_deploy.physics.scenario import load_sim
 from mesa_deploy.physics.world import PhysicsWorld
+from mesa_deploy.se2 import wrap
 
 ROOT = Path(__file__).resolve().parents[2]
 GLOBAL_PARTICLES = 0  # --global-particles: global_max_particles for the global-localisation runs (0 = default)
@@ -177,7 +177,7 @@ def _score(centers: np.ndarray, hp: np.ndarray, robot_xy: np.ndarray, detectable
 
 
 def score_detection(det, trk, confirmed_at, scan, est, offset, truth, res, t):
-    from mesa_deploy.nav.scan import compose
+    from mesa_deploy.se2 import compose
 
     d = det.detect(scan, est, offset)
     humans = trk.update(d)

@@ -26,9 +26,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from mesa_deploy.nav.amcl import AmclConfig, ParticleFilter
 from mesa_deploy.nav.map_file import OccupancyMap
-from mesa_deploy.nav.motion_model import wrap
 from mesa_deploy.nav.raycast import synthetic_room, synthetic_scan
-from mesa_deploy.nav.scan import compose
+from mesa_deploy.se2 import compose, wrap
 
 OFFSET = (-0.032, 0.0, 0.0)
 

@@ -29,13 +29,13 @@ from nav_accuracy import pursuit, to_scan
 from mesa_deploy.nav.costmap import inflate
 from mesa_deploy.nav.detection import HumanDetector
 from mesa_deploy.nav.planner import plan
-from mesa_deploy.nav.scan import compose
 from mesa_deploy.nav.subgoal import arclength
 from mesa_deploy.nav.tracking import MultiTracker, TrackerConfig
 from mesa_deploy.nav.visibility import visible_humans
 from mesa_deploy.nodes.metrics import match_detections
 from mesa_deploy.physics.scenario import load_sim
 from mesa_deploy.physics.world import PhysicsWorld
+from mesa_deploy.se2 import compose
 
 RANGE_M, MATCH_M = 5.0, 0.5
 
