@@ -31,7 +31,7 @@ import numpy as np
 from scipy import ndimage
 
 from ..errors import ConfigError
-from .map_file import OccupancyMap
+from .map_file import OCCUPIED_MIN, OccupancyMap
 
 FREE_COST = 0
 INSCRIBED_COST = 253
@@ -47,7 +47,7 @@ class InflationConfig:
     margin_m: float = 0.05  # extra clearance added to the robot radius → inscribed radius [m]
     inflation_radius_m: float = 1.0  # cells farther than this from obstacles cost 0 (Nav2 TB3 params) [m]
     cost_scaling_factor: float = 3.0  # exponential decay rate k [1/m] (Nav2 TurtleBot3 params)
-    occupied_threshold: int = 65  # map values ≥ this are obstacles (map_server occupied_thresh 0.65)
+    occupied_threshold: int = OCCUPIED_MIN  # map values ≥ this are obstacles
     unknown_is_obstacle: bool = True  # unknown cells (-1) inflate like obstacles (see module doc)
 
     def __post_init__(self) -> None:

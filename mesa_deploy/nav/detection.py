@@ -52,7 +52,7 @@ import numpy as np
 from scipy import ndimage
 
 from ..errors import ConfigError
-from .map_file import OccupancyMap
+from .map_file import OCCUPIED_MIN, OccupancyMap
 from .scan import ScanData, scan_to_points
 from .scan_match import DistanceField, ScanMatchConfig, move_points, refine_pose
 
@@ -69,7 +69,7 @@ class DetectorConfig:
     min_points: int = 3  # fewer points: no detection [-]
     min_radius_m: float = 0.1  # smallest human radius accepted [m]
     max_radius_m: float = 0.6  # largest human radius accepted [m]
-    occupied_threshold: int = 65  # map values ≥ this are obstacles
+    occupied_threshold: int = OCCUPIED_MIN  # map values ≥ this are obstacles
     max_beam_gap: int = 1  # consecutive points of a group are at most this many beams apart (0: no limit) [-]
     refine_pose: bool = True  # align the scan to the map before static removal (needs a map) [-]
     unknown_is_static: bool = True  # unknown map cells (-1) explain scan points like occupied ones [-]

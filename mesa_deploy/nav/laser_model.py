@@ -42,7 +42,7 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 
 from ..errors import ConfigError
-from .map_file import OccupancyMap
+from .map_file import OCCUPIED_MIN, OccupancyMap
 from .scan import ScanData, classify_beams
 
 
@@ -61,7 +61,7 @@ class LaserModelConfig:
     beam_skip_distance_m: float = 0.5  # a particle "explains" a beam when its endpoint is this close to the map [m]
     beam_skip_threshold: float = 0.3  # skip a beam explained by fewer than this fraction of particles [-]
     beam_skip_error_threshold: float = 0.9  # if more than this fraction of beams would be skipped, use all [-]
-    occupied_threshold: int = 65  # map values ≥ this are obstacles
+    occupied_threshold: int = OCCUPIED_MIN  # map values ≥ this are obstacles
 
     def __post_init__(self) -> None:
         for name in ("beam_skip_threshold", "beam_skip_error_threshold"):

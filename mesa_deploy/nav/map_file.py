@@ -44,6 +44,12 @@ OCCUPIED = 100
 _KNOWN_KEYS = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh", "mode")
 _MODES = ("trinary", "scale", "raw")
 DEFAULT_OCCUPIED_THRESH = 0.65
+# The one occupied/free split of cell values for every consumer (physics walls, humans' spawn check, costmap,
+# laser model, ray casts, visibility, detection, pose checks): a value ≥ this is an obstacle. Trinary maps
+# (0 / 100 / -1) are unaffected by its exact value; for percentage grids (``raw`` mode, a SLAM node's
+# OccupancyGrid) it is map_server's default ``occupied_thresh`` 0.65, so the world the physics simulates
+# and the world the navigation plans in never disagree about a cell.
+OCCUPIED_MIN = 65
 DEFAULT_FREE_THRESH = 0.196
 
 
@@ -109,7 +115,7 @@ class OccupancyMap:
         """Extent along the row axis [m]."""
         return self.data.shape[0] * self.resolution_m
 
-    def occupied(self, threshold: int = 50) -> np.ndarray:
+    def occupied(self, threshold: int = OCCUPIED_MIN) -> np.ndarray:
         """(H, W) bool: cells with value ≥ ``threshold`` (unknown cells are not occupied)."""
         return self.data >= threshold
 
@@ -121,7 +127,7 @@ class OccupancyMap:
         """(H, W) bool: cells with value -1."""
         return self.data == UNKNOWN
 
-    def solid(self, threshold: int = 50, unknown_solid: bool = True) -> np.ndarray:
+    def solid(self, threshold: int = OCCUPIED_MIN, unknown_solid: bool = True) -> np.ndarray:
         """(H, W) bool: cells nothing passes: occupied (≥ ``threshold``) and, with ``unknown_solid``, unknown
         (a SLAM map's unseen space is treated as wall by the physics, the LiDAR models and the costmap)."""
         occ = self.occupied(threshold)

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError
-from .map_file import OccupancyMap
+from .map_file import OCCUPIED_MIN, OccupancyMap
 
 NS = 1_000_000_000
 
@@ -37,7 +37,7 @@ class PoseInputConfig:
     frame_id: str = "map"
     max_age_s: float = 30.0  # older than the node's newest stamp by more: refused [s]
     max_future_s: float = 5.0  # ahead of it by more: refused (the sim's next episode starts 1 s on) [s]
-    occupied_threshold: int = 50  # map_server's occupied cells (value >= this)
+    occupied_threshold: int = OCCUPIED_MIN  # map values ≥ this are obstacles
 
     def __post_init__(self) -> None:
         for name in ("max_age_s", "max_future_s"):

@@ -10,12 +10,12 @@ from __future__ import annotations
 import numpy as np
 
 from ..se2 import compose
-from .map_file import OccupancyMap
+from .map_file import OCCUPIED_MIN, OccupancyMap
 from .scan import ScanData
 
 
 def raycast(grid: OccupancyMap | None, sensor_xy_yaw: np.ndarray, angles_rad: np.ndarray, range_max_m: float,
-            circles_xyr: np.ndarray | None = None, occupied_threshold: int = 65) -> np.ndarray:
+            circles_xyr: np.ndarray | None = None, occupied_threshold: int = OCCUPIED_MIN) -> np.ndarray:
     """(B,) ranges [m] (``inf`` = nothing within ``range_max_m``) for beams at ``angles_rad`` (sensor frame).
 
     Args:

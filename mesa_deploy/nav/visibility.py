@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError
-from .map_file import OccupancyMap
+from .map_file import OCCUPIED_MIN, OccupancyMap
 
 
 @dataclass(frozen=True)
@@ -34,7 +34,7 @@ class VisibilityConfig:
     max_range_m: float = 5.0  # farther humans are not visible [m]
     min_beams: int = 3  # fewest first-hit beams on the body [-]
     min_visible_fraction: float = 0.5  # of the beams that would hit it unoccluded [-]
-    occupied_threshold: int = 65  # map values ≥ this are solid [-]
+    occupied_threshold: int = OCCUPIED_MIN  # map values ≥ this are solid [-]
     unknown_blocks: bool = True  # unknown cells (-1) are solid too (the physics world's walls) [-]
 
     def __post_init__(self) -> None:
@@ -47,7 +47,7 @@ class VisibilityConfig:
                               f"got {self.min_visible_fraction!r}")  # fmt: skip
 
 
-def solid_cells(grid: OccupancyMap, occupied_threshold: int = 65, unknown_blocks: bool = True) -> np.ndarray:
+def solid_cells(grid: OccupancyMap, occupied_threshold: int = OCCUPIED_MIN, unknown_blocks: bool = True) -> np.ndarray:
     """(H, W) bool: cells a LiDAR beam stops at (occupied ≥ threshold, and unknown when ``unknown_blocks``)."""
     return grid.solid(occupied_threshold, unknown_solid=unknown_blocks)
 
@@ -71,7 +71,7 @@ def _wall_blocks(grid: OccupancyMap, solid: np.ndarray, sx: float, sy: float, di
 
 def human_beam_counts(grid: OccupancyMap | None, sensor_xy_yaw: np.ndarray, angles_rad: np.ndarray,
                       range_max_m: float, humans_xy: np.ndarray, radii_m: np.ndarray,
-                      occupied_threshold: int = 65, unknown_blocks: bool = True,
+                      occupied_threshold: int = OCCUPIED_MIN, unknown_blocks: bool = True,
                       solid: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Beams on each human: (H,) first hits (the beam's first return is this body) and (H,) free hits (beams
     that would hit it alone in an empty world), both within ``range_max_m``.

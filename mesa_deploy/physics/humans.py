@@ -26,7 +26,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..crowd.orca import orca_velocities, preferred_velocities
-from ..nav.map_file import OccupancyMap
+from ..nav.map_file import OCCUPIED_MIN, OccupancyMap
 from .scenario import FlowConfig, HumansConfig
 from .walls import point_segment_distance, push_out_of_walls
 
@@ -82,7 +82,7 @@ class HumanCrowd:
         inside = self.map.in_bounds(rc)
         rcc = np.clip(rc, 0, np.array(self.map.shape) - 1)
         val = self.map.data[rcc[..., 0], rcc[..., 1]]
-        return inside & (val >= 0) & (val < 50)
+        return inside & (val >= 0) & (val < OCCUPIED_MIN)
 
     def _clear(self, xy: np.ndarray, radii: np.ndarray, avoid: list[tuple[np.ndarray, float]]) -> bool:
         gap = self.cfg.spawn_clearance_m

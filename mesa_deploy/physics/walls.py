@@ -22,10 +22,10 @@ import math
 import numba
 import numpy as np
 
-from ..nav.map_file import OccupancyMap
+from ..nav.map_file import OCCUPIED_MIN, OccupancyMap
 
 
-def blocked_cells(occ_map: OccupancyMap, occupied_threshold: int = 50) -> np.ndarray:
+def blocked_cells(occ_map: OccupancyMap, occupied_threshold: int = OCCUPIED_MIN) -> np.ndarray:
     """(H, W) bool: cells that are solid in the simulated world (occupied ≥ threshold, or unknown)."""
     return occ_map.solid(occupied_threshold)
 
@@ -166,7 +166,7 @@ def _runs(flags: np.ndarray) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(edges[0::2], edges[1::2])]
 
 
-def outline_segments(occ_map: OccupancyMap, *, occupied_threshold: int = 50) -> np.ndarray:
+def outline_segments(occ_map: OccupancyMap, *, occupied_threshold: int = OCCUPIED_MIN) -> np.ndarray:
     """Blocked/passable boundary as maximal segments in the map frame.
 
     A cell is blocked when it is occupied (value ≥ ``occupied_threshold``) or unknown (-1), as in
