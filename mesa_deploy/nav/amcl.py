@@ -85,23 +85,16 @@ from scipy.sparse.csgraph import connected_components
 from ..errors import ConfigError
 from ..robot_description import BURGER
 from ..se2 import compose, inverse, wrap
-from .global_loc import GlobalLocConfig, candidate_poses, coarse_scores, coarse_table, see_through, suppress
+from .global_loc import GlobalLocConfig, coarse_table, see_through
 from .laser_model import BeamScore, LaserModelConfig, LikelihoodField
-from .loc_health import (
-    Health,
-    HealthConfig,
-    HealthMonitor,
-    HealthSample,
-    hit_score,
-    local_candidates,
-    reject_beams,
-)
+from .loc_health import Health, HealthConfig, HealthMonitor, HealthSample, hit_score, reject_beams
+from .loc_recovery import DivergenceRecovery, RecoveryConfig
 from .map_file import OccupancyMap
 from .mixture import Mixture, MixturePhase
 from .motion_model import MotionModelConfig, sample
 from .resampling import kld_bound, low_variance_resample
-from .scan import ScanData, scan_to_points
-from .scan_match import DistanceField, refine_poses
+from .scan import ScanData
+from .scan_match import DistanceField
 
 
 @dataclass(frozen=True)
@@ -126,7 +119,8 @@ class AmclConfig:
     global_max_particles: int = 10000  # particles of global_localise, kept as the cap while annealing [-]
     global_init: Literal["uniform", "scan_match"] = "scan_match"  # how the first scan after global_localise seeds [-]
     global_loc: GlobalLocConfig = field(default_factory=GlobalLocConfig)  # scan_match seeding, mixture, consistency
-    health: HealthConfig = field(default_factory=HealthConfig)  # beam rejection, health states, local relocalisation
+    health: HealthConfig = field(default_factory=HealthConfig)  # beam rejection, health states
+    recovery: RecoveryConfig = field(default_factory=RecoveryConfig)  # divergence recovery (:mod:`.loc_recovery`)
     non_free_weight: float = 1e-6  # weight factor of a particle outside free space (wall / unknown cell; 1 = off) [-]
     sensor_offset_xy_yaw: tuple[float, float, float] = BURGER.scan_xy_yaw  # base_scan in base_footprint (robot_description)
     motion: MotionModelConfig = field(default_factory=MotionModelConfig)
@@ -211,29 +205,29 @@ class ParticleFilter(MixturePhase):
         self._global_phase = False
         self._seed_pending = False
         self._candidates: np.ndarray | None = None
+        self._coarse_table: np.ndarray | None = None
         self._mixture: Mixture | None = None
         self.hypotheses = None  # global_loc.Hypotheses of the last scan-matched seeding (None: none yet)
         self.see_through_fraction = float("nan")  # share of checked beams through walls at the last estimate
         self.n_relocalisations = 0  # global re-seedings (lost, no local candidate)
-        self.n_local_relocalisations = 0  # clouds moved to a confirmed local scan-match candidate
         self.n_skipped = 0  # updates without a measurement (fewer than min_scored_beams left)
         self.beams_on_people = 0  # beams not scored: on a detected person (total)
         self.beams_on_unknown = 0  # beams not scored: on an unknown cell (total)
         self.beams_unmapped = 0  # beams not scored: far from the map at a trusted predicted pose (total)
         self.monitor = HealthMonitor(self.config.health)
-        self._n_suspect = 0
-        self._suspect_m = 0.0  # odometry distance over the current run of suspect updates [m]
-        self._step_m = 0.0  # odometry distance of the last update [m]
+        self.recovery = DivergenceRecovery(self.config.recovery, self.config.health, self.config.global_loc,
+                                           self.config.sensor_offset_xy_yaw)
         self._track_label: int | None = None  # mixture phase: label of the odometry-track hypothesis
-        self._n_idle = 0  # gated scans in a row while not OK (idle checks)
         self._reseed_extra = False
-        self._good: tuple[np.ndarray, np.ndarray] | None = None  # (pose, odom) of the last OK update
-        self._driven_m = 0.0  # odometry distance since the last OK update [m]
-        self._cand: tuple[np.ndarray, np.ndarray, int] | None = None  # (pose, odom, confirmations)
 
     def reseed(self, seed: int | np.random.SeedSequence) -> None:
         """Restart the random generator (every later draw is a function of ``seed``; per episode)."""
         self.rng = np.random.default_rng(seed)
+
+    @property
+    def n_local_relocalisations(self) -> int:
+        """Clouds moved to a confirmed local scan-match candidate (:mod:`.loc_recovery`)."""
+        return self.recovery.n_local_relocalisations
 
     @property
     def health(self) -> Health:
@@ -247,6 +241,7 @@ class ParticleFilter(MixturePhase):
         self.field = LikelihoodField(grid, self.config.laser)
         self._dfield = DistanceField(grid, self.field.distance_m)
         self._candidates = None
+        self._coarse_table = None
         self._free_rc = np.argwhere(grid.data == 0)
         if len(self._free_rc) == 0:
             raise ConfigError(f"{grid.source}: map has no free cell to localise in")
@@ -270,12 +265,8 @@ class ParticleFilter(MixturePhase):
         self._global_phase = False
         self._seed_pending = False
         self._mixture = None
-        self._n_suspect = 0
-        self._suspect_m = 0.0
         self.monitor.reset()
-        self._good = None
-        self._driven_m = 0.0
-        self._cand = None
+        self.recovery.reset()
         self.see_through_fraction = float("nan")
         self.particles = particles
         self.weights = np.full(len(particles), 1.0 / len(particles))
@@ -335,8 +326,7 @@ class ParticleFilter(MixturePhase):
             if d < self.config.update_min_d_m and a < self.config.update_min_a_rad:
                 return self._idle_check(odom, scan, people, d, a)
             self.particles = sample(self.particles, self._odom_last, odom, self.config.motion, self.rng)
-            self._driven_m += d
-            self._step_m = d
+            self.recovery.moved(d)
         self._force = False
         predicted = self.pose_at(odom) if self._estimate is not None else self._mean_pose()
         self._odom_last = odom.copy()
@@ -379,17 +369,14 @@ class ParticleFilter(MixturePhase):
         scan still runs the health check (and, when it is bad, the local relocalisation) on it, without
         particle weighting, so a robot pushed while waiting is noticed and found again without motion.
         True when that moved the cloud."""
-        hc = self.config.health
-        if self._estimate is None or self._mixture is not None or d > hc.idle_max_d_m or a > hc.idle_max_a_rad:
-            self._n_idle = 0
+        if self._estimate is None or self._mixture is not None:
+            self.recovery.n_idle = 0
             return False
-        self._n_idle += 1
-        if self._n_idle % hc.idle_check_scans:
+        if not self.recovery.idle_due(d, a):
             return False
         checked, _, _, _ = reject_beams(self.grid, self.field.distance_m, scan, self.pose_at(odom),
-                                        np.asarray(self.config.sensor_offset_xy_yaw), people, hc)
+                                        np.asarray(self.config.sensor_offset_xy_yaw), people, self.config.health)
         before = self.n_local_relocalisations
-        self._step_m = 0.0  # no driving: the global trigger's distance does not grow
         self._check_health(checked, self._odom_last)
         return self.n_local_relocalisations > before
 
@@ -400,16 +387,13 @@ class ParticleFilter(MixturePhase):
         return np.array([float(w @ p[:, 0]), float(w @ p[:, 1]), yaw])
 
     def _track_pose(self, odom: np.ndarray) -> np.ndarray | None:
-        """The last OK estimate carried by the odometry since (None before the first OK update)."""
-        if self._good is None:
-            return self._estimate.pose_xy_yaw.copy() if self._estimate is not None else None
-        pose, odom_then = self._good
-        return compose(pose, compose(inverse(odom_then), odom))
+        """The last OK estimate carried by the odometry since (:meth:`.loc_recovery.DivergenceRecovery.track_pose`)."""
+        return self.recovery.track_pose(odom, None if self._estimate is None else self._estimate.pose_xy_yaw)
 
     # ------------------------------------------------------------------ health and recovery
     def _check_health(self, scan: ScanData, odom: np.ndarray) -> None:
-        """Health sample at the estimate, local relocalisation while it is bad, global when lost
-        (module doc of :mod:`.loc_health`)."""
+        """Health sample at the estimate; while it is bad the divergence recovery (:mod:`.loc_recovery`):
+        local relocalisation, global re-seeding when lost."""
         if self._mixture is not None or self._estimate is None:
             return
         hc, g = self.config.health, self.config.global_loc
@@ -422,86 +406,27 @@ class ParticleFilter(MixturePhase):
         std = math.sqrt(max(float(np.linalg.eigvalsh(self._estimate.covariance[:2, :2]).max()), 0.0))
         sample_ = HealthSample(score, frac, std)
         state = self.monitor.update(sample_)
-        if state == Health.OK and not self.monitor.bad(sample_):
-            self._good = (est.copy(), odom.copy())
-            self._driven_m = 0.0
-            self._cand = None
-            self._n_suspect = 0
-            return
-        found = self._local_relocalise(scan, odom)
-        suspect = frac > hc.degraded_through or self.monitor.lost_evidence(sample_)
-        if found or not suspect:
-            self._n_suspect, self._suspect_m = 0, 0.0
-        else:
-            self._n_suspect += 1
-            self._suspect_m += self._step_m
-        go = (self._n_suspect >= hc.global_after_updates and self._suspect_m >= hc.global_after_m) or \
-            self._n_suspect >= hc.global_max_updates
-        if go and self.config.global_init == "scan_match":
-            self._n_suspect, self._suspect_m = 0, 0.0
+
+        def search() -> np.ndarray | None:
+            return self.recovery.local_search(self.field, self._dfield, self.coarse_table, self.in_free_space, scan,
+                                              est, odom, self.monitor.last)
+
+        verdict = self.recovery.after_sample(sample_, self.monitor, state == Health.OK, est, odom, search)
+        if verdict.relocalise_to is not None:
+            self._redraw_around(verdict.relocalise_to, odom)
+        if verdict.go_global and self.config.global_init == "scan_match":
             self.relocalise_globally(keep_track=True)  # at the next scan, whatever the motion
 
-    def _local_relocalise(self, scan: ScanData, odom: np.ndarray) -> bool:
-        """Scan matching around the track pose; moves the cloud to a candidate confirmed on
-        ``confirm_updates`` consecutive updates. True when it moved the cloud."""
-        hc, g = self.config.health, self.config.global_loc
-        off = np.asarray(self.config.sensor_offset_xy_yaw)
-        est = self._estimate.pose_xy_yaw
-        track = self._track_pose(odom)
-        if track is None:
-            return False
-        pts = scan_to_points(scan, np.zeros(3), off).points_xy
-        if len(pts) < hc.min_scored_beams:
-            return False
-        radius = min(hc.local_max_m, hc.local_radius_m + hc.local_growth * self._driven_m)
-        yaw_half = hc.local_yaw_rad + hc.local_yaw_growth * self._driven_m
-        cand = local_candidates(track, radius, yaw_half, hc, self.in_free_space)
-        if self._candidates is None:
-            self._candidates = candidate_poses(self.grid, self.field.distance_m, g)
-            self._coarse_table = coarse_table(self.field, g)
-        q = pts[np.unique(np.linspace(0, len(pts) - 1, g.coarse_beams).round().astype(np.int64))]
-        if len(cand):
-            coarse = coarse_scores(self.field, q, cand, g, self._coarse_table)
-            order = np.argsort(-coarse, kind="stable")[:20 * hc.local_refine]
-            top = cand[suppress(cand, order, hc.local_refine, 0.5 * g.nms_xy_m, 0.5 * g.nms_yaw_rad)]
-        else:
-            top = np.zeros((0, 3))
-        refined = refine_poses(self._dfield, pts, np.vstack([est[None], top]), g.match).poses_xy_yaw
-        poses = np.vstack([est[None], refined])  # index 0: the estimate itself, unrefined
-        sc = self.field.score(poses, scan, off, allow_skip=False)
-        through, checked = see_through(self.field, poses, scan, off, g)
-        ll = sc.loglik_all + g.see_through_loglik * through
-        # the candidate must stay in the window around the track (refinement may walk out of it)
-        inside = np.hypot(poses[:, 0] - track[0], poses[:, 1] - track[1]) <= radius + hc.local_step_m
-        inside[0] = True
-        ll = np.where(inside, ll, -np.inf)
-        best = int(np.argmax(ll))
-        margin = hc.local_margin_nats * max(sc.n_all, 1)
-        moved = math.hypot(*(poses[best, :2] - est[:2])) > 0.05 or abs(float(wrap(poses[best, 2] - est[2]))) > 0.02
-        if best == 0 or ll[best] < ll[0] + margin or not moved:
-            self._cand = None
-            return False
-        pose = poses[best]
-        # the health numbers must not get worse there (a crowd can make a wrong pose's likelihood larger)
-        last = self.monitor.last
-        score_c, _ = hit_score(self.field.distance_at, scan, pose, off, hc.hit_m)
-        frac_c = through[best] / checked[best] if checked[best] >= g.min_checked_beams else float("nan")
-        through_worse = math.isfinite(last.through) and not frac_c <= last.through  # NaN: not checkable there
-        inside_wall = float(self.field.distance_at(pose[None, :2])[0]) < hc.local_clearance_m
-        if score_c < last.score or through_worse or inside_wall:
-            self._cand = None
-            return False
-        n = 1
-        if self._cand is not None:
-            prev_pose, prev_odom, k = self._cand
-            carried = compose(prev_pose, compose(inverse(prev_odom), odom))
-            if math.hypot(*(carried[:2] - pose[:2])) <= hc.confirm_xy_m:
-                n = k + 1
-        if n < hc.confirm_updates:
-            self._cand = (pose.copy(), odom.copy(), n)
-            return False
-        self._cand = None
-        self.n_local_relocalisations += 1
+    @property
+    def coarse_table(self) -> np.ndarray:
+        """Global localisation's per-cell coarse score table of this map (built on first use)."""
+        if self._coarse_table is None:
+            self._coarse_table = coarse_table(self.field, self.config.global_loc)
+        return self._coarse_table
+
+    def _redraw_around(self, pose: np.ndarray, odom: np.ndarray) -> None:
+        """A confirmed local relocalisation: the cloud redrawn around ``pose``, the recovery average reset."""
+        g = self.config.global_loc
         z = self.rng.standard_normal((self.config.max_particles, 3))
         p = pose + z * [g.spread_xy_m, g.spread_xy_m, g.spread_yaw_rad]
         p[:, 2] = wrap(p[:, 2])
@@ -509,7 +434,6 @@ class ParticleFilter(MixturePhase):
         self.weights = np.full(len(p), 1.0 / len(p))
         self.w_fast = self.w_slow
         self._estimate = self._compute_estimate(odom)
-        return True
 
     def _sensor_update(self, scan: ScanData) -> None:
         allow_skip = self.random_fraction <= self.config.beam_skip_max_random_fraction
@@ -600,15 +524,7 @@ class ParticleFilter(MixturePhase):
         track = self._track_pose(self._odom_last) if self._odom_last is not None else None
         if track is None:
             return self._uniform_poses(n)
-        hc = self.config.health
-        radius = min(hc.local_max_m, hc.local_radius_m + hc.local_growth * self._driven_m)
-        yaw_half = hc.local_yaw_rad + hc.local_yaw_growth * self._driven_m
-        rho = radius * np.sqrt(self.rng.random(n))
-        phi = self.rng.uniform(-math.pi, math.pi, n)
-        out = np.column_stack([track[0] + rho * np.cos(phi), track[1] + rho * np.sin(phi),
-                               track[2] + self.rng.uniform(-yaw_half, yaw_half, n)])
-        out[:, 2] = wrap(out[:, 2])
-        return out
+        return self.recovery.random_poses(n, self.rng, track)
 
     @property
     def random_fraction(self) -> float:
@@ -662,7 +578,7 @@ class ParticleFilter(MixturePhase):
         t = self._track_label
         if t is None or t >= len(mass) or mass[t] <= 0:
             return best
-        return best if math.log(mass[best]) - math.log(mass[t]) > self.config.health.switch_nats else t
+        return best if math.log(mass[best]) - math.log(mass[t]) > self.config.recovery.switch_nats else t
 
     @property
     def estimate(self) -> PoseEstimate | None:

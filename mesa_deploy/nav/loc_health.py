@@ -1,4 +1,4 @@
-"""Localisation health (OK / DEGRADED / LOST), beam rejection and local relocalisation for the particle filter.
+"""Localisation health (OK / DEGRADED / LOST) and beam rejection for the particle filter.
 
 **Beam rejection** (:func:`reject_beams`): before a filter update the scan's beams are projected from
 the predicted pose (last ``map → odom`` composed with the odometry). A beam is not scored when its
@@ -27,16 +27,8 @@ An update is *bad* when ``score < degraded_score`` or ``through > degraded_throu
 LOST after ``lost_updates`` updates with lost evidence in a row, and OK again after
 ``recover_updates`` good updates in a row (hysteresis both ways).
 
-**Local relocalisation** (:func:`local_candidates`, used by :class:`.amcl.ParticleFilter` while not
-OK): scan matching in a window around the *track pose* — the last OK estimate composed with the
-odometry since — whose radius grows with the distance driven since (``local_radius_m`` +
-``local_growth`` · d, at most ``local_max_m``; yaw likewise). A candidate replaces the estimate only
-when it beats the estimate's own (refined) score by ``local_margin_nats`` per beam on
-``confirm_updates`` consecutive updates, each time within ``confirm_xy_m`` of the previous candidate
-carried by odometry, and when its ``score`` is not lower and its ``through`` not higher than the
-estimate's (people the detector missed can make a wrong pose's likelihood larger; a pose with too
-few checkable beams does not pass), at least ``local_clearance_m`` from an occupied cell. A look-alike place far from the track (the 180°-rotated twin of a
-point-symmetric room) is never inside the window, so it cannot win on one lucky scan.
+What the filter does while the health is not OK (local relocalisation, random particles, global
+re-seeding) is the divergence recovery, :mod:`.loc_recovery`.
 """
 
 from __future__ import annotations
@@ -48,7 +40,7 @@ from enum import Enum
 import numpy as np
 
 from ..errors import ConfigError
-from ..se2 import compose, wrap
+from ..se2 import compose
 from .map_file import OccupancyMap
 from .scan import ScanData
 
@@ -63,7 +55,7 @@ class Health(str, Enum):
 
 @dataclass(frozen=True)
 class HealthConfig:
-    """Health thresholds, beam rejection and local relocalisation parameters."""
+    """Health thresholds and beam rejection parameters."""
 
     hit_m: float = 0.2  # a scored beam "hits" the map when its endpoint is this close to it at the estimate [m]
     degraded_score: float = 0.5  # bad update below this hit share [-]
@@ -81,40 +73,13 @@ class HealthConfig:
     min_scored_beams: int = 40  # fewer valid beams left after rejection: odometry-only update [-]
     unmapped_m: float = 0.3  # unless LOST: an endpoint this far from the map at the predicted pose is not scored (0 off) [m]
     unmapped_max_fraction: float = 0.7  # ... unless more than this share of the beams would go (then none go) [-]
-    local_radius_m: float = 0.5  # local relocalisation window: radius at the track pose [m]
-    local_growth: float = 0.1  # ... plus this per metre driven since the last OK estimate [m/m]
-    local_max_m: float = 1.5  # ... at most [m]
-    local_yaw_rad: float = math.radians(20.0)  # yaw half-window [rad]
-    local_yaw_growth: float = math.radians(5.0)  # ... plus this per metre driven [rad/m]
-    local_step_m: float = 0.1  # candidate grid spacing [m]
-    local_yaw_n: int = 9  # candidate headings over the yaw window [-]
-    local_refine: int = 8  # candidates polished by Gauss–Newton [-]
-    local_margin_nats: float = 0.1  # candidate must beat the estimate by this per scored beam [nat]
-    confirm_updates: int = 2  # ... on this many consecutive updates [-]
-    local_clearance_m: float = 0.1  # ... and lie at least this far from an occupied cell (the robot's body) [m]
-    confirm_xy_m: float = 0.2  # consecutive candidates agree within this (odometry carried) [m]
-    idle_check_scans: int = 5  # standing still: health check (+ local search if bad) every this many scans [-]
-    idle_max_d_m: float = 0.05  # ... "still": odometry within this of the last update [m]
-    idle_max_a_rad: float = 0.05  # ... and within this rotation [rad]
-    global_after_updates: int = 4  # suspect this many updates in a row with no local candidate ... [-]
-    global_after_m: float = 1.0  # ... and over this much driving → global relocalisation [m]
-    global_max_updates: int = 30  # ... or suspect this many updates whatever the driving [-]
-    switch_nats: float = 10.0  # global relocalisation: another hypothesis must out-weigh the track by this [nat]
-    track_prior_nats: float = 15.0  # global relocalisation: prior log-mass bonus of the odometry track [nat]
-
     def __post_init__(self) -> None:
         for name in ("hit_m", "degraded_score", "degraded_through", "degraded_std_m", "lost_score", "lost_through",
-                     "person_margin_m", "person_radius_m", "max_track_age_s", "unknown_margin_m", "unmapped_m", "local_radius_m",
-                     "local_growth", "local_max_m", "local_yaw_rad", "local_yaw_growth", "local_step_m",
-                     "local_margin_nats", "confirm_xy_m", "track_prior_nats", "global_after_m", "switch_nats",
-                     "idle_max_d_m", "idle_max_a_rad", "local_clearance_m"):
+                     "person_margin_m", "person_radius_m", "max_track_age_s", "unknown_margin_m", "unmapped_m"):
             v = getattr(self, name)
             if not math.isfinite(v) or v < 0:
                 raise ConfigError(f"HealthConfig: field '{name}' must be finite and ≥ 0, got {v!r}")
-        if self.local_step_m <= 0:
-            raise ConfigError(f"HealthConfig: field 'local_step_m' must be > 0, got {self.local_step_m!r}")
-        for name in ("degraded_updates", "lost_updates", "recover_updates", "local_yaw_n", "local_refine",
-                     "confirm_updates", "global_after_updates", "global_max_updates", "idle_check_scans"):
+        for name in ("degraded_updates", "lost_updates", "recover_updates"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"HealthConfig: field '{name}' must be ≥ 1, got {getattr(self, name)!r}")
         if not 0.0 <= self.unmapped_max_fraction <= 1.0:
@@ -258,21 +223,3 @@ def hit_score(distance_at, scan: ScanData, pose_xy_yaw: np.ndarray, sensor_offse
     a = sensor[2] + scan.angle_min_rad + scan.angle_increment_rad * idx
     pts = np.column_stack([sensor[0] + r[idx] * np.cos(a), sensor[1] + r[idx] * np.sin(a)])
     return float(np.mean(distance_at(pts) <= hit_m)), len(idx)
-
-
-def local_candidates(center_xy_yaw: np.ndarray, radius_m: float, yaw_half_rad: float, config: HealthConfig,
-                     free: np.ndarray | None = None) -> np.ndarray:
-    """(K, 3) poses on a grid (``local_step_m``) within ``radius_m`` of the centre × ``local_yaw_n``
-    headings within ± ``yaw_half_rad``; ``free``: optional callable (K, 3) → (K,) bool filter."""
-    c = np.asarray(center_xy_yaw, dtype=np.float64).reshape(3)
-    n = math.floor(radius_m / config.local_step_m)
-    g = np.arange(-n, n + 1) * config.local_step_m
-    gx, gy = np.meshgrid(g, g, indexing="ij")
-    keep = gx**2 + gy**2 <= radius_m**2 + 1e-12
-    xy = np.column_stack([gx[keep], gy[keep]]) + c[:2]
-    yaw = c[2] + np.linspace(-yaw_half_rad, yaw_half_rad, config.local_yaw_n)
-    poses = np.column_stack([np.repeat(xy, len(yaw), axis=0), np.tile(yaw, len(xy))])
-    poses[:, 2] = wrap(poses[:, 2])
-    if free is not None and len(poses):
-        poses = poses[free(poses)]
-    return poses

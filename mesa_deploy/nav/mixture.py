@@ -5,8 +5,8 @@ of its hypothesis. Within a hypothesis the weights follow MCL; between hypothese
 the profile likelihood and the see-through evidence; resampling is per hypothesis with a floor —
 the "maintaining multimodality" idea of Vermaak, Doucet & Pérez 2003's mixture particle filter
 (per-component resampling with component weights), own implementation. A re-seeding while tracking
-(:mod:`.loc_health`: lost, no local candidate) keeps the odometry track as one more hypothesis with a
-prior log-mass bonus ``HealthConfig.track_prior_nats``.
+(:mod:`.loc_recovery`: lost, no local candidate) keeps the odometry track as one more hypothesis with a
+prior log-mass bonus ``RecoveryConfig.track_prior_nats``.
 :class:`MixturePhase` is a mixin: it uses the filter's ``config``, ``field``, ``grid``, ``rng``,
 ``particles``, ``weights`` and the private state ``ParticleFilter.__init__`` sets up.
 """
@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..se2 import wrap
-from .global_loc import GlobalLocConfig, candidate_poses, coarse_table, scan_hypotheses, see_through
+from .global_loc import GlobalLocConfig, candidate_poses, scan_hypotheses, see_through
 from .resampling import low_variance_resample
 from .scan import ScanData, scan_to_points
 from .scan_match import refine_poses
@@ -86,9 +86,8 @@ class MixturePhase:
         g = self.config.global_loc
         if self._candidates is None:
             self._candidates = candidate_poses(self.grid, self.field.distance_m, g)
-            self._coarse_table = coarse_table(self.field, g)
         h = scan_hypotheses(self.field, scan, np.asarray(self.config.sensor_offset_xy_yaw), g, self._candidates,
-                            self._coarse_table)
+                            self.coarse_table)
         self.hypotheses = h
         poses = h.poses_xy_yaw if extra is None else np.vstack([h.poses_xy_yaw, np.asarray(extra).reshape(1, 3)])
         if len(poses) == 0:
@@ -102,7 +101,7 @@ class MixturePhase:
         self._track_label = None
         if extra is not None:  # the odometry track: a prior bonus, so a look-alike must be clearly better
             self._track_label = len(poses) - 1
-            logw[labels == self._track_label] = self.config.health.track_prior_nats
+            logw[labels == self._track_label] = self.config.recovery.track_prior_nats
         w = np.exp(logw - logw.max())
         self.particles = around
         self.weights = w / w.sum()

@@ -20,10 +20,10 @@ from mesa_deploy.nav.loc_health import (
     HealthConfig,
     HealthMonitor,
     HealthSample,
-    local_candidates,
     people_xy_r,
     reject_beams,
 )
+from mesa_deploy.nav.loc_recovery import RecoveryConfig, local_candidates
 from mesa_deploy.nav.map_file import OccupancyMap
 from mesa_deploy.nav.raycast import raycast, synthetic_scan
 from mesa_deploy.se2 import compose, wrap
@@ -77,6 +77,10 @@ def test_config_errors_name_the_field():
         HealthConfig(hit_m=-1.0)
     with pytest.raises(ConfigError, match="unmapped_max_fraction"):
         HealthConfig(unmapped_max_fraction=1.5)
+    with pytest.raises(ConfigError, match="RecoveryConfig: field 'local_step_m'"):
+        RecoveryConfig(local_step_m=0.0)
+    with pytest.raises(ConfigError, match="RecoveryConfig: field 'confirm_updates'"):
+        RecoveryConfig(confirm_updates=0)
 
 
 def test_people_are_predicted_to_the_scan_time_and_old_tracks_dropped():
@@ -87,7 +91,7 @@ def test_people_are_predicted_to_the_scan_time_and_old_tracks_dropped():
 
 
 def test_local_candidates_cover_the_window_and_nothing_outside():
-    c = HealthConfig()
+    c = RecoveryConfig()
     cand = local_candidates(np.array([1.0, 2.0, 3.0]), 0.5, 0.2, c)
     assert np.hypot(cand[:, 0] - 1.0, cand[:, 1] - 2.0).max() <= 0.5 + 1e-9
     assert np.abs(wrap(cand[:, 2] - 3.0)).max() <= 0.2 + 1e-9

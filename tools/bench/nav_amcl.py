@@ -68,7 +68,8 @@ def time_local(grid: OccupancyMap, repeats: int = 50) -> float:
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        pf._local_relocalise(scan, np.zeros(3))
+        pf.recovery.local_search(pf.field, pf._dfield, pf.coarse_table, pf.in_free_space, scan,
+                                 pf.estimate.pose_xy_yaw, np.zeros(3), pf.monitor.last)
         times.append(time.perf_counter() - t0)
     return float(np.median(times) * 1e3)
 
