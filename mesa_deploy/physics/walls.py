@@ -31,6 +31,35 @@ def blocked_cells(occ_map: OccupancyMap, occupied_threshold: int = OCCUPIED_MIN)
 
 
 @numba.njit(cache=True)
+def _cell(mask: np.ndarray, used: np.ndarray, i: int, j: int, transposed: bool) -> bool:  # pragma: no cover
+    """Cell (i, j) is blocked and not yet covered; ``transposed`` swaps the axes."""
+    if transposed:
+        return mask[j, i] and not used[j, i]
+    return mask[i, j] and not used[i, j]
+
+
+@numba.njit(cache=True)
+def _run_then_grow(mask: np.ndarray, used: np.ndarray, r: int, c: int,
+                   transposed: bool) -> tuple[int, int]:  # pragma: no cover - numba
+    """From (r, c): the longest run along the second axis, then as many lines of the first axis as fit.
+
+    Returns the half-open ends (end along axis 0, end along axis 1) of the box in ``transposed`` axes.
+    """
+    n0, n1 = (mask.shape[1], mask.shape[0]) if transposed else (mask.shape[0], mask.shape[1])
+    i, j = (c, r) if transposed else (r, c)
+    j1 = j
+    while j1 < n1 and _cell(mask, used, i, j1, transposed):
+        j1 += 1
+    i1 = i + 1
+    while i1 < n0:
+        for jj in range(j, j1):
+            if not _cell(mask, used, i1, jj, transposed):
+                return i1, j1
+        i1 += 1
+    return i1, j1
+
+
+@numba.njit(cache=True)
 def _greedy_rectangles(mask: np.ndarray) -> np.ndarray:  # pragma: no cover - numba
     h, w = mask.shape
     used = np.zeros((h, w), dtype=np.bool_)
@@ -40,41 +69,13 @@ def _greedy_rectangles(mask: np.ndarray) -> np.ndarray:  # pragma: no cover - nu
         for c in range(w):
             if not mask[r, c] or used[r, c]:
                 continue
-            # A: widest run in this row, then grow over rows while the whole span is free to take
-            c1 = c
-            while c1 < w and mask[r, c1] and not used[r, c1]:
-                c1 += 1
-            ra = r + 1
-            while ra < h:
-                ok = True
-                for cc in range(c, c1):
-                    if not mask[ra, cc] or used[ra, cc]:
-                        ok = False
-                        break
-                if not ok:
-                    break
-                ra += 1
-            # B: tallest run in this column, then grow over columns
-            r1 = r
-            while r1 < h and mask[r1, c] and not used[r1, c]:
-                r1 += 1
-            cb = c + 1
-            while cb < w:
-                ok = True
-                for rr in range(r, r1):
-                    if not mask[rr, cb] or used[rr, cb]:
-                        ok = False
-                        break
-                if not ok:
-                    break
-                cb += 1
+            ra, c1 = _run_then_grow(mask, used, r, c, False)  # widest run in the row, grown over rows
+            cb, r1 = _run_then_grow(mask, used, r, c, True)  # tallest run in the column, grown over columns
             if (ra - r) * (c1 - c) >= (r1 - r) * (cb - c):
                 box_r1, box_c1 = ra, c1
             else:
                 box_r1, box_c1 = r1, cb
-            for rr in range(r, box_r1):
-                for cc in range(c, box_c1):
-                    used[rr, cc] = True
+            used[r:box_r1, c:box_c1] = True
             if k == out.shape[0]:
                 bigger = np.empty((2 * k, 4), dtype=np.int64)
                 bigger[:k] = out
@@ -166,6 +167,17 @@ def _runs(flags: np.ndarray) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(edges[0::2], edges[1::2])]
 
 
+def _horizontal_faces(occ: np.ndarray) -> list[tuple[int, int, int, int]]:
+    """Faces between rows r-1 and r of ``occ`` (H, W) bool as (x1, y1, x2, y2) runs, blocked side on the left."""
+    segs = []
+    passable = ~occ
+    for r in range(1, occ.shape[0]):
+        # blocked below, passable above: a wall's top face; with the wall on the left one walks -x
+        segs += [(b, r, a, r) for a, b in _runs(occ[r - 1] & passable[r])]
+        segs += [(a, r, b, r) for a, b in _runs(passable[r - 1] & occ[r])]
+    return segs
+
+
 def outline_segments(occ_map: OccupancyMap, *, occupied_threshold: int = OCCUPIED_MIN) -> np.ndarray:
     """Blocked/passable boundary as maximal segments in the map frame.
 
@@ -178,23 +190,11 @@ def outline_segments(occ_map: OccupancyMap, *, occupied_threshold: int = OCCUPIE
         the left (counter-clockwise around each obstacle), which ORCA implementations may use.
     """
     occ = np.pad(blocked_cells(occ_map, occupied_threshold), 1, constant_values=True)
-    passable = ~occ
-    h, w = occ.shape
-    segs: list[tuple[float, float, float, float]] = []  # in cell-corner grid coords (col, row) of the padded grid
-    # horizontal edges between row r-1 and r (grid line y = r)
-    for r in range(1, h):
-        # blocked below, passable above: wall's top face; walking along it with the wall on the
-        # left means going -x
-        for a, b in _runs(occ[r - 1] & passable[r]):
-            segs.append((b, r, a, r))
-        for a, b in _runs(passable[r - 1] & occ[r]):
-            segs.append((a, r, b, r))
-    # vertical edges between col c-1 and c (grid line x = c)
-    for c in range(1, w):
-        for a, b in _runs(occ[:, c - 1] & passable[:, c]):
-            segs.append((c, a, c, b))
-        for a, b in _runs(passable[:, c - 1] & occ[:, c]):
-            segs.append((c, b, c, a))
+    # in cell-corner grid coords (col, row) of the padded grid; horizontal faces (grid line y = r), then the
+    # vertical ones as the horizontal faces of the transposed grid, mirrored back (x ↔ y, which reverses the
+    # direction, so it is flipped to keep the blocked side on the left)
+    segs = _horizontal_faces(occ)
+    segs += [(y2, x2, y1, x1) for x1, y1, x2, y2 in _horizontal_faces(occ.T)]
     if not segs:
         return np.zeros((0, 4))
     g = (np.array(segs, dtype=np.float64) - 1.0) * occ_map.resolution_m  # undo the padding
