@@ -6,11 +6,18 @@ Own implementation of van den Berg, Guy, Lin, Manocha, "Reciprocal n-body collis
 * every neighbour B within ``neighbor_dist_m`` (at most ``max_neighbors``, nearest first) gives a
   half-plane ORCA_A|B from the velocity obstacle truncated at ``time_horizon_s``; the overlap case
   uses the time step (:mod:`.orca_planes`, paper §4);
-* every wall segment gives a hard half-plane with its own horizon ``time_horizon_obst_s``, seen
-  from both sides and around both end vertices (:mod:`.orca_planes`, paper §5.2);
+* obstacles are polygons, as in the RVO2 library (paper §5.2): each front-facing edge within
+  ``time_horizon_obst_s * v_max + r`` gives at most one hard half-plane, the boundary of its
+  velocity obstacle (horizon ``time_horizon_obst_s``) nearest to the agent's current velocity,
+  with RVO2's vertex cases (:func:`.orca_planes.obstacle_halfplane`); obstacle lines are built
+  first, nearest edge first, then the agent lines. Walls given as segments are two-vertex
+  polygons (seen from both sides); :func:`obstacle_edges` turns polygons, :func:`box_polygons`
+  boxes into the edge table the kernel reads. Against RVO2 itself (``pyrvo``) trajectories with
+  walls, corners and convex obstacles agree to 3e-7..5e-5 m mean, < 1e-3 m worst
+  (``tests/crowd/test_orca_rvo2_walls.py``; RVO2 computes in float32);
 * the new velocity is the one closest to the preferred velocity inside all half-planes and the
   max-speed disc (2D LP), or, when they are infeasible, the one that minimises the largest
-  violation of the agent half-planes with the wall half-planes kept hard (3D LP) (:mod:`.orca_lp`).
+  violation of the agent half-planes with the obstacle half-planes kept hard (3D LP) (:mod:`.orca_lp`).
 
 One :func:`orca_velocities` call handles B episodes x N humans in one numba loop (single thread,
 deterministic, no randomness). Humans share avoidance 1/2 with each other (classic ORCA) and take
@@ -51,9 +58,12 @@ import numpy as np
 
 from ..errors import ConfigError
 from .orca_lp import solve_velocity
-from .orca_planes import agent_halfplane, segment_halfplane
+from .orca_planes import agent_halfplane, obstacle_lines
 
-__all__ = ["OrcaConfig", "orca_velocities", "preferred_velocities", "simulate_orca"]
+__all__ = [
+    "OrcaConfig", "box_polygons", "obstacle_edges", "orca_velocities", "preferred_velocities", "segment_edges",
+    "simulate_orca",
+]
 
 
 @dataclass(frozen=True)
@@ -90,25 +100,27 @@ class OrcaConfig:
 @numba.njit(cache=True)
 def _orca_kernel(
     pos, vel, pref, radius, max_speed, active, dt,
-    walls, extra_pos, extra_vel, extra_radius, extra_active,
+    edges, extra_pos, extra_vel, extra_radius, extra_active,
     neighbor_dist, max_neighbors, tau, tau_obst, margin, extra_resp, out,
 ):  # fmt: skip
-    """All B x N new velocities; arrays as in :func:`orca_velocities`, ``walls`` (1 or B, W, 4)."""
+    """All B x N new velocities; arrays as in :func:`orca_velocities`, ``edges`` (1 or B, E, 12)."""
     n_batch, n_agents = pos.shape[0], pos.shape[1]
-    n_walls = walls.shape[1]
+    n_edges = edges.shape[1]
     n_extra = extra_pos.shape[1]
-    shared_walls = walls.shape[0] == 1
-    n_max_lines = n_walls + max_neighbors
+    shared_edges = edges.shape[0] == 1
+    n_max_lines = n_edges + max_neighbors
     lines = np.empty((n_max_lines, 4))
     work = np.empty((n_max_lines, 4))
     nb_d2 = np.empty(max_neighbors + 1)
     nb_id = np.empty(max_neighbors + 1, np.int64)
+    ob_d2 = np.empty(n_edges)
+    ob_id = np.empty(n_edges, np.int64)
     inv_tau = 1.0 / tau
     inv_tau_obst = 1.0 / tau_obst
     inv_dt = 1.0 / dt
     range2 = neighbor_dist * neighbor_dist
     for b in range(n_batch):
-        wb = 0 if shared_walls else b
+        eb = 0 if shared_edges else b
         for i in range(n_agents):
             if not active[b, i]:
                 out[b, i, 0] = 0.0
@@ -120,27 +132,10 @@ def _orca_kernel(
             vyi = vel[b, i, 1]
             ri = radius[b, i] + margin
             vmax = max_speed[b, i]
-            # Walls first (hard). Beyond tau_obst * vmax + r a wall's line cannot bind: skipping
-            # it changes nothing.
-            n_lines = 0
-            reach = tau_obst * vmax + ri
-            for w in range(n_walls):
-                x1 = walls[wb, w, 0]
-                y1 = walls[wb, w, 1]
-                x2 = walls[wb, w, 2]
-                y2 = walls[wb, w, 3]
-                if math.isnan(x1) or math.isnan(y1) or math.isnan(x2) or math.isnan(y2):
-                    continue  # padding row
-                lpx, lpy, ldx, ldy, dist = segment_halfplane(
-                    x1 - xi, y1 - yi, x2 - xi, y2 - yi, ri, inv_tau_obst, inv_dt
-                )
-                if dist >= reach:
-                    continue
-                lines[n_lines, 0] = lpx
-                lines[n_lines, 1] = lpy
-                lines[n_lines, 2] = ldx
-                lines[n_lines, 3] = ldy
-                n_lines += 1
+            # Obstacle lines first (hard): RVO2's obstacle neighbours, nearest first.
+            n_lines = obstacle_lines(
+                edges[eb], xi, yi, vxi, vyi, ri, tau_obst * vmax + ri, inv_tau_obst, lines, ob_d2, ob_id
+            )
             n_hard = n_lines
             # Nearest max_neighbors agents (ids >= n_agents are extras), insertion-sorted; ties
             # keep the lower id first.
@@ -211,6 +206,96 @@ def _orca_kernel(
     return out
 
 
+EDGE_COLUMNS = 12  # x1 y1 x2 y2 | ux uy | prev ux uy | next ux uy | convex1 convex2
+_EMPTY_EDGES = np.empty((1, 0, EDGE_COLUMNS))
+
+
+def _normalise(d: np.ndarray) -> np.ndarray:
+    length = np.hypot(d[..., 0], d[..., 1])[..., None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(length > 0.0, d / length, np.nan)
+
+
+def segment_edges(segments) -> np.ndarray:
+    """Edge table of two-sided walls: each segment is RVO2's two-vertex obstacle (two edges).
+
+    Args:
+        segments: (..., W, 4) ``[x1, y1, x2, y2]`` [m]; rows containing NaN are padding; a
+            zero-length segment is a point obstacle (one edge row, the other is padding).
+
+    Returns:
+        (..., 2 W, 12) edge table (see :func:`obstacle_edges`).
+    """
+    seg = np.asarray(segments, dtype=np.float64)
+    a, b = seg[..., 0:2], seg[..., 2:4]
+    u = _normalise(b - a)
+    ones = np.ones(seg.shape[:-1] + (2,))
+    fwd = np.concatenate([a, b, u, -u, -u, ones], axis=-1)
+    bwd = np.concatenate([b, a, -u, u, u, ones], axis=-1)
+    point = np.all(a == b, axis=-1)
+    bwd[point] = np.nan
+    pad = np.isnan(seg).any(axis=-1)
+    fwd[pad] = np.nan
+    bwd[pad] = np.nan
+    out = np.stack([fwd, bwd], axis=-2)
+    return out.reshape(seg.shape[:-2] + (2 * seg.shape[-2], EDGE_COLUMNS))
+
+
+def obstacle_edges(polygons) -> np.ndarray:
+    """Edge table of obstacles given as polygons, as RVO2's ``addObstacle`` builds it.
+
+    Args:
+        polygons: iterable of (K, 2) vertex arrays [m], counter-clockwise (the obstacle's inside on
+            the left of each edge); K = 2 is a wall seen from both sides, K = 1 a point obstacle.
+            A vertex is convex when its neighbours turn left or go straight (RVO2's ``leftOf >= 0``;
+            two-vertex obstacles are convex).
+
+    Returns:
+        (E, 12) float64: per edge vertex 1, vertex 2 [m], the unit direction, the unit directions
+        of the previous and of the next edge of the same polygon, convex flags of vertex 1 and 2.
+
+    Raises:
+        ValueError: a polygon with a non-finite vertex or the wrong shape.
+    """
+    rows = []
+    for poly in polygons:
+        v = np.asarray(poly, dtype=np.float64)
+        if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 1 or not np.isfinite(v).all():
+            raise ValueError(f"obstacle_edges: each polygon must be a finite (K >= 1, 2) array, got {v.shape}")
+        k = v.shape[0]
+        if k <= 2:
+            e = segment_edges(np.concatenate([v[0], v[-1]])[None])
+            rows.append(e[~np.isnan(e[:, 0])])
+            continue
+        nxt = np.roll(v, -1, axis=0)
+        prv = np.roll(v, 1, axis=0)
+        u = _normalise(nxt - v)
+        # leftOf(prev, this, next) = det(prev - next, this - prev) >= 0
+        a, c = prv - nxt, v - prv
+        convex = (a[:, 0] * c[:, 1] - a[:, 1] * c[:, 0] >= 0.0).astype(np.float64)
+        rows.append(np.concatenate([v, nxt, u, np.roll(u, 1, axis=0), np.roll(u, -1, axis=0),
+                                    convex[:, None], np.roll(convex, -1)[:, None]], axis=-1))
+    if not rows:
+        return np.zeros((0, EDGE_COLUMNS))
+    return np.concatenate(rows, axis=0)
+
+
+def box_polygons(centres, half_extents, yaw: float = 0.0) -> list[np.ndarray]:
+    """Rotated boxes as counter-clockwise 4-vertex polygons (for :func:`obstacle_edges`).
+
+    Args:
+        centres: (K, 2) [m]; half_extents: (K, 2) along the box's own axes [m]; yaw: rotation of
+            every box [rad].
+    """
+    centres = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+    half = np.asarray(half_extents, dtype=np.float64).reshape(-1, 2)
+    corners = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    c, s = math.cos(yaw), math.sin(yaw)
+    rot = np.array([[c, -s], [s, c]])
+    local = corners[None] * half[:, None, :]  # (K, 4, 2)
+    return list(centres[:, None, :] + local @ rot.T)
+
+
 def _as_array(name: str, value, shape: tuple[int | None, ...], dtype=np.float64) -> np.ndarray:
     arr = np.ascontiguousarray(value, dtype=dtype)
     if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
@@ -233,6 +318,7 @@ def orca_velocities(
     extra_vel=None,
     extra_radius=None,
     extra_active=None,
+    obstacles=None,
 ) -> np.ndarray:
     """New ORCA velocities for B episodes x N agents (the caller integrates ``pos += v * dt``).
 
@@ -243,10 +329,13 @@ def orca_velocities(
         dt: time step [s], > 0 (used for the overlap case).
         cfg: :class:`OrcaConfig`.
         walls: None, (W, 4) shared by all episodes or (B, W, 4); segments ``[x1, y1, x2, y2]``
-            [m]; rows containing NaN are padding.
+            [m]; rows containing NaN are padding. Each is a two-sided wall (RVO2's two-vertex
+            obstacle).
         extra_pos, extra_vel: (B, M, 2) agents humans see but that are not controlled here.
         extra_radius: (B, M) [m]; required with ``extra_pos``.
         extra_active: (B, M) bool, default all True.
+        obstacles: None, (E, 12) shared or (B, E, 12): an edge table from :func:`obstacle_edges`
+            (polygons); used together with ``walls``.
 
     Returns:
         (B, N, 2) float64 new velocities [m/s], ``|v| <= max_speed``.
@@ -263,9 +352,8 @@ def orca_velocities(
     active = _as_array("active", active, (n_batch, n_agents), np.bool_)
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"orca_velocities: dt must be a finite number > 0, got {dt!r}")
-    if walls is None:
-        walls = np.empty((1, 0, 4))
-    else:
+    edges = _EMPTY_EDGES
+    if walls is not None:
         walls = np.asarray(walls, dtype=np.float64)
         if walls.ndim == 2:
             walls = walls[None]
@@ -273,6 +361,21 @@ def orca_velocities(
         if walls.shape[0] not in (1, n_batch):
             raise ValueError(f"orca_velocities: walls must have shape (W, 4) or ({n_batch}, W, 4), "
                              f"got {walls.shape}")
+        edges = segment_edges(walls)
+    if obstacles is not None:
+        obstacles = np.asarray(obstacles, dtype=np.float64)
+        if obstacles.ndim == 2:
+            obstacles = obstacles[None]
+        obstacles = _as_array("obstacles", obstacles, (None, None, EDGE_COLUMNS))
+        if obstacles.shape[0] not in (1, n_batch):
+            raise ValueError(f"orca_velocities: obstacles must have shape (E, {EDGE_COLUMNS}) or "
+                             f"({n_batch}, E, {EDGE_COLUMNS}), got {obstacles.shape}")
+        if edges.shape[1] == 0:
+            edges = obstacles
+        else:
+            rows = max(edges.shape[0], obstacles.shape[0])
+            edges = np.concatenate([np.broadcast_to(edges, (rows,) + edges.shape[1:]),
+                                    np.broadcast_to(obstacles, (rows,) + obstacles.shape[1:])], axis=1)
     if extra_pos is None:
         if extra_vel is not None or extra_radius is not None or extra_active is not None:
             raise ValueError("orca_velocities: extra_vel/extra_radius/extra_active given without extra_pos")
@@ -293,7 +396,7 @@ def orca_velocities(
     out = np.empty((n_batch, n_agents, 2))
     return _orca_kernel(
         pos, vel, pref_vel, radius, max_speed, active, float(dt),
-        walls, extra_pos, extra_vel, extra_radius, extra_active,
+        edges, extra_pos, extra_vel, extra_radius, extra_active,
         float(cfg.neighbor_dist_m), int(cfg.max_neighbors), float(cfg.time_horizon_s),
         float(cfg.time_horizon_obst_s), float(cfg.radius_margin_m), float(cfg.extra_responsibility), out,
     )  # fmt: skip
@@ -325,6 +428,7 @@ def simulate_orca(
     dt: float,
     cfg: OrcaConfig = OrcaConfig(),
     walls=None,
+    obstacles=None,
 ) -> np.ndarray:
     """Run ORCA agents (all active, starting at rest) towards their goals.
 
@@ -334,7 +438,7 @@ def simulate_orca(
         steps: number of steps T.
         dt: step [s].
         cfg: :class:`OrcaConfig`.
-        walls: as in :func:`orca_velocities`.
+        walls, obstacles: as in :func:`orca_velocities`.
 
     Returns:
         (T + 1, B, N, 2) positions [m]; entry 0 is ``pos0``.
@@ -351,7 +455,7 @@ def simulate_orca(
     traj[0] = pos
     for t in range(steps):
         pref = preferred_velocities(pos, goals, max_speed, dt)
-        vel = orca_velocities(pos, vel, pref, radius, max_speed, active, dt, cfg, walls)
+        vel = orca_velocities(pos, vel, pref, radius, max_speed, active, dt, cfg, walls, obstacles=obstacles)
         pos = pos + vel * dt
         traj[t + 1] = pos
     return traj

@@ -230,9 +230,11 @@ def solve_velocity(
 ) -> tuple[float, float]:
     """ORCA's choice of velocity: closest to ``pref`` inside all half-planes and ``|v| <= radius``.
 
-    Falls back to :func:`lp_3d` when that set is empty. When the hard lines themselves are
-    infeasible (an agent already pressed into walls more deeply than it can escape in one step)
-    every line is treated as soft, so the result still exists and minimises the largest violation.
+    Falls back to :func:`lp_3d` when that set is empty, with the obstacle lines hard (RVO2's
+    ``linearProgram3(lines, numObstLines, ...)``). Obstacle lines always admit ``v = 0`` (an
+    overlapping agent only gets "do not move deeper", a line through the origin), so the hard set
+    is feasible; should rounding make it fail, the optimum over the lines before the failing one
+    is kept, as in RVO2.
 
     Args:
         lines: (L >= n, 4) half-planes, the ``n_hard`` hard (obstacle) lines first.
@@ -246,6 +248,5 @@ def solve_velocity(
     """
     n_ok, x, y = lp_2d(lines, n, radius, pref_x, pref_y, False)
     if n_ok < n:
-        hard = n_hard if n_ok >= n_hard else 0
-        x, y = lp_3d(lines, n, hard, n_ok, radius, x, y, work)
+        x, y = lp_3d(lines, n, n_hard, n_ok, radius, x, y, work)
     return x, y

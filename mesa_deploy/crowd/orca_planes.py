@@ -1,6 +1,6 @@
 """ORCA half-planes (van den Berg, Guy, Lin, Manocha 2011, §4 and §5.2), numba-compiled.
 
-Each function returns one half-plane as ``(p_x, p_y, d_x, d_y)`` in the convention of
+Each constraint is one half-plane ``(p_x, p_y, d_x, d_y)`` in the convention of
 :mod:`mesa_deploy.crowd.orca_lp` (point on the boundary [m/s], unit direction, permitted side on
 the left). All positions are relative to the agent A that is choosing its velocity, world axes.
 
@@ -21,20 +21,21 @@ disc: ``p`` rotated by ``+-asin(R / |p|)``.
 Already overlapping (``|p| <= R``): no horizon can avoid the collision, so the cut-off disc for the
 time step, ``D(p / dt, R / dt)``, is used instead: the agents separate within one step.
 
-Static segment (paper §5.2: obstacles do not move, so A takes full responsibility). We read the
-paper's choice ``v_A^opt = 0`` for obstacles: ``u`` is then the point of ``VO^tau_obst`` closest to
-the origin, which is ``q / tau_obst`` scaled down by the radius, with ``q`` the closest point of the
-segment, giving
-
-    ORCA_A|O = {v | v . q_hat <= (|q| - r) / tau_obst}.
-
-Because the segment inflated by ``r`` (a capsule, convex) lies entirely beyond that line, any such
-velocity is collision-free for ``tau_obst`` -- from both sides of the segment and around its two
-end vertices, and also in discrete time for any step ``dt <= tau_obst`` (the gap shrinks at most
-by the factor ``1 - dt / tau_obst``). The origin is always permitted, so the obstacle lines of one
-agent are jointly feasible unless it already overlaps a wall; then the time step replaces the
-horizon and A must leave at ``(r - |q|) / dt``. (The RVO2 library instead takes the tangent of the
-velocity obstacle nearest the *current* velocity; both are valid ORCA half-planes.)
+Obstacles (paper §5.2, as the RVO2 library builds them: :func:`obstacle_halfplane`). An obstacle is
+a polygon, counter-clockwise, given edge by edge (an *edge table* row, see
+:func:`mesa_deploy.crowd.orca.obstacle_edges`); a two-vertex polygon is a wall seen from both sides.
+Only edges that have A strictly on their right (outside) are used. Obstacles do not move, so A
+takes full responsibility and the half-plane is the boundary of the edge's velocity obstacle
+``VO^tau_obst`` nearest to A's *current* velocity: the cut-off line (the edge scaled by 1 / tau_obst
+and shifted by r / tau_obst), the cut-off circle of an end vertex, or a leg (tangent from the origin
+to a vertex's cut-off circle). Near vertices RVO2's special cases apply: an edge seen so obliquely
+that one vertex defines the whole velocity obstacle uses both legs of that vertex; a non-convex
+vertex extends the cut-off line instead of a leg and an edge whose defining vertex is non-convex is
+skipped; a leg of a convex vertex that would point into the neighbouring edge is replaced by that
+edge's direction ("foreign" leg) and gives no constraint (the neighbouring edge gives it); an edge
+whose two cut-off circles already lie beyond an earlier obstacle line (by r / tau_obst) is skipped.
+An agent already overlapping an edge or a convex vertex only gets "do not move deeper" (a line
+through the origin). A zero-length edge is a point obstacle: both legs of its single vertex.
 
 Numba caches each function on disk (``cache=True``) but a cached caller (``orca._orca_kernel``)
 does not see edits here: delete ``mesa_deploy/crowd/__pycache__/orca*.nb?`` after changing this file.
@@ -45,6 +46,10 @@ from __future__ import annotations
 import math
 
 import numba
+import numpy as np
+
+# RVO2's RVO_EPSILON: slack of the "already covered" test of obstacle edges [m/s].
+COVERED_EPS = 1e-5
 
 
 @numba.njit(cache=True)
@@ -131,52 +136,297 @@ def agent_halfplane(
 
 
 @numba.njit(cache=True)
-def segment_halfplane(
+def _push(lines: np.ndarray, n: int, px: float, py: float, dx: float, dy: float) -> int:
+    lines[n, 0] = px
+    lines[n, 1] = py
+    lines[n, 2] = dx
+    lines[n, 3] = dy
+    return n + 1
+
+
+@numba.njit(cache=True)
+def obstacle_halfplane(
+    edge: np.ndarray,
     ax: float,
     ay: float,
-    bx: float,
-    by: float,
+    vx: float,
+    vy: float,
     radius: float,
     inv_tau_obst: float,
-    inv_dt: float,
-) -> tuple[float, float, float, float, float]:
-    """ORCA half-plane of an agent w.r.t. a static segment (paper §5.2 with ``v_opt = 0``).
+    lines: np.ndarray,
+    n_lines: int,
+) -> int:
+    """Append the half-plane of one obstacle edge to ``lines`` (at most one row), RVO2's way.
 
     Args:
-        ax, ay, bx, by: segment end points relative to the agent centre [m]; ``a == b`` is a
-            point obstacle (pillar).
-        radius: agent radius (margin included) [m].
+        edge: one edge-table row (12 floats): vertex 1, vertex 2 [m], the edge's unit direction,
+            the unit directions of the previous and of the next edge, and whether vertex 1 and
+            vertex 2 are convex (1.0 / 0.0); directions are NaN for a point obstacle.
+        ax, ay: position of agent A [m] (world).
+        vx, vy: A's current velocity [m/s].
+        radius: A's radius (margin included) [m].
         inv_tau_obst: 1 / obstacle time horizon [1/s].
-        inv_dt: 1 / time step [1/s], used when the agent already overlaps the segment.
+        lines: (L, 4) half-planes; rows ``0..n_lines-1`` are this agent's earlier obstacle lines.
+        n_lines: number of rows in use.
 
     Returns:
-        ``(p_x, p_y, d_x, d_y, dist)``: the half-plane and the distance [m] from the agent centre
-        to the segment.
+        the new number of rows (``n_lines`` or ``n_lines + 1``).
     """
-    ex = bx - ax
-    ey = by - ay
-    len2 = ex * ex + ey * ey
-    s = 0.0
-    if len2 > 0.0:
-        s = -(ax * ex + ay * ey) / len2
-        if s < 0.0:
-            s = 0.0
-        elif s > 1.0:
-            s = 1.0
-    qx = ax + s * ex
-    qy = ay + s * ey
-    dist = math.sqrt(qx * qx + qy * qy)
-    if dist > 0.0:
-        nx = qx / dist
-        ny = qy / dist
-    elif len2 > 0.0:
-        seg_len = math.sqrt(len2)
-        nx = -ey / seg_len
-        ny = ex / seg_len
+    p1x = edge[0] - ax
+    p1y = edge[1] - ay
+    p2x = edge[2] - ax
+    p2y = edge[3] - ay
+    ux = edge[4]
+    uy = edge[5]
+    r_tau = radius * inv_tau_obst
+    # Already covered: both cut-off circles lie beyond an earlier line.
+    c1x = inv_tau_obst * p1x
+    c1y = inv_tau_obst * p1y
+    c2x = inv_tau_obst * p2x
+    c2y = inv_tau_obst * p2y
+    for j in range(n_lines):
+        qx = lines[j, 0]
+        qy = lines[j, 1]
+        ex = lines[j, 2]
+        ey = lines[j, 3]
+        if ((c1x - qx) * ey - (c1y - qy) * ex - r_tau >= -COVERED_EPS
+                and (c2x - qx) * ey - (c2y - qy) * ex - r_tau >= -COVERED_EPS):
+            return n_lines
+    d1 = p1x * p1x + p1y * p1y
+    d2 = p2x * p2x + p2y * p2y
+    r2 = radius * radius
+    ox = p2x - p1x
+    oy = p2y - p1y
+    len2 = ox * ox + oy * oy
+    convex1 = edge[10] != 0.0
+    convex2 = edge[11] != 0.0
+    point = len2 == 0.0
+    if point:
+        if d1 <= r2:  # overlapping a pillar: do not move deeper
+            n = math.sqrt(d1)
+            if n == 0.0:
+                return n_lines
+            return _push(lines, n_lines, 0.0, 0.0, -p1y / n, p1x / n)
+        s = 0.0
+        dist_line = d1
     else:
-        nx = 1.0
-        ny = 0.0
-    gap = dist - radius
-    bound = gap * inv_tau_obst if gap > 0.0 else gap * inv_dt
-    # {v . n <= bound}: boundary through bound * n, permitted side -n = left of (-n_y, n_x).
-    return bound * nx, bound * ny, -ny, nx, dist
+        s = -(p1x * ox + p1y * oy) / len2
+        lx = -p1x - s * ox
+        ly = -p1y - s * oy
+        dist_line = lx * lx + ly * ly
+        if s < 0.0 and d1 <= r2:
+            # Overlapping the first vertex: ignored when it is not convex.
+            if convex1:
+                n = math.sqrt(d1)
+                n_lines = _push(lines, n_lines, 0.0, 0.0, -p1y / n, p1x / n)
+            return n_lines
+        if s > 1.0 and d2 <= r2:
+            # Overlapping the second vertex: ignored when non-convex or when the next edge covers it.
+            if convex2 and p2x * edge[9] - p2y * edge[8] >= 0.0:
+                n = math.sqrt(d2)
+                n_lines = _push(lines, n_lines, 0.0, 0.0, -p2y / n, p2x / n)
+            return n_lines
+        if s >= 0.0 and s < 1.0 and dist_line <= r2:
+            # Overlapping the edge itself: do not move further into it.
+            return _push(lines, n_lines, 0.0, 0.0, -ux, -uy)
+    # No overlap. The legs (left / right as seen from A) and the data of the vertices that
+    # define the velocity obstacle: left vertex (wx1, wy1), right vertex (wx2, wy2), the
+    # direction of the edge before the left vertex (for the foreign-leg test) and of the edge
+    # after the right vertex, and the direction of the "first" edge (cut-off line).
+    single = False
+    if point or (s < 0.0 and dist_line <= r2):
+        # Seen so obliquely that the first vertex defines the velocity obstacle.
+        if not convex1:
+            return n_lines
+        single = True
+        wx1, wy1, wx2, wy2 = p1x, p1y, p1x, p1y
+        cvx_l = convex1
+        cvx_r = convex1
+        nbx, nby = edge[6], edge[7]  # edge before vertex 1
+        rdx, rdy = ux, uy  # "obstacle2" is this edge
+        leg = math.sqrt(d1 - r2)
+        llx = (p1x * leg - p1y * radius) / d1
+        lly = (p1x * radius + p1y * leg) / d1
+        rlx = (p1x * leg + p1y * radius) / d1
+        rly = (-p1x * radius + p1y * leg) / d1
+        cdx, cdy = ux, uy
+    elif s > 1.0 and dist_line <= r2:
+        # Seen so obliquely that the second vertex defines the velocity obstacle.
+        if not convex2:
+            return n_lines
+        single = True
+        wx1, wy1, wx2, wy2 = p2x, p2y, p2x, p2y
+        cvx_l = convex2
+        cvx_r = convex2
+        nbx, nby = ux, uy  # "obstacle1" is the next edge; the edge before it is this one
+        rdx, rdy = edge[8], edge[9]
+        leg = math.sqrt(d2 - r2)
+        llx = (p2x * leg - p2y * radius) / d2
+        lly = (p2x * radius + p2y * leg) / d2
+        rlx = (p2x * leg + p2y * radius) / d2
+        rly = (-p2x * radius + p2y * leg) / d2
+        cdx, cdy = edge[8], edge[9]
+    else:
+        wx1, wy1, wx2, wy2 = p1x, p1y, p2x, p2y
+        cvx_l = convex1
+        cvx_r = convex2
+        nbx, nby = edge[6], edge[7]
+        rdx, rdy = edge[8], edge[9]
+        cdx, cdy = ux, uy
+        if convex1:
+            leg = math.sqrt(d1 - r2)
+            llx = (p1x * leg - p1y * radius) / d1
+            lly = (p1x * radius + p1y * leg) / d1
+        else:  # non-convex left vertex: the left leg extends the cut-off line
+            llx = -ux
+            lly = -uy
+        if convex2:
+            leg = math.sqrt(d2 - r2)
+            rlx = (p2x * leg + p2y * radius) / d2
+            rly = (-p2x * radius + p2y * leg) / d2
+        else:
+            rlx = ux
+            rly = uy
+    # A convex vertex's leg must not point into the neighbouring edge: use that edge instead.
+    left_foreign = False
+    right_foreign = False
+    if cvx_l and llx * (-nby) - lly * (-nbx) >= 0.0:
+        llx = -nbx
+        lly = -nby
+        left_foreign = True
+    if cvx_r and rlx * rdy - rly * rdx <= 0.0:
+        rlx = rdx
+        rly = rdy
+        right_foreign = True
+    lcx = inv_tau_obst * wx1
+    lcy = inv_tau_obst * wy1
+    rcx = inv_tau_obst * wx2
+    rcy = inv_tau_obst * wy2
+    cvecx = rcx - lcx
+    cvecy = rcy - lcy
+    if single:
+        t = 0.5
+    else:
+        t = ((vx - lcx) * cvecx + (vy - lcy) * cvecy) / (cvecx * cvecx + cvecy * cvecy)
+    t_left = (vx - lcx) * llx + (vy - lcy) * lly
+    t_right = (vx - rcx) * rlx + (vy - rcy) * rly
+    if (t < 0.0 and t_left < 0.0) or (single and t_left < 0.0 and t_right < 0.0):
+        # Nearest to the left cut-off circle.
+        wx = vx - lcx
+        wy = vy - lcy
+        wl = math.sqrt(wx * wx + wy * wy)
+        wx /= wl
+        wy /= wl
+        return _push(lines, n_lines, lcx + r_tau * wx, lcy + r_tau * wy, wy, -wx)
+    if t > 1.0 and t_right < 0.0:
+        wx = vx - rcx
+        wy = vy - rcy
+        wl = math.sqrt(wx * wx + wy * wy)
+        wx /= wl
+        wy /= wl
+        return _push(lines, n_lines, rcx + r_tau * wx, rcy + r_tau * wy, wy, -wx)
+    inf = math.inf
+    if t < 0.0 or t > 1.0 or single:
+        dist_cut = inf
+    else:
+        ex = vx - (lcx + t * cvecx)
+        ey = vy - (lcy + t * cvecy)
+        dist_cut = ex * ex + ey * ey
+    if t_left < 0.0:
+        dist_left = inf
+    else:
+        ex = vx - (lcx + t_left * llx)
+        ey = vy - (lcy + t_left * lly)
+        dist_left = ex * ex + ey * ey
+    if t_right < 0.0:
+        dist_right = inf
+    else:
+        ex = vx - (rcx + t_right * rlx)
+        ey = vy - (rcy + t_right * rly)
+        dist_right = ex * ex + ey * ey
+    if dist_cut <= dist_left and dist_cut <= dist_right:
+        dx = -cdx
+        dy = -cdy
+        return _push(lines, n_lines, lcx - r_tau * dy, lcy + r_tau * dx, dx, dy)
+    if dist_left <= dist_right:
+        if left_foreign:
+            return n_lines
+        return _push(lines, n_lines, lcx - r_tau * lly, lcy + r_tau * llx, llx, lly)
+    if right_foreign:
+        return n_lines
+    dx = -rlx
+    dy = -rly
+    return _push(lines, n_lines, rcx - r_tau * dy, rcy + r_tau * dx, dx, dy)
+
+
+@numba.njit(cache=True)
+def obstacle_lines(
+    edges: np.ndarray,
+    ax: float,
+    ay: float,
+    vx: float,
+    vy: float,
+    radius: float,
+    reach: float,
+    inv_tau_obst: float,
+    lines: np.ndarray,
+    ob_d2: np.ndarray,
+    ob_id: np.ndarray,
+) -> int:
+    """All obstacle half-planes of agent A, written to ``lines[0:n]``; returns ``n``.
+
+    The edges used are RVO2's obstacle neighbours: edges with A strictly on their right (a point
+    obstacle is seen from everywhere) whose distance to A is below ``reach`` (RVO2:
+    ``tau_obst * v_max + r``), nearest first (equal distances keep the lower edge index first);
+    each gives at most one line (:func:`obstacle_halfplane`), later ones may be skipped as covered.
+
+    Args:
+        edges: (E, 12) edge table, NaN rows are padding.
+        ax, ay, vx, vy: A's position [m] and current velocity [m/s].
+        radius: A's radius, margin included [m].
+        reach: distance beyond which edges are ignored [m].
+        inv_tau_obst: 1 / obstacle time horizon [1/s].
+        lines: (>= E, 4) output rows; ob_d2, ob_id: (>= E,) scratch arrays.
+    """
+    reach2 = reach * reach
+    k_obs = 0
+    for e in range(edges.shape[0]):
+        x1 = edges[e, 0]
+        if math.isnan(x1):
+            continue  # padding row
+        p1x = x1 - ax
+        p2x = edges[e, 2] - ax
+        if p1x * p2x > 0.0 and abs(p1x) >= reach and abs(p2x) >= reach:
+            continue  # both vertices beyond reach on the same side: cannot be a neighbour
+        p1y = edges[e, 1] - ay
+        ox = p2x - p1x
+        oy = edges[e, 3] - ay - p1y
+        len2 = ox * ox + oy * oy
+        if len2 > 0.0:
+            if p1x * oy - p1y * ox >= 0.0:
+                continue  # A on the inner side of the edge's line, or on it: back-facing
+            s = -(p1x * ox + p1y * oy) / len2  # RVO2's distSqPointLineSegment
+            if s < 0.0:
+                d2 = p1x * p1x + p1y * p1y
+            elif s > 1.0:
+                d2 = (p1x + ox) * (p1x + ox) + (p1y + oy) * (p1y + oy)
+            else:
+                qx = p1x + s * ox
+                qy = p1y + s * oy
+                d2 = qx * qx + qy * qy
+        else:
+            d2 = p1x * p1x + p1y * p1y
+        if d2 >= reach2:
+            continue
+        slot = k_obs
+        while slot > 0 and ob_d2[slot - 1] > d2:
+            ob_d2[slot] = ob_d2[slot - 1]
+            ob_id[slot] = ob_id[slot - 1]
+            slot -= 1
+        ob_d2[slot] = d2
+        ob_id[slot] = e
+        k_obs += 1
+    n_lines = 0
+    for k in range(k_obs):
+        n_lines = obstacle_halfplane(edges[ob_id[k]], ax, ay, vx, vy, radius, inv_tau_obst, lines, n_lines)
+    return n_lines

@@ -18,9 +18,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mesa_deploy.crowd.orca import OrcaConfig, orca_velocities, preferred_velocities, simulate_orca
+from mesa_deploy.crowd.orca import (
+    OrcaConfig,
+    box_polygons,
+    obstacle_edges,
+    orca_velocities,
+    preferred_velocities,
+    segment_edges,
+    simulate_orca,
+)
 from mesa_deploy.crowd.orca_lp import lp_2d, lp_3d, solve_velocity
-from mesa_deploy.crowd.orca_planes import agent_halfplane, segment_halfplane
+from mesa_deploy.crowd.orca_planes import agent_halfplane, obstacle_lines
 from mesa_deploy.errors import ConfigError
 
 DT = 0.25
@@ -213,29 +221,53 @@ def test_overlapping_pair_separates_within_one_step():
     assert v[0, 0, 0] < 0 < v[0, 1, 0]
 
 
+def _lines_of(edges: np.ndarray, pos, vel, r: float, tau: float, vmax: float) -> np.ndarray:
+    lines = np.empty((edges.shape[0], 4))
+    scratch = np.empty(edges.shape[0])
+    n = obstacle_lines(edges, pos[0], pos[1], vel[0], vel[1], r, tau * vmax + r, 1 / tau, lines, scratch,
+                       np.empty(edges.shape[0], np.int64))
+    return lines[:n]
+
+
 @settings(max_examples=200, deadline=None)
 @given(
-    seg=st.tuples(*[st.floats(-4, 4)] * 4),
-    v=st.tuples(st.floats(-3, 3), st.floats(-3, 3)),
-    slack=st.floats(0, 1),
+    shape=st.sampled_from(["segment", "box", "triangle"]),
+    geo=st.tuples(*[st.floats(-3, 3)] * 4),
+    v=st.tuples(st.floats(-2, 2), st.floats(-2, 2)),
+    probe=st.tuples(st.floats(-2, 2), st.floats(-2, 2)),
 )
-def test_segment_halfplane_is_safe_for_the_obstacle_horizon(seg, v, slack):
-    """Any velocity in the wall half-plane keeps the disc off the segment (both sides, end vertices)
-    for tau_obst: the swept path p + t v, t in [0, tau_obst], stays >= r from the segment."""
-    a, b = np.array(seg[:2]), np.array(seg[2:])
+def test_obstacle_lines_keep_the_disc_off_a_convex_obstacle_for_tau_obst(shape, geo, v, probe):
+    """RVO2's obstacle lines (built from the current velocity ``v``): any velocity they all permit
+    keeps the agent's disc off the convex obstacle for tau_obst -- swept path p + t u,
+    t in [0, tau_obst], stays >= r from every edge (walls from both sides, boxes, triangles)."""
     r, tau = 0.35, 5.0
-    line = np.array(segment_halfplane(*a, *b, r, 1 / tau, 1 / DT))
-    dist = line[4]
-    assert dist == pytest.approx(point_segment_distance(np.zeros(2), a, b), abs=1e-12)
-    if dist <= r:
+    cx, cy, w, h = geo
+    if shape == "segment":
+        polys = [np.array([[cx, cy], [w, h]])]
+    elif shape == "box":
+        polys = box_polygons([[cx, cy]], [[0.2 + abs(w) / 2, 0.2 + abs(h) / 2]], yaw=cx)
+    else:
+        polys = [np.array([[cx, cy], [cx + 1.5, cy + 0.2], [cx + 0.3, cy + 1.0 + abs(w)]])]
+    edges = obstacle_edges(polys)
+    seg_a, seg_b = edges[:, 0:2], edges[:, 2:4]
+    if point_segment_distance(np.zeros(2), seg_a, seg_b).min() <= r + 1e-6:
+        return  # overlapping: only "do not move deeper", tested separately
+    if shape != "segment" and _inside(np.zeros(2), polys[0]):
         return
-    d = line[2:4]
-    n = np.array([-d[1], d[0]])
-    vel = np.array(v)
-    # Move v into the half-plane by slack beyond the boundary.
-    vel = vel + max(0.0, -(n @ (vel - line[:2]))) * n + slack * n
-    end = tau * vel
-    assert segment_segment_distance(np.zeros(2), end, a, b) >= r - 1e-9
+    lines = _lines_of(edges, np.zeros(2), np.array(v), r, tau, 10.0)
+    u = np.array(probe)
+    viol = np.array([ln[2] * (ln[1] - u[1]) - ln[3] * (ln[0] - u[0]) for ln in lines])
+    if (viol > 0).any():
+        return  # forbidden velocity
+    end = tau * u
+    assert segment_segment_distance(np.zeros(2), end, seg_a, seg_b).min() >= r - 1e-9
+
+
+def _inside(p: np.ndarray, poly: np.ndarray) -> bool:
+    """p strictly inside the counter-clockwise convex polygon."""
+    nxt = np.roll(poly, -1, axis=0)
+    e, q = nxt - poly, p - poly
+    return bool((e[:, 0] * q[:, 1] - e[:, 1] * q[:, 0] > 0).all())
 
 
 # ---------------------------------------------------------------- linear programs vs brute force
@@ -458,14 +490,33 @@ def test_wall_speed_bound_is_gap_over_horizon(wall_x_m):
     np.testing.assert_allclose(v, [min(cap, 1.0), 0.0], rtol=0, atol=1e-12)
 
 
-def test_agent_overlapping_a_wall_leaves_within_one_step():
-    """Overlap case for walls: the time step replaces tau_obst, so the gap closes in one step
-    ((0.31 - 0.2) m / 0.25 s = 0.44 m/s < v_max)."""
+@pytest.mark.parametrize(("pref", "expect"), [((0.0, -1.0), (0.0, 0.0)), ((0.6, -0.8), (0.6, 0.0)),
+                                             ((0.0, 1.0), (0.0, 1.0))])
+def test_agent_overlapping_a_wall_does_not_move_deeper(pref, expect):
+    """Overlap case for walls (RVO2): the line through the origin along the wall, so the agent
+    keeps any motion along or away from the wall but none into it."""
     pos = np.array([[[0.0, 0.2]]])
     ones = np.ones((1, 1))
-    v = orca_velocities(pos, np.zeros_like(pos), np.zeros_like(pos), R_AGENT * ones, ones, ones > 0, DT,
+    v = orca_velocities(pos, np.zeros_like(pos), np.array([[pref]]), R_AGENT * ones, ones, ones > 0, DT,
                         walls=np.array([[-5.0, 0.0, 5.0, 0.0]]))
-    np.testing.assert_allclose(v[0, 0], [0.0, (0.31 - 0.2) / DT], atol=1e-12)
+    np.testing.assert_allclose(v[0, 0], expect, atol=1e-12)
+
+
+def test_segment_edges_are_two_vertex_obstacles():
+    """A wall is RVO2's two-vertex obstacle: edges a->b and b->a, both vertices convex, each
+    edge's neighbours are the reverse edge; a point segment keeps one row; NaN rows stay padding."""
+    e = segment_edges(np.array([[0.0, 0.0, 2.0, 0.0], [1.0, 1.0, 1.0, 1.0], [np.nan] * 4]))
+    assert e.shape == (6, 12)
+    np.testing.assert_array_equal(e[0], [0, 0, 2, 0, 1, 0, -1, 0, -1, 0, 1, 1])
+    np.testing.assert_array_equal(e[1], [2, 0, 0, 0, -1, 0, 1, 0, 1, 0, 1, 1])
+    np.testing.assert_array_equal(e[2, :4], [1, 1, 1, 1])
+    assert np.isnan(e[2, 4:10]).all() and np.isnan(e[3]).all() and np.isnan(e[4:]).all()
+    np.testing.assert_array_equal(obstacle_edges([np.array([[0.0, 0.0], [2.0, 0.0]])]), e[:2])
+    square = obstacle_edges(box_polygons([[0.0, 0.0]], [[1.0, 1.0]]))
+    np.testing.assert_allclose(square[:, :2], [[-1, -1], [1, -1], [1, 1], [-1, 1]])  # counter-clockwise
+    assert (square[:, 10:] == 1).all()
+    notch = obstacle_edges([np.array([[0.0, 0.0], [4, 0], [4, 1], [1, 1], [1, 4], [0, 4]])])
+    np.testing.assert_array_equal(notch[:, 10], [1, 1, 1, 0, 1, 1])  # (1, 1) is the reflex vertex
 
 
 def test_corridor_counterflow_stays_between_the_walls():
