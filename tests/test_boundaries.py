@@ -21,10 +21,10 @@ SUBPACKAGES = sorted(p.name for p in PACKAGE.iterdir() if (p / "__init__.py").is
 #: errors, config and resources are shared by all)
 ALLOWED = {
     "crowd": set(),
-    "policy": {"crowd"},
+    "policy": {"crowd", "nav"},  # stack_policy: the network behind the nav safety filter
     "nav": set(),
     "learn": {"crowd", "policy"},
-    "evaluate": {"crowd", "policy"},
+    "evaluate": {"crowd", "policy", "nav"},  # stack_metrics: visibility on the map
 }
 
 
@@ -94,7 +94,7 @@ def test_the_graph_sees_relative_and_lazy_imports():
     graph = import_graph()
     assert "crowd" in graph["policy"]  # policy/value_policy.py: from ..crowd.world import ...
     assert "errors" in graph["crowd"]  # crowd/scenarios.py: from ..errors import ScenarioError
-    assert {"crowd", "nav", "policy"} <= graph["nodes"]
+    assert {"evaluate", "nav", "policy"} <= graph["nodes"]
 
 
 def test_no_import_cycle_between_subpackages():

@@ -27,7 +27,7 @@ from mesa_deploy.nodes.map import resolve_map
 from mesa_deploy.nav.map_file import load_map
 from mesa_deploy.physics.scenario import load_sim
 from mesa_deploy.physics.robot import BURGER
-from mesa_deploy.nodes.policy_core import default_checkpoint
+from mesa_deploy.policy.stack_policy import default_checkpoint
 sim = load_sim("corridor")
 print(json.dumps({"package": mesa_deploy.__file__, "source_root": r.source_root() is None,
     "map": str(resolve_map("corridor")), "map_cells": int(load_map(resolve_map("corridor")).data.size),

@@ -35,11 +35,12 @@ from ..bus import ZenohSettings
 from ..bus.live_view import check_available
 from ..config import load_yaml
 from ..errors import ConfigError
+from ..evaluate.stack_metrics import EpisodeMeter, EpisodeResult, MeterScene, MetricsConfig
 from ..outputs import writable_dir, writable_file
 from ..physics.scenario import load_sim, resolve_map_arg, resolve_scenario_arg, same_file
 from ..resources import scenario_file
-from .metrics import EpisodeMeter, EpisodeResult, MeterScene, MetricsConfig, scene_for_scenario
 from .runtime import add_fault_arguments, fault_argv, fault_config_from_args
+from .scoring import scene_for_scenario
 from .stack import PIPELINE, StackConfig, StackRun
 
 RUNS = Path("runs")

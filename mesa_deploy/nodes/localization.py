@@ -59,13 +59,13 @@ from ..bus.messages import (
 )
 from ..nav.amcl import AmclConfig, ParticleFilter
 from ..nav.global_loc import cast_rays
-from ..nav.loc_health import Health, people_xy_r
+from ..nav.loc_health import Health
+from ..nav.localizer import Localizer as LocalizerCore
+from ..nav.localizer import LocEstimate, Pending
 from ..nav.pose_input import check_pose_input
-from ..nav.scan import ScanGuard
 from ..robot_description import robot_description
-from ..se2 import compose, wrap
+from ..se2 import wrap
 from .convert import (
-    OdomGuard,
     cov3_from_ros,
     grid_from_record,
     odom_xy_yaw,
@@ -93,14 +93,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--global", dest="global_loc", action="store_true",
                    help="start with global localisation (unknown pose)")  # fmt: skip
     p.add_argument("--no-humans", action="store_true", help="do not reject beams on the detector's tracks")
-
-
-LOC_STREAM = 0x4C4F43  # mixed into the episode seed: the filter's stream differs from the sim's own
-
-
-def episode_rng_seed(seed: int) -> np.random.SeedSequence:
-    """The filter's generator seed for an episode seed (a function of that seed alone)."""
-    return np.random.SeedSequence([int(seed) & 0xFFFFFFFF, LOC_STREAM])
 
 
 def particles_to_poses(particles: np.ndarray) -> np.ndarray:
@@ -131,155 +123,51 @@ def odom_at(odoms: list[Odometry], stamp_ns: int) -> Odometry:
 
 
 class Localizer:
-    """Node logic (no bus): feed initial poses, scans and odometry; get records to publish.
-
-    Bad input degrades instead of corrupting the filter: a scan that :class:`~mesa_deploy.nav.scan.ScanGuard`
-    rejects (bad header, wrong beam count) gets a pose from odometry alone (no sensor update; the motion
-    is applied at the next good scan, as AMCL's gating does); a scan or odometry stamped before the last
-    one is dropped (no answer); an odometry jump is absorbed by :class:`~.convert.OdomGuard` (that step
-    counts as no motion) and the published ``map → odom`` keeps the robot's own ``odom`` frame.
-    """
+    """:class:`mesa_deploy.nav.localizer.Localizer` on bus records: scans and odometry in, (topic, record)
+    pairs out (``amcl_pose``, ``tf`` map → odom, ``particle_cloud`` after an update). Everything else
+    (``pf``, ``odom_guard``, ``set_pose``, ``initial_pose``, ``episode_seed``, counters) is the core's."""
 
     def __init__(self, pf: ParticleFilter) -> None:
-        self.pf = pf
-        self.initialised = False
-        self.initial_cov = np.diag([0.25**2, 0.25**2, 0.2**2])
-        self.updates = 0
-        self.predictions = 0  # scans answered before the filter update (Localizer.predicted)
-        self.scan_guard = ScanGuard()
-        self.odom_guard = OdomGuard()
-        self.previous_stamp_ns: int | None = None  # last scan the filter processed (its tracks go to the next)
-        self.humans_missing = 0  # lockstep updates run without the previous scan's tracks
-        self._init: tuple[int, np.ndarray, np.ndarray] | None = None  # last initialpose (stamp, pose, cov)
-        self._seeds: dict[int, int] = {}  # episode seed by the stamp of its start
+        self.core = LocalizerCore(pf)
 
-    def _reset_guards(self) -> None:
-        self.scan_guard.reset()
-        self.odom_guard.reset()
-
-    def set_pose(self, xy_yaw: np.ndarray, cov3: np.ndarray) -> None:
-        self.pf.set_pose(xy_yaw, cov3)
-        self.initial_cov = np.asarray(cov3, dtype=np.float64)
-        self.initialised = True
-        self.previous_stamp_ns = None
-        self._reset_guards()
-
-    def initial_pose(self, stamp_ns: int, xy_yaw: np.ndarray, cov3: np.ndarray) -> None:
-        """``initialpose``: re-initialise; with the episode seed of the same stamp known, from that seed."""
-        self._init = (int(stamp_ns), np.asarray(xy_yaw, dtype=np.float64), np.asarray(cov3, dtype=np.float64))
-        if int(stamp_ns) in self._seeds:
-            self.pf.reseed(episode_rng_seed(self._seeds[int(stamp_ns)]))
-        self.set_pose(self._init[1], self._init[2])
-
-    def episode_seed(self, stamp_ns: int, seed: int) -> None:
-        """The sim's episode start (stamp, seed): if its ``initialpose`` already came, draw the cloud
-        again from the episode seed (the episode's first scan comes after both)."""
-        self._seeds = {k: v for k, v in self._seeds.items() if k >= int(stamp_ns)}
-        self._seeds[int(stamp_ns)] = int(seed)
-        if self._init is not None and self._init[0] == int(stamp_ns):
-            self.pf.reseed(episode_rng_seed(seed))
-            self.set_pose(self._init[1], self._init[2])
-
-    def health_values(self) -> dict[str, Any]:
-        """Localisation health for diagnostics (node docstring: the keys other nodes read)."""
-        pf, last = self.pf, self.pf.monitor.last
-        return {"health": pf.health.value, "score": round(last.score, 3), "through": round(last.through, 3),
-                "std_xy_m": round(last.std_xy_m, 3), "local_relocalisations": pf.n_local_relocalisations,
-                "global_relocalisations": pf.n_relocalisations, "skipped": pf.n_skipped,
-                "beams_people": pf.beams_on_people, "beams_unknown": pf.beams_on_unknown,
-                "beams_unmapped": pf.beams_unmapped,
-                "humans_missing": self.humans_missing}
-
-    def global_localise(self) -> None:
-        self.pf.global_localise()
-        self.initialised = True
-        self._reset_guards()
-
-    def counters(self) -> dict[str, int]:
-        """Guard counters for diagnostics (``scan_*`` and ``odom_*``)."""
-        out = {f"scan_{k}": v for k, v in self.scan_guard.counts.items()}
-        out.update({f"odom_{k}": v for k, v in self.odom_guard.counts.items()})
-        return out
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.core, name)
 
     def step(self, scan: LaserScan, odom: Odometry) -> list[tuple[str, Any]]:
-        """(topic, record) pairs for one scan: amcl_pose, tf (map→odom), particle_cloud after an update.
-
-        The pose is the one after this scan's filter update (if the update ran). The node itself uses
-        :meth:`prepare` / :meth:`predicted` / :meth:`finish` to publish the pose before the update.
-        """
+        """(topic, record) pairs for one scan, the pose after this scan's filter update (if it ran)."""
         pending = self.prepare(scan, odom)
         return [] if pending is None else self.finish(pending)
 
-    def prepare(self, scan: LaserScan, odom: Odometry) -> _Pending | None:
-        """Guard one scan + odometry pair; None when it gets no answer (not initialised, stamps back)."""
-        if not self.initialised:
+    def prepare(self, scan: LaserScan, odom: Odometry) -> Pending | None:
+        if not self.core.initialised:
             return None
-        data = scan_data(scan)
-        verdict = self.scan_guard.check(data)
-        if verdict == "stamp_backwards":
-            return None
-        o = self.odom_guard.check(odom.stamp_ns, odom_xy_yaw(odom))
-        if o is None:
-            return None
-        return _Pending(scan.stamp_ns, data, verdict == "", o)
+        return self.core.prepare(scan_data(scan), odom.stamp_ns, odom_xy_yaw(odom))
 
-    def predicted(self, pending: _Pending) -> list[tuple[str, Any]]:
-        """amcl_pose + tf *before* the filter update: the last ``map → odom`` with this odometry.
-
-        That is the pose published for every scan that does not pass the update gate anyway; for a
-        scan that does, the update's correction reaches the pose one scan later — as with ROS AMCL,
-        whose consumers compose the last ``map → odom`` with the newest odometry while the update runs.
-        Empty (no prediction) while the filter has no estimate (until the first, forced update after
-        ``initialpose`` or global initialisation): then the caller waits for :meth:`finish`. Marks
-        ``pending`` as answered.
-        """
-        if self.pf.estimate is None:
-            return []
-        pending.answered = True
-        self.predictions += 1
-        return self._pose_records(pending)
+    def predicted(self, pending: Pending) -> list[tuple[str, Any]]:
+        """amcl_pose + tf before the filter update (:meth:`LocalizerCore.predicted`; [] without an estimate)."""
+        est = self.core.predicted(pending)
+        return [] if est is None else pose_records(est)
 
     def people(self, tracks: TrackedHumans | None, stamp_ns: int) -> np.ndarray | None:
-        """(K, 3) people (x, y, radius) of ``tracks`` predicted to ``stamp_ns`` (None without tracks)."""
         if tracks is None:
             return None
-        return people_xy_r(tracks.positions_m, tracks.velocities_mps, tracks.radii_m,
-                           (stamp_ns - tracks.stamp_ns) * 1e-9, self.pf.config.health)
+        return self.core.people(tracks.positions_m, tracks.velocities_mps, tracks.radii_m, tracks.stamp_ns, stamp_ns)
 
-    def finish(self, pending: _Pending, tracks: TrackedHumans | None = None) -> list[tuple[str, Any]]:
-        """Run the (gated) filter update (``tracks``: the detector's people, their beams not scored);
-        amcl_pose + tf unless :meth:`predicted` already answered, and particle_cloud after an update."""
-        people = self.people(tracks, pending.stamp_ns)
-        updated = self.pf.update(pending.odom_xy_yaw, pending.data, people) if pending.good_scan else False
-        self.previous_stamp_ns = pending.stamp_ns
-        self.updates += int(updated)
-        out = [] if pending.answered else self._pose_records(pending)
-        if updated:
-            out.append(("particle_cloud", PoseArray(pending.stamp_ns, "map", particles_to_poses(self.pf.particles))))
+    def finish(self, pending: Pending, tracks: TrackedHumans | None = None) -> list[tuple[str, Any]]:
+        est, particles = self.core.finish(pending, self.people(tracks, pending.stamp_ns))
+        out = [] if est is None else pose_records(est)
+        if particles is not None:
+            out.append(("particle_cloud", PoseArray(pending.stamp_ns, "map", particles_to_poses(particles))))
         return out
 
-    def _pose_records(self, pending: _Pending) -> list[tuple[str, Any]]:
-        est = self.pf.estimate
-        cov = est.covariance if est is not None else self.initial_cov
-        pose = self.pf.pose_at(pending.odom_xy_yaw)
-        stamp = pending.stamp_ns
-        # the filter runs in the guarded odom frame (guard output = offset ⊕ raw odom): map → raw odom
-        m2o = compose(self.pf.map_to_odom(), self.odom_guard.offset_xy_yaw)
-        tf = TFMessage(
-            (TransformStamped(stamp, "map", "odom", Vec3(m2o[0], m2o[1], 0.0), Quat.from_yaw(m2o[2])),)
-        )
-        return [("amcl_pose", pose_cov_record(stamp, pose, cov)), ("tf", tf)]
 
-
-@dataclasses.dataclass
-class _Pending:
-    """One guarded scan + odometry pair between :meth:`Localizer.prepare` and :meth:`Localizer.finish`."""
-
-    stamp_ns: int
-    data: Any  # ScanData
-    good_scan: bool  # passed the scan guard (else: pose from odometry only, no sensor update)
-    odom_xy_yaw: np.ndarray  # guarded odometry (3,)
-    answered: bool = False  # amcl_pose + tf already published by Localizer.predicted
+def pose_records(est: LocEstimate) -> list[tuple[str, Any]]:
+    """``amcl_pose`` and the ``map → odom`` transform of one estimate."""
+    m2o = est.map_to_odom_xy_yaw
+    tf = TFMessage(
+        (TransformStamped(est.stamp_ns, "map", "odom", Vec3(m2o[0], m2o[1], 0.0), Quat.from_yaw(m2o[2])),)
+    )
+    return [("amcl_pose", pose_cov_record(est.stamp_ns, est.pose_xy_yaw, est.cov3)), ("tf", tf)]
 
 
 def setup(ctx: NodeContext) -> None:
@@ -302,7 +190,7 @@ def setup(ctx: NodeContext) -> None:
     newest: dict[str, int | None] = {"ns": None}  # newest scan stamp handled (initialpose plausibility)
     odoms: deque[Odometry] = deque(maxlen=64)
     humans: dict[int, TrackedHumans] = {}  # the detector's tracks by stamp (newest few)
-    waiting: list[_Pending] = []  # lockstep: a predicted scan whose update waits for the previous tracks
+    waiting: list[Pending] = []  # lockstep: a predicted scan whose update waits for the previous tracks
     levels = {Health.OK: DiagnosticStatus.OK, Health.DEGRADED: DiagnosticStatus.WARN,
               Health.LOST: DiagnosticStatus.ERROR}
 
@@ -321,7 +209,7 @@ def setup(ctx: NodeContext) -> None:
         if stamp_ns is not None and before is not None and before != h.value:
             ctx.publish_diagnostics(stamp_ns)  # a change of health goes out at once
 
-    def run_update(pending: _Pending, tracks: TrackedHumans | None) -> None:
+    def run_update(pending: Pending, tracks: TrackedHumans | None) -> None:
         for topic, rec in loc.finish(pending, tracks):
             pubs[topic].publish(rec)
         report(pending.stamp_ns)
@@ -334,7 +222,7 @@ def setup(ctx: NodeContext) -> None:
         """Run a waiting update now (its tracks did not come before the next scan)."""
         while waiting:
             pending = waiting.pop(0)
-            loc.humans_missing += 1
+            loc.core.humans_missing += 1
             run_update(pending, None)
 
     def process(scan: LaserScan, odom: Odometry) -> None:

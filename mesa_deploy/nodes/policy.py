@@ -2,7 +2,7 @@
 
 Subscribes ``amcl_pose``, ``humans``, ``subgoal`` and ``scan`` (joined on their common stamp: all four
 derive from one scan) and ``odom`` (newest: the robot's forward speed). Each complete set gives one
-decision (:mod:`mesa_deploy.nodes.policy_core`) published on ``cmd_vel`` — Twist on Humble,
+decision (:mod:`mesa_deploy.policy.stack_policy`) published on ``cmd_vel`` — Twist on Humble,
 TwistStamped (stamped with the scan's time) on Jazzy.
 
 Outside ``--lockstep`` a watchdog publishes a stop every ``--watchdog-period`` seconds while the
@@ -45,10 +45,10 @@ from ..bus.stamp_tag import stamp_attachment
 from ..bus.topics import Topic, key_for
 from ..nav.behavior import BehaviorConfig
 from ..nav.safety import SafetyConfig
+from ..policy.stack_policy import PolicyCore, crowd_state, load_policy_network
 from ..robot_description import safety_limits
 from .behavior_node import BehaviorWiring
 from .convert import humans_arrays, pose_to_xy_yaw, scan_data
-from .policy_core import PolicyCore, crowd_state, load_policy_network
 from .runtime import NodeContext, run_node
 from .sync import AnswerCache, StampJoin
 

@@ -29,17 +29,17 @@ import numpy as np
 from ..bus import Bus, ZenohSettings, free_loopback_port, hub_settings, node_settings, settings_to_argv
 from ..bus.messages import DiagnosticArray, PoseStamped, PoseWithCovarianceStamped, TrackedHumans
 from ..bus.run_auth import AUTH_DIR, RunCredentials
-from .convert import humans_arrays, pose_cov_record, pose_to_xy_yaw
-from .metrics import (
+from ..evaluate.stack_metrics import (
     HEADER,
     EpisodeMeter,
     EpisodeResult,
     MetricsConfig,
     format_row,
     format_total,
-    scene_for_scenario,
 )
+from .convert import humans_arrays, pose_cov_record, pose_to_xy_yaw
 from .robot_watch import RobotWatch, cmd_topic_of
+from .scoring import scene_for_scenario
 from .supervisor import NodeSpec, Supervisor
 
 NS_PER_S = 1_000_000_000

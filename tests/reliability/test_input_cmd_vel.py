@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from mesa_deploy.crowd.presets import tb3_world
 from mesa_deploy.nav.safety import SafetyFilter
 from mesa_deploy.nav.scan import ScanData
-from mesa_deploy.nodes.policy_core import (
+from mesa_deploy.policy.stack_policy import (
     PolicyCore,
     StraightLineValue,
     crowd_state,

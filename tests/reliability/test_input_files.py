@@ -24,10 +24,10 @@ from mesa_deploy.errors import CheckpointError, ConfigError, MapError, MesaError
 from mesa_deploy.learn.cli import add_arguments as train_arguments
 from mesa_deploy.learn.cli import build_config
 from mesa_deploy.nav.map_file import load_map
-from mesa_deploy.nodes.policy_core import load_policy_network
 from mesa_deploy.physics.scenario import load_sim
 from mesa_deploy.policy.checkpoint import load_checkpoint, save_checkpoint
 from mesa_deploy.policy.networks import make_network
+from mesa_deploy.policy.stack_policy import load_policy_network
 
 ROOT = Path(__file__).resolve().parents[2]
 

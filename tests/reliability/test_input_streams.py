@@ -24,10 +24,11 @@ from hypothesis import strategies as st
 from mesa_deploy.bus import messages as M
 from mesa_deploy.nav.amcl import AmclConfig, ParticleFilter
 from mesa_deploy.nav.map_file import load_map
+from mesa_deploy.nav.odom_guard import OdomGuard, OdomGuardConfig
 from mesa_deploy.nav.raycast import synthetic_scan
 from mesa_deploy.nav.safety import SafetyFilter
 from mesa_deploy.nav.scan import ScanData, ScanGuard, classify_beams, implied_beams, scan_to_points
-from mesa_deploy.nodes.convert import OdomGuard, OdomGuardConfig, scan_data
+from mesa_deploy.nodes.convert import scan_data
 from mesa_deploy.nodes.localization import Localizer
 
 INC = 2 * math.pi / 360

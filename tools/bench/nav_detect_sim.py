@@ -26,13 +26,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from nav_accuracy import pursuit, to_scan
 
+from mesa_deploy.evaluate.stack_metrics import match_detections
 from mesa_deploy.nav.costmap import inflate
 from mesa_deploy.nav.detection import HumanDetector
 from mesa_deploy.nav.planner import plan
 from mesa_deploy.nav.subgoal import arclength
 from mesa_deploy.nav.tracking import MultiTracker, TrackerConfig
 from mesa_deploy.nav.visibility import visible_humans
-from mesa_deploy.nodes.metrics import match_detections
 from mesa_deploy.physics.scenario import load_sim
 from mesa_deploy.physics.world import PhysicsWorld
 from mesa_deploy.se2 import compose

@@ -42,11 +42,11 @@ from mesa_deploy.nav.tracking import MultiTracker, TrackerConfig
 from mesa_deploy.nodes import convert
 from mesa_deploy.nodes.detector import SENSOR_OFFSET, humans_record, markers_record
 from mesa_deploy.nodes.localization import Localizer
-from mesa_deploy.nodes.policy_core import PolicyCore, crowd_state, load_policy_network
 from mesa_deploy.physics import lidar as lidar_mod
 from mesa_deploy.physics import world as world_mod
 from mesa_deploy.physics.scenario import load_sim
 from mesa_deploy.physics.world import PhysicsWorld
+from mesa_deploy.policy.stack_policy import PolicyCore, crowd_state, load_policy_network
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from stack_rtf import crowded_corridor

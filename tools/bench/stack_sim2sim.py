@@ -27,8 +27,8 @@ from mesa_deploy.crowd.presets import tb3_world
 from mesa_deploy.crowd.rollout import rollout
 from mesa_deploy.crowd.scenarios import ScenarioConfig, make_episode
 from mesa_deploy.crowd.world import COLLISION, SUCCESS, TIMEOUT
-from mesa_deploy.nodes.policy_core import load_policy_network
 from mesa_deploy.nodes.stack import StackConfig, StackRun
+from mesa_deploy.policy.stack_policy import load_policy_network
 from mesa_deploy.policy.value_policy import ValuePolicy, action_space_for
 
 

@@ -6,8 +6,7 @@ import math
 
 import numpy as np
 
-from mesa_deploy.nav.map_file import OccupancyMap
-from mesa_deploy.nodes.metrics import (
+from mesa_deploy.evaluate.stack_metrics import (
     EpisodeMeter,
     MeterScene,
     MetricsConfig,
@@ -17,6 +16,7 @@ from mesa_deploy.nodes.metrics import (
     format_total,
     match_detections,
 )
+from mesa_deploy.nav.map_file import OccupancyMap
 
 
 def test_path_length_and_localisation_error_closed_form():

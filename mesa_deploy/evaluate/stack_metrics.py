@@ -1,6 +1,7 @@
 """Episode metrics of a deployment run, measured against the sim's ground truth (pure: arrays in, numbers out).
 
-Fed by the supervisor from the topics (all stamps in ns; the pipeline stamps every output with the
+Fed by the launcher's scorer (:mod:`mesa_deploy.nodes.scoring`, which also builds the :class:`MeterScene`
+of a sim scenario) from the topics (all stamps in ns; the pipeline stamps every output with the
 scan it came from, so estimates and truth are compared at equal stamps):
 
 * ``ground_truth/pose`` → path length (sum of position increments), robot position per stamp;
@@ -70,17 +71,6 @@ class MeterScene:
     angles_rad: np.ndarray
     range_max_m: float
     sensor_offset_xy_yaw: tuple[float, float, float] = (-0.032, 0.0, 0.0)
-
-
-def scene_for_scenario(scenario: str) -> MeterScene:
-    """The :class:`MeterScene` of a sim scenario file (its map and its LiDAR profile)."""
-    from ..nav.map_file import load_map
-    from ..physics.lidar import lidar_profile
-    from ..physics.scenario import load_sim
-
-    sim = load_sim(scenario)
-    prof = lidar_profile(sim.physics.lidar, sim.source)
-    return MeterScene(load_map(sim.map_path()), prof.angles(), prof.range_max_m)
 
 
 def footprint_gap(robot_xy_yaw: np.ndarray, human_xy: np.ndarray, human_r: np.ndarray, box: tuple = BURGER_BOX_M,

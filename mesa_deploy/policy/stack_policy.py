@@ -30,9 +30,9 @@ from ..crowd.world import CrowdState, WorldConfig
 from ..errors import CheckpointError
 from ..nav.safety import SafetyConfig, SafetyFilter
 from ..nav.scan import ScanData
-from ..policy.joint_state import JointState
-from ..policy.value_policy import ValuePolicy, action_space_for
 from ..resources import models_dir, runs_dir
+from .joint_state import JointState
+from .value_policy import ValuePolicy, action_space_for
 
 MODELS_DIR = models_dir()
 RUNS_DIR = runs_dir() / "train"
@@ -201,7 +201,7 @@ def load_policy_network(checkpoint: str | None) -> tuple[torch.nn.Module, str]:
             "no mesa-tb3 checkpoint found (mesa_deploy/models/mesa-tb3/best.pt or runs/train/mesa-tb3/best.pt); "
             "pass --checkpoint PATH or --checkpoint straight-line"
         )
-    from ..policy.checkpoint import load_checkpoint
+    from .checkpoint import load_checkpoint
 
     net, meta = load_checkpoint(path)
     rd = getattr(getattr(net, "config", None), "robot_dim", None)

@@ -11,10 +11,10 @@ import torch
 from mesa_deploy.crowd.presets import tb3_world
 from mesa_deploy.errors import CheckpointError
 from mesa_deploy.nav.scan import ScanData
-from mesa_deploy.nodes.policy_core import PolicyCore, StraightLineValue, crowd_state, load_policy_network
 from mesa_deploy.policy.checkpoint import save_checkpoint
 from mesa_deploy.policy.lookahead import current_joint_state
 from mesa_deploy.policy.networks import make_network
+from mesa_deploy.policy.stack_policy import PolicyCore, StraightLineValue, crowd_state, load_policy_network
 
 
 def free_scan(stamp_ns: int = 0, ranges: np.ndarray | None = None) -> ScanData:
