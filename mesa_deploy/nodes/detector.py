@@ -30,9 +30,8 @@ from ..nav.detection import DetectorConfig, HumanDetector
 from ..nav.scan import ScanGuard
 from ..nav.tracking import MultiTracker, TrackedHuman, TrackerConfig
 from ..robot_description import BURGER, robot_description
+from .base import StampedNode
 from .convert import grid_from_record, pose_to_xy_yaw, scan_data
-from .runtime import NodeContext, run_node
-from .sync import AnswerCache, StampJoin
 
 SENSOR_OFFSET = BURGER.scan_xy_yaw  # base_scan in base_footprint, TurtleBot3 burger URDF [m, rad]
 
@@ -92,52 +91,46 @@ def markers_record(stamp_ns: int, tracks: list[TrackedHuman]) -> MarkerArray:
     return MarkerArray(stamp_ns=stamp_ns, frame_id="map", markers=tuple(ms))
 
 
-def setup(ctx: NodeContext) -> None:
-    grid = grid_from_record(ctx.wait_for_map())
-    detector = HumanDetector(grid, DetectorConfig(max_range_m=ctx.args.max_range))
-    state = {"tracker": MultiTracker(TrackerConfig())}
-    pub_h, pub_m = ctx.bus.publisher("humans"), ctx.bus.publisher("humans/markers")
-    join = StampJoin(("scan", "amcl_pose"))
-    cache = AnswerCache()
-    guard = ScanGuard()  # counts bad scans; a rejected scan yields no detections (the tracks coast)
-    sensor_offset = np.array(robot_description(ctx.args.robot).scan_xy_yaw)  # --robot (runtime.base_parser)
+class DetectorNode(StampedNode):
+    name = "detector"
+    inputs = ("scan", "amcl_pose")
+    outputs = ("humans", "humans/markers")
+    add_arguments = staticmethod(add_arguments)
 
-    def handle(name: str, stamp_ns: int, item: object) -> None:
-        st = cache.check(stamp_ns)
-        if st == "repeat":  # any repeated input: the lockstep sim pairs by stamp and drops duplicates
-            cache.replay()
-        if st != "new":
-            return
-        got = join.add(name, stamp_ns, item)
-        if got is None:
-            return
+    def setup(self) -> None:
+        grid = grid_from_record(self.ctx.wait_for_map())
+        self.detector = HumanDetector(grid, DetectorConfig(max_range_m=self.args.max_range))
+        self.tracker = MultiTracker(TrackerConfig())
+        self.guard = ScanGuard()  # counts bad scans; a rejected scan yields no detections (the tracks coast)
+        self.sensor_offset = np.array(robot_description(self.args.robot).scan_xy_yaw)  # --robot
+        self.detections = self.tracks = 0
+        self.subscribe("initialpose", self.on_initialpose)
+
+    def on_inputs(self, got: dict, stamp_ns: int) -> list | None:
         scan: LaserScan = got["scan"]
-        pose = pose_to_xy_yaw(got["amcl_pose"].pose)
         data = scan_data(scan)
-        if guard.check(data) == "stamp_backwards":
-            return
-        dets = detector.detect(data, pose, sensor_offset, pose_std_m=position_std(got["amcl_pose"]))
-        tracks = state["tracker"].update(dets)
-        answers = [(pub_h.publish, pub_h.publish(humans_record(stamp_ns, tracks))),
-                   (pub_m.publish, pub_m.publish(markers_record(stamp_ns, tracks)))]  # fmt: skip
-        cache.remember(stamp_ns, answers)
-        ctx.health.values.update(detections=len(dets.radii_m), tracks=len(tracks), replays=cache.replays,
-                                 **{f"scan_{k}": v for k, v in guard.counts.items()})
-        ctx.health.ok("tracking")
+        if self.guard.check(data) == "stamp_backwards":
+            return None
+        pose = pose_to_xy_yaw(got["amcl_pose"].pose)
+        dets = self.detector.detect(data, pose, self.sensor_offset, pose_std_m=position_std(got["amcl_pose"]))
+        tracks = self.tracker.update(dets)
+        self.detections, self.tracks = len(dets.radii_m), len(tracks)
+        self.ctx.health.ok("tracking")
+        return [self.send(self.pub["humans"].publish, humans_record(stamp_ns, tracks)),
+                self.send(self.pub["humans/markers"].publish, markers_record(stamp_ns, tracks))]  # fmt: skip
 
-    def on_initialpose(_: PoseWithCovarianceStamped) -> None:
-        state["tracker"] = MultiTracker(TrackerConfig())
-        guard.reset()
-        join.reset()
-        cache.reset()
+    def health_values(self) -> dict:
+        return {"detections": self.detections, "tracks": self.tracks,
+                **{f"scan_{k}": v for k, v in self.guard.counts.items()}}  # fmt: skip
 
-    ctx.subscribe("initialpose", on_initialpose)
-    ctx.subscribe("scan", lambda s: handle("scan", s.stamp_ns, s))
-    ctx.subscribe("amcl_pose", lambda p: handle("amcl_pose", p.stamp_ns, p))
+    def on_initialpose(self, _: PoseWithCovarianceStamped) -> None:
+        """A new episode or a re-localised robot: the tracker, with its static-obstacle memory, starts afresh."""
+        self.tracker = MultiTracker(TrackerConfig())
+        self.guard.reset()
+        self.reset_inputs()
 
 
-def main(argv: list[str] | None = None) -> int:
-    return run_node("detector", argv, add_arguments, setup)
+main = DetectorNode.main
 
 
 if __name__ == "__main__":

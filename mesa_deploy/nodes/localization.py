@@ -65,6 +65,7 @@ from ..nav.localizer import LocEstimate, Pending
 from ..nav.pose_input import check_pose_input
 from ..robot_description import robot_description
 from ..se2 import wrap
+from .base import StampedNode
 from .convert import (
     cov3_from_ros,
     grid_from_record,
@@ -74,8 +75,6 @@ from .convert import (
     scan_data,
     xy_yaw_to_pose,
 )
-from .runtime import NodeContext, run_node
-from .sync import AnswerCache, StampJoin
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -170,143 +169,140 @@ def pose_records(est: LocEstimate) -> list[tuple[str, Any]]:
     return [("amcl_pose", pose_cov_record(est.stamp_ns, est.pose_xy_yaw, est.cov3)), ("tf", tf)]
 
 
-def setup(ctx: NodeContext) -> None:
-    a = ctx.args
-    grid = grid_from_record(ctx.wait_for_map())
-    cfg = AmclConfig(min_particles=a.min_particles, max_particles=a.max_particles,
-                     sensor_offset_xy_yaw=robot_description(a.robot).scan_xy_yaw)
-    loc = Localizer(ParticleFilter(grid, cfg, seed=a.seed))
-    # the numba kernels (see-through check, beam endpoints), once, now: a process's first numba call loads
-    # numba's typing registries (~130 ms), which would otherwise delay the first scan's answer
-    cast_rays(loc.pf.field, np.zeros((1, 3)), np.zeros(1), 0.0)
-    loc.pf.field.warm()
-    if a.initial_pose is not None:
-        loc.set_pose(np.array(a.initial_pose), loc.initial_cov)
-    elif a.global_loc:
-        loc.global_localise()
-    pubs = {name: ctx.bus.publisher(name) for name in ("amcl_pose", "tf", "particle_cloud")}
-    join = StampJoin(("scan", "odom"))
-    cache = AnswerCache()
-    newest: dict[str, int | None] = {"ns": None}  # newest scan stamp handled (initialpose plausibility)
-    odoms: deque[Odometry] = deque(maxlen=64)
-    humans: dict[int, TrackedHumans] = {}  # the detector's tracks by stamp (newest few)
-    waiting: list[Pending] = []  # lockstep: a predicted scan whose update waits for the previous tracks
-    levels = {Health.OK: DiagnosticStatus.OK, Health.DEGRADED: DiagnosticStatus.WARN,
-              Health.LOST: DiagnosticStatus.ERROR}
+LEVELS = {Health.OK: DiagnosticStatus.OK, Health.DEGRADED: DiagnosticStatus.WARN, Health.LOST: DiagnosticStatus.ERROR}
 
-    def report(stamp_ns: int | None) -> None:
+
+class LocalizationNode(StampedNode):
+    name = "localization"
+    inputs = ("scan",)  # --lockstep: scan and odom, joined on their equal stamps
+    replay_on = ("scan",)
+    outputs = ("amcl_pose", "tf", "particle_cloud")
+    add_arguments = staticmethod(add_arguments)
+
+    def setup(self) -> None:
+        ctx, a = self.ctx, self.args
+        self.grid = grid_from_record(ctx.wait_for_map())
+        cfg = AmclConfig(min_particles=a.min_particles, max_particles=a.max_particles,
+                         sensor_offset_xy_yaw=robot_description(a.robot).scan_xy_yaw)  # fmt: skip
+        loc = self.loc = Localizer(ParticleFilter(self.grid, cfg, seed=a.seed))
+        # the numba kernels (see-through check, beam endpoints), once, now: a process's first numba call loads
+        # numba's typing registries (~130 ms), which would otherwise delay the first scan's answer
+        cast_rays(loc.pf.field, np.zeros((1, 3)), np.zeros(1), 0.0)
+        loc.pf.field.warm()
+        if a.initial_pose is not None:
+            loc.set_pose(np.array(a.initial_pose), loc.initial_cov)
+        elif a.global_loc:
+            loc.global_localise()
+        if self.lockstep:
+            self.inputs = ("scan", "odom")
+        self.newest_ns: int | None = None  # newest scan stamp handled (initialpose plausibility)
+        self.odoms: deque[Odometry] = deque(maxlen=64)
+        self.humans: dict[int, TrackedHumans] = {}  # the detector's tracks by stamp (newest few)
+        self.waiting: list[Pending] = []  # lockstep: a predicted scan whose update waits for the previous tracks
+        self.subscribe("initialpose", self.on_initialpose)
+        self.subscribe("diagnostics", self.on_diagnostics)
+        self.subscribe("humans", self.on_humans, stamped=True)
+        if not self.lockstep:
+            self.subscribe("odom", self.odoms.append, stamped=True)
+        if not loc.initialised:
+            ctx.health.warn("waiting for initialpose")
+
+    def publish_all(self, records: list[tuple[str, Any]]) -> list:
+        return [self.send(self.pub[topic].publish, rec) for topic, rec in records]
+
+    def report(self, stamp_ns: int | None) -> None:
+        ctx, loc = self.ctx, self.loc
         est = loc.pf.estimate
         before = ctx.health.values.get("health")
         ctx.health.values.update(updates=loc.updates, predicted=loc.predictions, particles=len(loc.pf.particles),
-                                 replays=cache.replays,
-                                 clusters=est.n_clusters if est is not None else 0, **loc.counters(),
-                                 **loc.health_values())  # fmt: skip
+                                 clusters=est.n_clusters if est is not None else 0, **self.counters(),
+                                 **loc.counters(), **loc.health_values())  # fmt: skip
         if not loc.initialised:
             ctx.health.warn("waiting for initialpose")
             return
         h = loc.pf.health
-        ctx.health.set(levels[h], "tracking" if h == Health.OK else f"localisation {h.value.lower()}")
+        ctx.health.set(LEVELS[h], "tracking" if h == Health.OK else f"localisation {h.value.lower()}")
         if stamp_ns is not None and before is not None and before != h.value:
             ctx.publish_diagnostics(stamp_ns)  # a change of health goes out at once
 
-    def run_update(pending: Pending, tracks: TrackedHumans | None) -> None:
-        for topic, rec in loc.finish(pending, tracks):
-            pubs[topic].publish(rec)
-        report(pending.stamp_ns)
+    def run_update(self, pending: Pending, tracks: TrackedHumans | None) -> None:
+        self.publish_all(self.loc.finish(pending, tracks))
+        self.report(pending.stamp_ns)
 
-    def newest_tracks(stamp_ns: int) -> TrackedHumans | None:
-        older = [s for s in humans if s <= stamp_ns]
-        return humans[max(older)] if older and not a.no_humans else None
+    def newest_tracks(self, stamp_ns: int) -> TrackedHumans | None:
+        older = [s for s in self.humans if s <= stamp_ns]
+        return self.humans[max(older)] if older and not self.args.no_humans else None
 
-    def flush() -> None:
+    def flush(self) -> None:
         """Run a waiting update now (its tracks did not come before the next scan)."""
-        while waiting:
-            pending = waiting.pop(0)
-            loc.core.humans_missing += 1
-            run_update(pending, None)
+        while self.waiting:
+            pending = self.waiting.pop(0)
+            self.loc.core.humans_missing += 1
+            self.run_update(pending, None)
 
-    def process(scan: LaserScan, odom: Odometry) -> None:
-        flush()
+    def on_inputs(self, got: dict, stamp_ns: int) -> list | None:
+        a, loc = self.args, self.loc
+        scan: LaserScan = got["scan"]
+        if self.lockstep:
+            odom = got["odom"]
+        elif self.odoms:
+            odom = odom_at(list(self.odoms), scan.stamp_ns)
+        else:
+            return None
+        self.flush()
         answers = []
         pending = loc.prepare(scan, odom)
         if pending is not None:
             # the pose goes out before the filter update (Localizer.predicted), so the detector,
             # planner and policy work while the particle filter runs
-            for topic, rec in loc.predicted(pending):
-                answers.append((pubs[topic].publish, pubs[topic].publish(rec)))
+            answers += self.publish_all(loc.predicted(pending))
             need = loc.previous_stamp_ns
             if not pending.answered or a.no_humans or need is None:
-                answers += [(pubs[t].publish, pubs[t].publish(r)) for t, r in loc.finish(pending)]
-            elif not a.lockstep:
-                answers += [(pubs[t].publish, pubs[t].publish(r))
-                            for t, r in loc.finish(pending, newest_tracks(pending.stamp_ns))]
-            elif need in humans:
-                answers += [(pubs[t].publish, pubs[t].publish(r)) for t, r in loc.finish(pending, humans[need])]
+                answers += self.publish_all(loc.finish(pending))
+            elif not self.lockstep:
+                answers += self.publish_all(loc.finish(pending, self.newest_tracks(pending.stamp_ns)))
+            elif need in self.humans:
+                answers += self.publish_all(loc.finish(pending, self.humans[need]))
             else:
-                waiting.append(pending)
-        cache.remember(scan.stamp_ns, answers)
-        report(scan.stamp_ns)
+                self.waiting.append(pending)
+        return answers
 
-    def on_scan(scan: LaserScan) -> None:
-        state = cache.check(scan.stamp_ns)
-        if state == "repeat":
-            cache.replay()
-        if state != "new":
+    def health_values(self) -> dict:
+        self.report(self.gate.cache.stamp_ns if self.gate is not None else None)
+        return {}
+
+    def on_humans(self, rec: TrackedHumans) -> None:
+        if self.args.no_humans:
             return
-        if a.lockstep:
-            got = join.add("scan", scan.stamp_ns, scan)
-            if got:
-                process(got["scan"], got["odom"])
-        elif odoms:
-            process(scan, odom_at(list(odoms), scan.stamp_ns))
+        self.humans[rec.stamp_ns] = rec
+        for s in sorted(self.humans)[:-8]:
+            del self.humans[s]
+        if self.waiting and self.loc.previous_stamp_ns == rec.stamp_ns:
+            self.run_update(self.waiting.pop(0), rec)
 
-    def on_odom(odom: Odometry) -> None:
-        odoms.append(odom)
-        if a.lockstep and cache.check(odom.stamp_ns) == "new":
-            got = join.add("odom", odom.stamp_ns, odom)
-            if got:
-                process(got["scan"], got["odom"])
-
-    def on_humans(rec: TrackedHumans) -> None:
-        if a.no_humans:
-            return
-        humans[rec.stamp_ns] = rec
-        for s in sorted(humans)[:-8]:
-            del humans[s]
-        if waiting and waiting[0] is not None and loc.previous_stamp_ns == rec.stamp_ns:
-            run_update(waiting.pop(0), rec)
-
-    def on_initialpose(p: PoseWithCovarianceStamped) -> None:
-        newest["ns"] = max(newest["ns"] or 0, cache.stamp_ns or 0) or None
-        why = check_pose_input("initialpose", p.stamp_ns, p.frame_id, *pose_to_xy_yaw(p.pose), newest["ns"], grid)
+    def on_initialpose(self, p: PoseWithCovarianceStamped) -> None:
+        answered = self.gate.cache.stamp_ns if self.gate is not None else None
+        self.newest_ns = max(self.newest_ns or 0, answered or 0) or None
+        why = check_pose_input("initialpose", p.stamp_ns, p.frame_id, *pose_to_xy_yaw(p.pose), self.newest_ns,
+                               self.grid)  # fmt: skip
         if why:  # refused (mesa_deploy.nav.pose_input): counted, said, not applied
-            ctx.health.values["refused/initialpose"] = ctx.health.values.get("refused/initialpose", 0) + 1
-            ctx.log(f"refused {why}")
+            self.ctx.health.values["refused/initialpose"] = self.ctx.health.values.get("refused/initialpose", 0) + 1
+            self.ctx.log(f"refused {why}")
             return
-        waiting.clear()
-        loc.initial_pose(p.stamp_ns, pose_to_xy_yaw(p.pose), cov3_from_ros(p.covariance))
-        join.reset()
-        cache.reset()
-        report(None)
+        self.waiting.clear()
+        self.loc.initial_pose(p.stamp_ns, pose_to_xy_yaw(p.pose), cov3_from_ros(p.covariance))
+        self.reset_inputs()
+        self.report(None)
 
-    def on_diagnostics(d: DiagnosticArray) -> None:
+    def on_diagnostics(self, d: DiagnosticArray) -> None:
         for st in d.statuses:
             if st.name == "sim/episode":
                 v = dict(st.values)
                 if v.get("event") == "start" and "seed" in v:
-                    loc.episode_seed(d.stamp_ns, int(v["seed"]))
-
-    ctx.subscribe("initialpose", on_initialpose)
-    ctx.subscribe("diagnostics", on_diagnostics)
-    ctx.subscribe("humans", on_humans)
-    ctx.subscribe("odom", on_odom)
-    ctx.subscribe("scan", on_scan)
-    if not loc.initialised:
-        ctx.health.warn("waiting for initialpose")
+                    self.loc.episode_seed(d.stamp_ns, int(v["seed"]))
 
 
-def main(argv: list[str] | None = None) -> int:
-    return run_node("localization", argv, add_arguments, setup)
+main = LocalizationNode.main
 
 
 if __name__ == "__main__":

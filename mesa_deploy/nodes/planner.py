@@ -24,16 +24,15 @@ import sys
 
 import numpy as np
 
-from ..bus.messages import DiagnosticArray, Path, PointStamped, PoseStamped, PoseWithCovarianceStamped, Vec3
+from ..bus.messages import DiagnosticArray, Path, PointStamped, PoseStamped, Vec3
 from ..errors import PlanningError
 from ..nav.costmap import InflationConfig, inflate
 from ..nav.planner import GoalOccupied, GoalOutsideMap, StartOccupied, StartOutsideMap, Unreachable
 from ..nav.pose_input import check_pose_input
 from ..nav.subgoal import Navigator, SubgoalConfig
+from .base import StampedNode
 from .behavior_node import REPLAN_DELAY_S, STATUS_NAME, parse_people, stamp_value
 from .convert import grid_from_record, pose_to_xy_yaw
-from .runtime import NodeContext, run_node
-from .sync import AnswerCache
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -72,106 +71,106 @@ def plan_error_reason(exc: PlanningError) -> str:
     return f"planning failed: {exc}"
 
 
-def setup(ctx: NodeContext) -> None:
-    grid = grid_from_record(ctx.wait_for_map())
-    costmap = inflate(grid, InflationConfig(robot_radius_m=ctx.args.robot_radius))
-    nav = Navigator(costmap, SubgoalConfig(lookahead_m=ctx.args.lookahead))
-    if ctx.args.goal is not None:
-        nav.set_goal(np.array(ctx.args.goal))
-    pub_sub, pub_plan = ctx.bus.publisher("subgoal"), ctx.bus.publisher("plan")
-    cache = AnswerCache()
-    newest: dict[str, int | None] = {"ns": None}  # newest pose stamp handled (goal_pose plausibility)
-    counts = {"replans": 0, "failures": 0}
-    last: dict[str, np.ndarray | None] = {"subgoal": None}
-    state = {"plan_error": "", "request_ns": 0}
-    requests: list[tuple[int, np.ndarray, np.ndarray, str]] = []  # (apply at stamp, people, radii, reason)
-    ctx.health.values["plan_error"] = ""
+class PlannerNode(StampedNode):
+    name = "planner"
+    inputs = ("amcl_pose",)
+    outputs = ("subgoal", "plan")
+    add_arguments = staticmethod(add_arguments)
 
-    def set_plan_error(reason: str, detail: str, stamp_ns: int) -> None:
-        if reason != state["plan_error"]:
-            state["plan_error"] = reason
-            ctx.health.values["plan_error"] = reason
-            ctx.log(f"planning failed at stamp {stamp_ns}: {detail}" if reason else "planning works again")
-            ctx.publish_diagnostics(stamp_ns)  # at once: the behaviour layer gives up on a persistent error
+    def setup(self) -> None:
+        ctx = self.ctx
+        self.grid = grid_from_record(ctx.wait_for_map())
+        costmap = inflate(self.grid, InflationConfig(robot_radius_m=self.args.robot_radius))
+        self.nav = Navigator(costmap, SubgoalConfig(lookahead_m=self.args.lookahead))
+        if self.args.goal is not None:
+            self.nav.set_goal(np.array(self.args.goal))
+        self.newest_ns: int | None = None  # newest pose stamp handled (goal_pose plausibility)
+        self.counts = {"replans": 0, "failures": 0}
+        self.last_subgoal: np.ndarray | None = None
+        self.plan_error, self.request_ns = "", 0
+        self.requests: list[tuple[int, np.ndarray, np.ndarray, str]] = []  # (apply at stamp, people, radii, why)
+        ctx.health.values["plan_error"] = ""
+        self.subscribe("goal_pose", self.on_goal)
+        self.subscribe("diagnostics", self.on_diag)
+        if self.nav.goal_xy is None:
+            ctx.health.warn("waiting for goal_pose")
 
-    def on_pose(p: PoseWithCovarianceStamped) -> None:
-        st = cache.check(p.stamp_ns)
-        if st == "repeat":
-            cache.replay()
-        if st != "new" or nav.goal_xy is None:
-            return
-        xy = pose_to_xy_yaw(p.pose)[:2]
+    def set_plan_error(self, reason: str, detail: str, stamp_ns: int) -> None:
+        if reason != self.plan_error:
+            self.plan_error = reason
+            self.ctx.health.values["plan_error"] = reason
+            self.ctx.log(f"planning failed at stamp {stamp_ns}: {detail}" if reason else "planning works again")
+            self.ctx.publish_diagnostics(stamp_ns)  # at once: the behaviour layer gives up on a persistent error
+
+    def on_inputs(self, got: dict, stamp_ns: int) -> list | None:
+        if self.nav.goal_xy is None:
+            return None
+        ctx, nav = self.ctx, self.nav
+        xy = pose_to_xy_yaw(got["amcl_pose"].pose)[:2]
         answers = []
-        while requests and p.stamp_ns >= requests[0][0]:
-            _, people, radius, why = requests.pop(0)
+        while self.requests and stamp_ns >= self.requests[0][0]:
+            _, people, radius, why = self.requests.pop(0)
             nav.request_replan(people, radius, reason=why)
         try:
             step = nav.update(xy)
         except PlanningError as exc:
-            counts["failures"] += 1
+            self.counts["failures"] += 1
             ctx.health.error(f"planning failed: {exc}")
-            set_plan_error(plan_error_reason(exc), str(exc), p.stamp_ns)
+            self.set_plan_error(plan_error_reason(exc), str(exc), stamp_ns)
             sub = xy
         except Exception as exc:  # noqa: BLE001  # a bug must not stall the pipeline: keep the last sub-goal
-            counts["failures"] += 1
+            self.counts["failures"] += 1
             ctx.health.error(f"planner error: {type(exc).__name__}: {exc}")
-            sub = last["subgoal"] if last["subgoal"] is not None else xy
+            sub = self.last_subgoal if self.last_subgoal is not None else xy
         else:
             sub = step.subgoal_xy
-            set_plan_error("", "", p.stamp_ns)
+            self.set_plan_error("", "", stamp_ns)
             if step.replanned:
-                counts["replans"] += 1
-                ctx.log(f"replanned ({step.replanned}) at stamp {p.stamp_ns} from ({xy[0]:.2f}, {xy[1]:.2f}): "
+                self.counts["replans"] += 1
+                ctx.log(f"replanned ({step.replanned}) at stamp {stamp_ns} from ({xy[0]:.2f}, {xy[1]:.2f}): "
                         f"{step.plan.length_m:.2f} m")  # fmt: skip
-                answers.append(
-                    (pub_plan.publish, pub_plan.publish(path_record(p.stamp_ns, step.plan.points_xy)))
-                )
+                answers.append(self.send(self.pub["plan"].publish, path_record(stamp_ns, step.plan.points_xy)))
             ctx.health.values.update(progress_m=round(step.progress_m, 3), remaining_m=round(step.remaining_m, 3),
                                      reached=step.reached, last_replan=step.replanned or "-")  # fmt: skip
             ctx.health.ok("goal reached" if step.reached else "following path")
-        last["subgoal"] = sub
-        rec = PointStamped(
-            stamp_ns=p.stamp_ns, frame_id="map", point_m=Vec3(float(sub[0]), float(sub[1]), 0.0)
-        )
-        answers.append((pub_sub.publish, pub_sub.publish(rec)))
-        cache.remember(p.stamp_ns, answers)
-        ctx.health.values.update(counts)
+        self.last_subgoal = sub
+        rec = PointStamped(stamp_ns=stamp_ns, frame_id="map", point_m=Vec3(float(sub[0]), float(sub[1]), 0.0))
+        answers.append(self.send(self.pub["subgoal"].publish, rec))
+        return answers
 
-    def on_goal(g: PoseStamped) -> None:
-        newest["ns"] = max(newest["ns"] or 0, cache.stamp_ns or 0) or None
+    def health_values(self) -> dict:
+        return dict(self.counts)
+
+    def on_goal(self, g: PoseStamped) -> None:
+        answered = self.gate.cache.stamp_ns if self.gate is not None else None
+        self.newest_ns = max(self.newest_ns or 0, answered or 0) or None
         why = check_pose_input("goal_pose", g.stamp_ns, g.frame_id, g.pose.position_m.x, g.pose.position_m.y,
-                               g.pose.yaw_rad, newest["ns"], grid)  # fmt: skip
+                               g.pose.yaw_rad, self.newest_ns, self.grid)  # fmt: skip
         if why:  # refused (mesa_deploy.nav.pose_input): counted, said, not applied
-            ctx.health.values["refused/goal_pose"] = ctx.health.values.get("refused/goal_pose", 0) + 1
-            ctx.log(f"refused {why}")
+            self.ctx.health.values["refused/goal_pose"] = self.ctx.health.values.get("refused/goal_pose", 0) + 1
+            self.ctx.log(f"refused {why}")
             return
-        nav.set_goal(np.array([g.pose.position_m.x, g.pose.position_m.y]))
-        cache.reset()
-        requests.clear()
-        ctx.health.values["goal"] = f"{g.pose.position_m.x:.2f},{g.pose.position_m.y:.2f}"
-        ctx.log(f"new goal ({g.pose.position_m.x:.2f}, {g.pose.position_m.y:.2f})")
+        self.nav.set_goal(np.array([g.pose.position_m.x, g.pose.position_m.y]))
+        self.reset_inputs()
+        self.requests.clear()
+        self.ctx.health.values["goal"] = f"{g.pose.position_m.x:.2f},{g.pose.position_m.y:.2f}"
+        self.ctx.log(f"new goal ({g.pose.position_m.x:.2f}, {g.pose.position_m.y:.2f})")
 
-    def on_diag(d: DiagnosticArray) -> None:
+    def on_diag(self, d: DiagnosticArray) -> None:
+        """Replan requests of the behaviour layer, applied REPLAN_DELAY_S after their stamp (module doc)."""
         for st in d.statuses:
             if st.name != STATUS_NAME:
                 continue
             v = dict(st.values)
             stamp = stamp_value(v)
-            if v.get("replan") and stamp > state["request_ns"]:  # each request once (retries re-send it)
-                state["request_ns"] = stamp
+            if v.get("replan") and stamp > self.request_ns:  # each request once (retries re-send it)
+                self.request_ns = stamp
                 people, radius = parse_people(v.get("people", ""))
-                requests.append((stamp + round(REPLAN_DELAY_S * 1e9), people, radius, v["replan"]))
-                ctx.log(f"replan '{v['replan']}' requested at stamp {stamp} with {len(people)} people as cost")
-
-    ctx.subscribe("goal_pose", on_goal)
-    ctx.subscribe("diagnostics", on_diag)
-    ctx.subscribe("amcl_pose", on_pose)
-    if nav.goal_xy is None:
-        ctx.health.warn("waiting for goal_pose")
+                self.requests.append((stamp + round(REPLAN_DELAY_S * 1e9), people, radius, v["replan"]))
+                self.ctx.log(f"replan '{v['replan']}' requested at stamp {stamp} with {len(people)} people as cost")
 
 
-def main(argv: list[str] | None = None) -> int:
-    return run_node("planner", argv, add_arguments, setup)
+main = PlannerNode.main
 
 
 if __name__ == "__main__":

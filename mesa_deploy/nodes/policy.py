@@ -25,15 +25,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import functools
+import math
 import sys
-import threading
 import time
 
 import numpy as np
 
 from ..bus.messages import (
     CmdVel,
-    DiagnosticArray,
     LaserScan,
     Odometry,
     PointStamped,
@@ -47,10 +46,9 @@ from ..nav.behavior import BehaviorConfig
 from ..nav.safety import SafetyConfig
 from ..policy.stack_policy import PolicyCore, crowd_state, load_policy_network
 from ..robot_description import safety_limits
+from .base import StampedNode
 from .behavior_node import BehaviorWiring
 from .convert import humans_arrays, pose_to_xy_yaw, scan_data
-from .runtime import NodeContext, run_node
-from .sync import AnswerCache, StampJoin
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -88,130 +86,129 @@ def cmd_topic(row: Topic, name: str) -> Topic:
     return dataclasses.replace(row, name=name.strip("/"))
 
 
-def setup(ctx: NodeContext) -> None:
-    a = ctx.args
-    torch_threads(a.threads)
-    net, desc = load_policy_network(a.checkpoint)
-    core = PolicyCore(
-        net,
-        mode="head" if a.head else "lookahead",
-        safety=SafetyConfig(input_timeout_s=a.input_timeout, scan_timeout_s=a.input_timeout, **safety_limits(a.robot)),
-    )
-    t0 = time.perf_counter()
-    core.warm(range(1, a.warm_humans + 1))
-    ctx.health.values["warm_ms"] = round((time.perf_counter() - t0) * 1e3)
-    pub = ctx.bus.publisher(cmd_topic(ctx.bus.topic("cmd_vel"), a.cmd_topic))
-    join = StampJoin(("amcl_pose", "humans", "subgoal", "scan"))
-    cache = AnswerCache()
-    state: dict = {"v": 0.0, "last_ns": time.monotonic_ns(), "decisions": 0, "stops": 0, "compute_ms": 0.0,
-                   "odom_ns": 0, "last_cmd": None, "sent_ns": 0, "resends": 0}
-    reasons: dict[str, int] = {}
-    ctx.health.values["policy"] = desc
-    bcfg = BehaviorConfig(movement_time_allowance_s=a.movement_time_allowance,
-                          required_movement_radius_m=a.required_movement_radius, max_recoveries=a.max_recoveries)
-    behavior = BehaviorWiring(ctx.publish_diag, ctx.log, core.safety.config.sensor_offset_xy_yaw, bcfg)
-    ctx.log(f"policy {desc}; behaviour layer on (nav.behavior)")
+class PolicyNode(StampedNode):
+    name = "policy"
+    inputs = ("amcl_pose", "humans", "subgoal", "scan")
+    add_arguments = staticmethod(add_arguments)
 
-    def decide(got: dict) -> None:
+    def setup(self) -> None:
+        ctx, a = self.ctx, self.args
+        torch_threads(a.threads)
+        net, desc = load_policy_network(a.checkpoint)
+        self.core = PolicyCore(
+            net,
+            mode="head" if a.head else "lookahead",
+            safety=SafetyConfig(input_timeout_s=a.input_timeout, scan_timeout_s=a.input_timeout,
+                                **safety_limits(a.robot)),
+        )  # fmt: skip
+        t0 = time.perf_counter()
+        self.core.warm(range(1, a.warm_humans + 1))
+        ctx.health.values["warm_ms"] = round((time.perf_counter() - t0) * 1e3)
+        self.cmd = ctx.bus.publisher(cmd_topic(ctx.bus.topic("cmd_vel"), a.cmd_topic))
+        self.v, self.odom_ns = 0.0, 0
+        self.decisions = self.stops = self.resends = 0
+        self.compute_ms = 0.0
+        self.last_cmd: tuple | None = None  # (send, record) of the newest decision
+        self.last_stamp_ns: int | None = None  # its input stamp (the watchdog judges its age)
+        self.sent_ns = 0
+        self.reasons: dict[str, int] = {}
+        self.mode, self.transitions = "-", 0
+        ctx.health.values["policy"] = desc
+        bcfg = BehaviorConfig(movement_time_allowance_s=a.movement_time_allowance,
+                              required_movement_radius_m=a.required_movement_radius, max_recoveries=a.max_recoveries)
+        self.behavior = BehaviorWiring(ctx.publish_diag, ctx.log, self.core.safety.config.sensor_offset_xy_yaw, bcfg)
+        ctx.log(f"policy {desc}; behaviour layer on (nav.behavior)")
+        ctx.at_exit.append(lambda: self.cmd.publish(CmdVel(0.0, 0.0, time.time_ns())))  # leave the robot stopped
+        self.subscribe("odom", self.on_odom, stamped=True)
+        self.subscribe("goal_pose", self.on_goal)
+        self.subscribe("diagnostics", self.behavior.on_diagnostics)
+        if not self.lockstep:
+            # checked once per period: stopping at age > timeout − period puts the first stop at most
+            # `input_timeout` after the newest decision's data (else it could be up to one period later)
+            self.stale_after_s = max(0.0, a.input_timeout - a.watchdog_period)
+            self.resend_s = 0.9 * a.watchdog_period  # a decision older than one period is re-sent at the next check
+            self.every(a.watchdog_period, self.watchdog, "watchdog")
+
+    def now_ns(self, stamp_ns: int) -> int:
+        """"Now" for the safety filter's stale-input rule: the newest stamp this node has (odometry comes
+        straight from the robot; the joined set went through the pipeline) and, outside lockstep, the stamp
+        clock (:class:`~.sync.StampClock`), so a set delayed past the input timeout stops the robot."""
+        now = max(stamp_ns, self.odom_ns)
+        if not self.lockstep:
+            now = max(now, self.clock.now_ns() or 0)
+        return now
+
+    def on_inputs(self, got: dict, stamp_ns: int) -> list:
+        ctx, core = self.ctx, self.core
         pose: PoseWithCovarianceStamped = got["amcl_pose"]
         humans: TrackedHumans = got["humans"]
         sub: PointStamped = got["subgoal"]
         scan: LaserScan = got["scan"]
         t0 = time.perf_counter()
         _, pos, vel, rad = humans_arrays(humans)
-        cs = crowd_state(
-            pose_to_xy_yaw(pose.pose), state["v"], np.array([sub.point_m.x, sub.point_m.y]), pos, vel, rad
-        )
-        stamp = pose.stamp_ns
+        subgoal = np.array([sub.point_m.x, sub.point_m.y])
+        cs = crowd_state(pose_to_xy_yaw(pose.pose), self.v, subgoal, pos, vel, rad)
         # the answered scan's stamp rides along as an attachment (Humble's Twist has none): the
         # lockstep sim pairs by it (mesa_deploy.bus.stamp_tag)
-        send = functools.partial(pub.publish, attachment=stamp_attachment(stamp))
+        send = functools.partial(self.cmd.publish, attachment=stamp_attachment(stamp_ns))
         try:
             sd = scan_data(scan)
-            # "now" is the newest stamp this node has (odometry comes straight from the robot; the
-            # joined set went through the pipeline): a set delayed past the input timeout stops the robot
-            d = core.decide(cs, sd, max(stamp, state["odom_ns"]), stamp)
+            d = core.decide(cs, sd, self.now_ns(stamp_ns), stamp_ns)
             # the behaviour layer (nodes/behavior_node.py): a recovery overrides the policy's command,
             # through the same safety filter
-            b = behavior.step(stamp, pose_to_xy_yaw(pose.pose), np.array([sub.point_m.x, sub.point_m.y]),
-                              (d.v_raw_mps, d.w_raw_radps), d.v_mps, d.reason, pos, rad, sd)  # fmt: skip
+            b = self.behavior.step(stamp_ns, pose_to_xy_yaw(pose.pose), subgoal, (d.v_raw_mps, d.w_raw_radps),
+                                   d.v_mps, d.reason, pos, rad, sd)  # fmt: skip
             v_out, w_out = d.v_mps, d.w_radps
             if b.command is not None and d.reason != "invalid_input":
-                v_out, w_out, _ = core.safety.filter(b.command[0], b.command[1], sd, stamp, stamp)
+                v_out, w_out, _ = core.safety.filter(b.command[0], b.command[1], sd, stamp_ns, stamp_ns)
         except Exception as exc:  # noqa: BLE001  # never leave the robot (or the lockstep sim) without an answer
-            cache.remember(stamp, [(send, send(CmdVel(0.0, 0.0, stamp)))])
-            reasons["error"] = reasons.get("error", 0) + 1
+            self.reasons["error"] = self.reasons.get("error", 0) + 1
             ctx.health.error(f"policy error, stopping: {type(exc).__name__}: {exc}")
-            ctx.log(f"policy error at stamp {stamp}, stopping: {type(exc).__name__}: {exc}")
-            return
-        rec = CmdVel(v_mps=v_out, w_radps=w_out, stamp_ns=stamp)
-        cache.remember(stamp, [(send, send(rec))])
-        state["last_ns"] = state["sent_ns"] = time.monotonic_ns()
-        state["last_cmd"] = (send, rec)
-        state["decisions"] += 1
-        state["compute_ms"] = round((time.perf_counter() - t0) * 1e3, 2)
-        reasons[d.reason] = reasons.get(d.reason, 0) + 1
-        ctx.health.values.update(decisions=state["decisions"], compute_ms=state["compute_ms"], replays=cache.replays,
-                                 stops=state["stops"], resends=state["resends"], behavior=b.mode.name,
-                                 behavior_transitions=len(behavior.machine.transitions),
-                                 **{f"safety/{k}": v for k, v in reasons.items()})  # fmt: skip
+            ctx.log(f"policy error at stamp {stamp_ns}, stopping: {type(exc).__name__}: {exc}")
+            return [self.send(send, CmdVel(0.0, 0.0, stamp_ns))]
+        rec = CmdVel(v_mps=v_out, w_radps=w_out, stamp_ns=stamp_ns)
+        answer = [self.send(send, rec)]
+        self.sent_ns = time.monotonic_ns()
+        self.last_cmd, self.last_stamp_ns = (send, rec), stamp_ns
+        self.decisions += 1
+        self.compute_ms = round((time.perf_counter() - t0) * 1e3, 2)
+        self.reasons[d.reason] = self.reasons.get(d.reason, 0) + 1
+        self.mode, self.transitions = b.mode.name, len(self.behavior.machine.transitions)
         if b.give_up:
             ctx.health.error(f"gave up: {b.give_up}")
         elif b.command is not None:
-            ctx.health.warn(f"recovering: {behavior.machine.status()}")
+            ctx.health.warn(f"recovering: {self.behavior.machine.status()}")
         else:
             ctx.health.ok("driving")
+        return answer
 
-    def handle(name: str, stamp_ns: int, item: object) -> None:
-        st = cache.check(stamp_ns)
-        if st == "repeat":  # any repeated input: the lockstep sim pairs by stamp and drops duplicates
-            cache.replay()
-        if st != "new":
-            return
-        got = join.add(name, stamp_ns, item)
-        if got is not None:
-            decide(got)
+    def health_values(self) -> dict:
+        return {"decisions": self.decisions, "compute_ms": self.compute_ms, "stops": self.stops,
+                "resends": self.resends, "behavior": self.mode, "behavior_transitions": self.transitions,
+                **{f"safety/{k}": v for k, v in self.reasons.items()}}  # fmt: skip
 
-    def on_odom(o: Odometry) -> None:
-        state["v"] = float(o.linear_mps.x)
-        state["odom_ns"] = max(state["odom_ns"], int(o.stamp_ns))
+    def watchdog(self) -> None:
+        """Outside lockstep, every ``--watchdog-period``: stop while the newest decision's data (its own stamp,
+        on the stamp clock) is older than ``input_timeout − period``; else re-send it (module docstring)."""
+        now_ns = time.monotonic_ns()
+        age_s = self.clock.age_s(self.last_stamp_ns) if self.last_stamp_ns is not None else math.inf
+        if age_s > self.stale_after_s:
+            self.cmd.publish(CmdVel(0.0, 0.0, time.time_ns()))
+            self.stops += 1
+            self.ctx.health.values["stops"] = self.stops
+            self.ctx.health.warn("inputs stale: stopping")
+        elif self.last_cmd is not None and (now_ns - self.sent_ns) * 1e-9 >= self.resend_s:
+            send, rec = self.last_cmd  # fresh decision, no newer one yet: keep the robot-side watchdog fed
+            send(rec)
+            self.sent_ns = now_ns
+            self.resends += 1
 
-    ctx.at_exit.append(lambda: pub.publish(CmdVel(0.0, 0.0, time.time_ns())))  # leave the robot stopped
-    def on_goal(g: PoseStamped) -> None:
-        behavior.reset(f"new goal ({g.pose.position_m.x:.2f}, {g.pose.position_m.y:.2f})")
+    def on_odom(self, o: Odometry) -> None:
+        self.v = float(o.linear_mps.x)
+        self.odom_ns = max(self.odom_ns, int(o.stamp_ns))
 
-    def on_diag(d: DiagnosticArray) -> None:
-        behavior.on_diagnostics(d)
-
-    ctx.subscribe("odom", on_odom)
-    ctx.subscribe("goal_pose", on_goal)
-    ctx.subscribe("diagnostics", on_diag)
-    for topic in ("scan", "amcl_pose", "humans", "subgoal"):
-        ctx.subscribe(topic, lambda rec, topic=topic: handle(topic, rec.stamp_ns, rec))
-
-    if not a.lockstep:
-
-        # checked once per period: stopping at age > timeout − period puts the first stop at most
-        # `input_timeout` after the last decision (else it could be up to one period later)
-        stale_after_s = max(0.0, a.input_timeout - a.watchdog_period)
-        resend_s = 0.9 * a.watchdog_period  # a decision older than one period is re-sent at the next check
-
-        def watchdog() -> None:
-            while not ctx.stop.wait(a.watchdog_period):
-                with ctx.lock:
-                    now_ns = time.monotonic_ns()
-                    if (now_ns - state["last_ns"]) * 1e-9 > stale_after_s:
-                        pub.publish(CmdVel(0.0, 0.0, time.time_ns()))
-                        state["stops"] += 1
-                        ctx.health.warn("inputs stale: stopping")
-                    elif state["last_cmd"] is not None and (now_ns - state["sent_ns"]) * 1e-9 >= resend_s:
-                        # fresh decision, no newer one yet: keep the robot-side watchdog fed (module docstring)
-                        send, rec = state["last_cmd"]
-                        send(rec)
-                        state["sent_ns"] = now_ns
-                        state["resends"] += 1
-
-        threading.Thread(target=watchdog, name="policy-watchdog", daemon=True).start()
+    def on_goal(self, g: PoseStamped) -> None:
+        self.behavior.reset(f"new goal ({g.pose.position_m.x:.2f}, {g.pose.position_m.y:.2f})")
 
 
 def torch_threads(n: int = 1) -> None:
@@ -225,8 +222,7 @@ def torch_threads(n: int = 1) -> None:
     torch.set_num_threads(n)
 
 
-def main(argv: list[str] | None = None) -> int:
-    return run_node("policy", argv, add_arguments, setup)
+main = PolicyNode.main
 
 
 if __name__ == "__main__":

@@ -49,6 +49,7 @@ from ..bus.faults import DEFAULT_FAULT_TOPICS, FaultConfig, parse_topics
 from ..bus.messages import DiagnosticArray, DiagnosticStatus, OccupancyGrid
 from ..errors import MesaError
 from ..robot_description import ROBOT_NAMES
+from .sync import STAMP_CLOCKS
 
 _LEVEL_NAMES = {DiagnosticStatus.OK: "OK", DiagnosticStatus.WARN: "WARN", DiagnosticStatus.ERROR: "ERROR",
                 DiagnosticStatus.STALE: "STALE"}
@@ -182,6 +183,10 @@ def base_parser(prog: str, description: str) -> argparse.ArgumentParser:
                    help="seconds between health summaries in the node's log [s]")  # fmt: skip
     p.add_argument("--lockstep", action="store_true",
                    help="deterministic lockstep with the sim node (no wall-clock watchdogs)")  # fmt: skip
+    p.add_argument("--stamp-clock", choices=STAMP_CLOCKS, default="data",
+                   help="how a sample's age is judged from its stamp: 'wall' (stamps are this computer's wall "
+                        "clock: the real-time sim, a robot with a synchronised clock) or 'data' (against the "
+                        "least-delayed recent input; mesa_deploy.nodes.sync.StampClock)")  # fmt: skip
     p.add_argument("--robot", choices=ROBOT_NAMES, default="burger",
                    help="TurtleBot3 model: LiDAR pose and firmware limits from its URDF (mesa_deploy.robot_description)")
     add_fault_arguments(p)
