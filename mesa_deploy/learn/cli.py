@@ -1,4 +1,5 @@
-"""`mesa-deploy train --policy mesa --scenario grouped-10 [--config F] [--resume] [--seed S] [--out DIR]`."""
+"""`mesa-deploy train --policy mesa --scenario grouped-10 [--schedule paper] [--config F] [--resume] [--seed S]
+[--out DIR] [--max-wall-min M] [--backend process|ray|serial] [--workers N] [--address A]`."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from ..crowd.presets import tb3_scenario, tb3_world
 from ..errors import ConfigError
 from ..outputs import writable_dir
 from .config import TrainConfig
+from .schedules import SCHEDULES, schedule
 
 PRESETS = {
     "paper": "holonomic robot, 1 m/s, the paper's simulation setting (default)",
@@ -30,6 +32,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/train/<policy>-<scenario>)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/train_state.pt")
     p.add_argument("--threads", type=int, default=None, help="torch threads (default 2)")
+    p.add_argument("--schedule", choices=sorted(SCHEDULES), default=None,
+                   help="named schedule applied before --config (paper: the paper's numbers, learn/schedules.py)")
+    p.add_argument("--max-wall-min", type=float, default=None,
+                   help="stop cleanly after this many minutes of wall time (resumable with --resume); "
+                        "the run's summary.json and phases.json say where it stopped")
+    p.add_argument("--backend", choices=["process", "ray", "serial"], default="process",
+                   help="where RL episode chunks are collected (results do not depend on it; learn/parallel.py)")
+    p.add_argument("--workers", type=int, default=2, help="collection worker processes / local Ray CPUs (default 2)")
+    p.add_argument("--address", default=None, help="Ray cluster address (ray backend; default: local Ray)")
 
 
 def build_config(args: argparse.Namespace) -> TrainConfig:
@@ -37,6 +48,8 @@ def build_config(args: argparse.Namespace) -> TrainConfig:
     if args.preset == "tb3":
         base = {"world": tb3_world(), "scenario": tb3_scenario()}
     cfg = TrainConfig(**base)
+    if getattr(args, "schedule", None):
+        cfg = _merge(cfg, schedule(args.schedule), f"--schedule {args.schedule}")
     if args.config is not None:
         data = load_yaml(args.config)
         if data is None or data == {}:
@@ -98,8 +111,15 @@ def run(args: argparse.Namespace) -> int:
     argv = sys.argv[1:] if sys.argv[1:2] == ["train"] else ["train", *sys.argv[1:]]
     command = "mesa-deploy " + " ".join(shlex.quote(a) for a in argv)
     writable_dir(out, "--out")  # before any episode is collected
-    trainer = Trainer(cfg, out, command=command)
-    trainer.run(resume=args.resume)
-    print(f"done: {out} (best.pt, last.pt, log.csv, curves.png)")
+    if args.max_wall_min is not None and not args.max_wall_min > 0:
+        raise ConfigError(f"--max-wall-min must be > 0, got {args.max_wall_min!r}")
+    max_wall_s = None if args.max_wall_min is None else 60.0 * args.max_wall_min
+    trainer = Trainer(cfg, out, command=command, backend=args.backend, workers=args.workers,
+                      address=args.address)
+    trainer.run(resume=args.resume, max_wall_s=max_wall_s)
+    if trainer.stopped is not None:
+        print(f"stopped: {trainer.stopped} -> {out} (resume with --resume)")
+    else:
+        print(f"done: {out} (best.pt, last.pt, log.csv, phases.json, curves.png)")
     return 0
 

@@ -44,11 +44,15 @@ class TrainConfig:
     memory_capacity: int = 100_000  # RL replay rows (CrowdNav: 100 000)
     optimizer: Literal["sgd", "adam"] = "sgd"  # CrowdNav: SGD with momentum 0.9
     policy_head_weight: float = 1.0  # weight of MeSA's cross-entropy (policy head imitates the lookahead)
-    parallel_episodes: int = 32  # episodes collected at once (batched env + batched lookahead)
+    parallel_episodes: int = 32  # episodes per RL round (collected with the same weights, then updates)
+    # episodes per batched collection call; a round's chunks run on the workers (learn/parallel.py). Part of the
+    # results (a chunk is one batch); where the chunks run (--backend, --workers) is not.
+    collect_chunk_episodes: int = 16
     val_episodes: int = 100
     val_interval_episodes: int = 1000
     keep_validated: bool = False  # also save every validated RL state as val_<episode>.pt (for a later pick)
     checkpoint_interval_episodes: int = 500  # full resumable state (incl. replay memory)
+    il_checkpoint_epochs: int = 10  # resumable state every … imitation epochs
     threads: int = 2  # torch intra-op threads
 
     def __post_init__(self) -> None:
@@ -57,7 +61,8 @@ class TrainConfig:
             if getattr(self, name) < 0:
                 raise ValueError(f"train.{name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("il_batch_size", "rl_batch_size", "parallel_episodes", "memory_capacity", "threads",
-                     "val_interval_episodes", "checkpoint_interval_episodes", "target_update_episodes"):
+                     "val_interval_episodes", "checkpoint_interval_episodes", "target_update_episodes",
+                     "collect_chunk_episodes", "il_checkpoint_epochs"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"train.{name} must be > 0, got {getattr(self, name)!r}")
         for name in ("il_lr", "rl_lr"):  # a NaN or negative rate trains to garbage or fails inside torch

@@ -14,9 +14,17 @@ Algorithm
 
 Logging and persistence
 -----------------------
-``out_dir/log.csv`` (one row per RL round / IL epoch), ``curves.png``, ``best.pt`` / ``last.pt`` (model
+``out_dir/log.csv`` (one row per RL round / IL epoch, with the machine's 1-minute load average),
+``phases.json`` (wall time, units done and load average of each phase: demonstrations, imitation,
+reinforcement, validation; summed over resumed runs), ``curves.png``, ``best.pt`` / ``last.pt`` (model
 checkpoints with the full config; with ``keep_validated`` also ``val_<episode>.pt`` per validation), ``train_state.pt`` (everything needed to resume: networks, optimiser,
-replay memory, RNG states, counters; written atomically every ``checkpoint_interval_episodes``).
+replay memory, RNG states, counters; written atomically every ``il_checkpoint_epochs`` imitation epochs
+and every ``checkpoint_interval_episodes`` RL episodes). A wall-time budget (``run(max_wall_s=…)``) stops the
+run cleanly at the next epoch or round: state saved, the current network validated and saved as ``last.pt``
+(and ``best.pt`` if best), ``stopped`` and ``summary.json`` say where.
+
+RL episodes are collected in chunks on a :class:`~.parallel.Collector` (this process, a process pool or Ray);
+the results do not depend on where the chunks run (see :mod:`.parallel`).
 """
 
 from __future__ import annotations
@@ -46,10 +54,11 @@ from ..policy.value_policy import ValuePolicy, action_space_for, to_tensors
 from .collect import collect, monte_carlo_returns, n_step_transitions, outcome_rates
 from .config import TrainConfig
 from .memory import Batch, ReplayMemory, concat_batches
+from .parallel import ChunkTask, Collector, round_chunks
 
 LOG_FIELDS = [
     "phase", "episode", "epoch", "epsilon", "loss", "value_loss", "policy_loss", "train_sr", "train_cr",
-    "val_sr", "val_cr", "val_to", "val_time_s", "val_return", "head_agreement", "memory", "wall_s",
+    "val_sr", "val_cr", "val_to", "val_time_s", "val_return", "head_agreement", "memory", "wall_s", "load1",
 ]
 
 
@@ -68,12 +77,28 @@ def train_step(
     discount: float, head_weight: float,
 ) -> tuple[float, float]:
     """One regression step; returns (value loss, policy loss)."""
-    r, h, m = to_tensors(batch.state)
     y = torch.from_numpy(batch.reward.astype(np.float32))
+    nxt = None
+    if target is not None:
+        nxt = (*to_tensors(batch.next_state), torch.from_numpy(np.asarray(batch.terminal, bool)))
+    return train_step_tensors(net, target, opt, to_tensors(batch.state), y, nxt, torch.from_numpy(batch.action),
+                              discount, head_weight)
+
+
+def train_step_tensors(
+    net: torch.nn.Module, target: torch.nn.Module | None, opt: torch.optim.Optimizer,
+    state: tuple[torch.Tensor, torch.Tensor, torch.Tensor], y: torch.Tensor,
+    next_state: tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor] | None, labels: torch.Tensor,
+    discount: float, head_weight: float,
+) -> tuple[float, float]:
+    """:func:`train_step` on tensors: ``state`` (robot, humans, mask), value targets ``y`` (B,) (the reward
+    when ``target`` is given), ``next_state`` (robot, humans, mask, terminal) for the TD target
+    ``y + γ̄ V_target(s') (1 − terminal)`` (paper eq. 3), action ``labels`` (B,), -1 = none."""
+    r, h, m = state
     if target is not None:
         with torch.no_grad():
-            nv = target(*to_tensors(batch.next_state))
-        y = y + discount * nv * torch.from_numpy(~batch.terminal).float()
+            nv = target(*next_state[:3])
+        y = y + discount * nv * (~next_state[3]).float()
     if _has_head(net):
         v, logits = net.forward_with_policy(r, h, m)
     else:
@@ -81,7 +106,6 @@ def train_step(
     value_loss = torch.nn.functional.mse_loss(v, y)
     loss = value_loss
     policy_loss = torch.zeros(())
-    labels = torch.from_numpy(batch.action)
     if logits is not None and head_weight > 0 and bool((labels >= 0).any()):
         keep = labels >= 0
         policy_loss = torch.nn.functional.cross_entropy(logits[keep], labels[keep])
@@ -132,7 +156,10 @@ def validate(world: WorldConfig, cfg: TrainConfig, net: torch.nn.Module, n: int 
 
 
 class Trainer:
-    def __init__(self, cfg: TrainConfig, out_dir: str | Path, *, command: str = ""):
+    def __init__(
+        self, cfg: TrainConfig, out_dir: str | Path, *, command: str = "", backend: str = "process",
+        workers: int = 2, address: str | None = None,
+    ):
         self.cfg = cfg
         self.world = cfg.world
         self.out = Path(out_dir)
@@ -146,6 +173,9 @@ class Trainer:
         self.net = make_network(cfg.policy, robot_dim=robot_dim(self.world.robot.kinematics))
         if _has_head(self.net) and self.net.config.n_actions != self.space.n:
             self.net = make_network(cfg.policy, robot_dim=robot_dim(self.world.robot.kinematics), n_actions=self.space.n)
+        self.net_kwargs: dict[str, Any] = {"robot_dim": robot_dim(self.world.robot.kinematics)}
+        if _has_head(self.net):
+            self.net_kwargs["n_actions"] = self.net.config.n_actions
         if cfg.init_checkpoint:
             self._load_init(cfg.init_checkpoint)
         self.target = copy.deepcopy(self.net)
@@ -153,7 +183,12 @@ class Trainer:
         self.memory = ReplayMemory(cfg.memory_capacity, robot_dim(self.world.robot.kinematics), self.n_humans, HUMAN_DIM)
         self.opt = _optimizer(cfg, self.net.parameters(), cfg.rl_lr)
         self.il_done = False
+        self.il_epoch = 0  # imitation epochs done
         self.rl_episode = 0
+        self.collector = Collector(backend, workers, address)
+        self.stopped: str | None = None  # where a wall-time budget stopped the run
+        self.deadline: float | None = None  # time.time() at which the budget ends
+        self.phases: dict[str, dict[str, Any]] = {}
         self.best_key: tuple | None = None
         self.wall_offset = 0.0
         self.t0 = time.time()
@@ -219,11 +254,39 @@ class Trainer:
             w = csv.DictWriter(f, fieldnames=LOG_FIELDS)
             if new:
                 w.writeheader()
-            w.writerow({k: row.get(k, "") for k in LOG_FIELDS})
+            w.writerow({k: row.get(k, "") for k in LOG_FIELDS} | {"load1": f"{os.getloadavg()[0]:.2f}"})
+
+    def phase(self, name: str, seconds: float, done: int | None = None, total: int | None = None,
+              unit: str = "") -> None:
+        """Add ``seconds`` of wall time to phase ``name`` (with units done so far) and rewrite phases.json."""
+        p = self.phases.setdefault(name, {"wall_s": 0.0, "unit": unit, "load1_samples": 0, "load1_mean": 0.0,
+                                          "load1_max": 0.0})
+        p["wall_s"] = float(p["wall_s"]) + seconds
+        if done is not None:
+            p["done"], p["total"] = done, total
+        load = os.getloadavg()[0]
+        k = int(p["load1_samples"])
+        p["load1_mean"] = (float(p["load1_mean"]) * k + load) / (k + 1)
+        p["load1_samples"], p["load1_max"] = k + 1, max(float(p["load1_max"]), load)
+        doc = {"phases": self.phases, "wall_s": self.wall(), "cpus": os.cpu_count(), "threads": self.cfg.threads,
+               "collect_backend": self.collector.backend, "collect_workers": self.collector.workers,
+               "stopped": self.stopped}
+        tmp = self.out / "phases.json.tmp"
+        tmp.write_text(json.dumps(doc, indent=1))
+        os.replace(tmp, self.out / "phases.json")
+
+    def _out_of_time(self) -> bool:
+        return self.deadline is not None and time.time() >= self.deadline
+
+    def validate(self) -> dict[str, float]:
+        t = time.time()
+        v = validate(self.world, self.cfg, self.net)
+        self.phase("validation", time.time() - t, unit="validation")
+        return v
 
     def _meta(self, extra: dict[str, Any] | None = None) -> dict[str, Any]:
         return {"train": to_dict(self.cfg), "command": self.command, "wall_s": self.wall(),
-                "rl_episode": self.rl_episode, **(extra or {})}
+                "il_epoch": self.il_epoch, "rl_episode": self.rl_episode, "stopped": self.stopped, **(extra or {})}
 
     def save_model(self, name: str, extra: dict[str, Any] | None = None) -> None:
         from ..policy.checkpoint import save_checkpoint
@@ -235,7 +298,8 @@ class Trainer:
         state = {
             "net": self.net.state_dict(), "target": self.target.state_dict(), "opt": self.opt.state_dict(),
             "memory": mem, "rng": json.dumps(self.rng.bit_generator.state), "torch_rng": torch.get_rng_state(),
-            "il_done": self.il_done, "rl_episode": self.rl_episode, "wall_s": self.wall(),
+            "il_done": self.il_done, "il_epoch": self.il_epoch, "rl_episode": self.rl_episode,
+            "wall_s": self.wall(), "phases": json.dumps(self.phases),
             "best_key": json.dumps(self.best_key), "config": json.dumps(to_dict(self.cfg)),
             "log_bytes": (self.out / "log.csv").stat().st_size if (self.out / "log.csv").exists() else 0,
         }
@@ -260,6 +324,8 @@ class Trainer:
         self.rng.bit_generator.state = json.loads(s["rng"])
         torch.set_rng_state(s["torch_rng"])
         self.il_done, self.rl_episode = bool(s["il_done"]), int(s["rl_episode"])
+        self.il_epoch = int(s.get("il_epoch", self.cfg.il_epochs if self.il_done else 0))
+        self.phases = json.loads(s["phases"]) if "phases" in s else {}
         bk = json.loads(s["best_key"])
         self.best_key = tuple(bk) if bk is not None else None
         self.wall_offset, self.t0 = float(s["wall_s"]), time.time()
@@ -275,28 +341,51 @@ class Trainer:
         if cfg.il_episodes == 0:
             self.il_done = True
             return
+        t = time.time()
         demo, demo_rates = self.demonstrations()
+        self.phase("demonstrations", time.time() - t, cfg.il_episodes, cfg.il_episodes, "episode")
         rows = len(demo)
         if cfg.rl_demo_fraction > 0:
             self.demo = demo
-        self.opt = _optimizer(cfg, self.net.parameters(), cfg.il_lr)
-        bar = tqdm(range(cfg.il_epochs), desc="imitation", unit="epoch", leave=False)
+        if self.il_epoch == 0:  # a resumed run keeps the optimiser state it saved
+            self.opt = _optimizer(cfg, self.net.parameters(), cfg.il_lr)
+        # the demonstrations as tensors once (zero-copy views of the memory): a mini-batch is an index_select
+        d = {k: torch.from_numpy(getattr(demo, k)[:rows]) for k in ("robot", "humans", "mask", "reward", "action")}
+        bar = tqdm(range(self.il_epoch, cfg.il_epochs), desc="imitation", unit="epoch", leave=False)
         for epoch in bar:
-            perm = self.rng.permutation(rows)
+            t = time.time()
+            perm = torch.from_numpy(self.rng.permutation(rows))
             vl = pl = 0.0
             nb = 0
             for k in range(0, rows, cfg.il_batch_size):
-                v, p_ = train_step(self.net, None, self.opt, demo.batch(perm[k : k + cfg.il_batch_size]),
-                                   self.world.step_discount, cfg.policy_head_weight)
+                idx = perm[k : k + cfg.il_batch_size]
+                v, p_ = train_step_tensors(
+                    self.net, None, self.opt, (d["robot"][idx], d["humans"][idx], d["mask"][idx]), d["reward"][idx],
+                    None, d["action"][idx], self.world.step_discount, cfg.policy_head_weight)
                 vl, pl, nb = vl + v, pl + p_, nb + 1
+            self.il_epoch = epoch + 1
             bar.set_postfix(value_loss=f"{vl / nb:.4f}")
             self.log({"phase": "il", "epoch": epoch, "value_loss": vl / nb, "policy_loss": pl / nb,
                       "loss": (vl + pl) / nb, "train_sr": demo_rates["sr"], "train_cr": demo_rates["cr"],
                       "memory": rows, "wall_s": self.wall()})
+            self.phase("imitation", time.time() - t, self.il_epoch, cfg.il_epochs, "epoch")
+            if self.il_epoch < cfg.il_epochs and self._out_of_time():
+                self.stopped = f"imitation stopped after epoch {self.il_epoch} of {cfg.il_epochs}"
+                break
+            if self.il_epoch < cfg.il_epochs and self.il_epoch % cfg.il_checkpoint_epochs == 0:
+                self.save_state()
+        bar.close()
+        if self.stopped is not None:  # the partial imitation result: validated and saved, state resumable
+            v = self.validate()
+            self.log({"phase": "il_val", "episode": 0, "epoch": self.il_epoch - 1, **v, "wall_s": self.wall()})
+            self._maybe_best(v)
+            self.save_model("last.pt", v)
+            self.save_state()
+            return
         self.target.load_state_dict(self.net.state_dict())
         self.il_done = True
         self.opt = _optimizer(cfg, self.net.parameters(), cfg.rl_lr)
-        v = validate(self.world, cfg, self.net)
+        v = self.validate()
         self.log({"phase": "il_val", "episode": 0, **v, "wall_s": self.wall()})
         self._maybe_best(v)
         self.save_model("last.pt", v)
@@ -313,8 +402,6 @@ class Trainer:
         """RL rounds until ``rl_episodes``; ``max_rounds`` stops early (tests simulate a crash with it)."""
         cfg = self.cfg
         rounds = 0
-        policy = ValuePolicy(self.net, self.space, rng=self.rng, explore_top_k=cfg.explore_top_k)
-        label = lambda w, s, a: policy.last.best
         bar = tqdm(total=cfg.rl_episodes, initial=self.rl_episode, desc="RL", unit="ep")
         next_val = (self.rl_episode // cfg.val_interval_episodes + 1) * cfg.val_interval_episodes
         next_ckpt = (self.rl_episode // cfg.checkpoint_interval_episodes + 1) * cfg.checkpoint_interval_episodes
@@ -323,15 +410,24 @@ class Trainer:
             if max_rounds is not None and rounds >= max_rounds:
                 break
             rounds += 1
+            t_round = time.time()
             n = min(cfg.parallel_episodes, cfg.rl_episodes - self.rl_episode)
-            policy.epsilon = cfg.epsilon(self.rl_episode)
-            seeds = [cfg.rl_seed(self.rl_episode + i) for i in range(n)]
-            c = collect(self.world, cfg.scenario, seeds, policy, label)
-            if cfg.rl_n_step == 1:
-                self.memory.push(c.state, c.reward, c.next_state, c.terminal, c.action)
-            else:
-                g, nxt, term = n_step_transitions(c, cfg.rl_n_step, self.world.step_discount)
-                self.memory.push(c.state, g, nxt, term, c.action)
+            epsilon = cfg.epsilon(self.rl_episode)
+            weights = {k: v.detach().clone() for k, v in self.net.state_dict().items()}
+            tasks = [
+                ChunkTask(cfg.policy, self.net_kwargs, weights, self.world, cfg.scenario,
+                          tuple(cfg.rl_seed(e) for e in range(a, a + k)), epsilon, cfg.explore_top_k, (cfg.seed, a))
+                for a, k in round_chunks(self.rl_episode, n, cfg.collect_chunk_episodes)
+            ]
+            parts = self.collector.map(tasks)  # in episode order, whatever the backend
+            for c in parts:
+                if cfg.rl_n_step == 1:
+                    self.memory.push(c.state, c.reward, c.next_state, c.terminal, c.action)
+                else:
+                    g, nxt, term = n_step_transitions(c, cfg.rl_n_step, self.world.step_discount)
+                    self.memory.push(c.state, g, nxt, term, c.action)
+            self.phase("rl collection", time.time() - t_round, unit="episode")
+            t_update = time.time()
             self.rl_episode += n
             vl = pl = 0.0
             updates = 0
@@ -344,43 +440,67 @@ class Trainer:
             if self.rl_episode >= next_target:
                 self.target.load_state_dict(self.net.state_dict())
                 next_target += cfg.target_update_episodes
-            rates = outcome_rates(c.outcome)
-            row = {"phase": "rl", "episode": self.rl_episode, "epsilon": policy.epsilon,
+            self.phase("rl updates", time.time() - t_update, unit="update")
+            self.phase("reinforcement", time.time() - t_round, self.rl_episode, cfg.rl_episodes, "episode")
+            rates = outcome_rates(np.concatenate([c.outcome for c in parts]))
+            out_of_time = self.rl_episode < cfg.rl_episodes and self._out_of_time()
+            if out_of_time:
+                self.stopped = f"RL stopped at episode {self.rl_episode} of {cfg.rl_episodes}"
+            row = {"phase": "rl", "episode": self.rl_episode, "epsilon": epsilon,
                    "value_loss": vl / max(updates, 1), "policy_loss": pl / max(updates, 1),
                    "loss": (vl + pl) / max(updates, 1), "train_sr": rates["sr"], "train_cr": rates["cr"],
                    "memory": len(self.memory), "wall_s": self.wall()}
-            if self.rl_episode >= next_val or self.rl_episode >= cfg.rl_episodes:
-                v = validate(self.world, cfg, self.net)
+            if self.rl_episode >= next_val or self.rl_episode >= cfg.rl_episodes or out_of_time:
+                v = self.validate()
                 row.update(v)
                 self._maybe_best(v)
                 self.save_model("last.pt", v)
                 if cfg.keep_validated:
                     self.save_model(f"val_{self.rl_episode:05d}.pt", v)
-                next_val += cfg.val_interval_episodes
+                if self.rl_episode >= next_val:
+                    next_val += cfg.val_interval_episodes
                 bar.set_postfix(val_sr=f"{v['val_sr']:.2f}", val_cr=f"{v['val_cr']:.2f}")
             self.log(row)
             bar.update(n)
-            if self.rl_episode >= next_ckpt or self.rl_episode >= cfg.rl_episodes:
+            if self.rl_episode >= next_ckpt or self.rl_episode >= cfg.rl_episodes or out_of_time:
                 self.save_state()
-                next_ckpt += cfg.checkpoint_interval_episodes
+                if self.rl_episode >= next_ckpt:
+                    next_ckpt += cfg.checkpoint_interval_episodes
+            if out_of_time:
+                break
         bar.close()
 
-    def run(self, resume: bool = False, max_rounds: int | None = None) -> Path:
+    def run(self, resume: bool = False, max_rounds: int | None = None, max_wall_s: float | None = None) -> Path:
+        """Imitation then RL (resuming from ``train_state.pt`` with ``resume``); ``max_wall_s`` is a wall-time
+        budget for this call: the run stops cleanly at the next epoch or round after it (``self.stopped``)."""
+        self.deadline = None if max_wall_s is None else time.time() + max_wall_s
+        try:
+            return self._run(resume, max_rounds)
+        finally:
+            self.collector.close()
+
+    def _run(self, resume: bool, max_rounds: int | None) -> Path:
         if resume and self.load_state():
-            tqdm.write(f"resumed from {self.out / 'train_state.pt'} at RL episode {self.rl_episode}")
-        elif (self.out / "log.csv").exists():
-            (self.out / "log.csv").unlink()
+            tqdm.write(f"resumed from {self.out / 'train_state.pt'} at IL epoch {self.il_epoch}, "
+                       f"RL episode {self.rl_episode}")
+        else:
+            for name in ("log.csv", "phases.json"):
+                if (self.out / name).exists():
+                    (self.out / name).unlink()
         if not self.il_done:
             self.imitation()
         elif self.cfg.rl_demo_fraction > 0 and self.cfg.il_episodes > 0 and self.demo is None:
             self.demo, _ = self.demonstrations()  # resumed: the same seeded rows as before the crash
-        self.reinforcement(max_rounds)
-        if self.rl_episode < self.cfg.rl_episodes:
-            return self.out
+        if self.stopped is None:
+            self.reinforcement(max_rounds)
+        if self.rl_episode < self.cfg.rl_episodes and self.stopped is None:
+            return self.out  # max_rounds: a simulated crash
         from .curves import plot_curves
 
         plot_curves(self.out / "log.csv", self.out / "curves.png", title=f"{self.cfg.policy} on {self.cfg.scenario.name}")
+        self.phase("total", 0.0)  # phases.json with the final wall time and the stop, if any
         with (self.out / "summary.json").open("w") as f:
             json.dump({"wall_s": self.wall(), "best": self.best_key, "config": to_dict(self.cfg),
-                       "command": self.command}, f, indent=1)
+                       "command": self.command, "stopped": self.stopped, "il_epoch": self.il_epoch,
+                       "rl_episode": self.rl_episode}, f, indent=1)
         return self.out
