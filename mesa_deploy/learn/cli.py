@@ -31,7 +31,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=None, help="run seed (default 0)")
     p.add_argument("--out", type=Path, default=None, help="output directory (default runs/train/<policy>-<scenario>)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/train_state.pt")
-    p.add_argument("--threads", type=int, default=None, help="torch threads (default 2)")
+    p.add_argument("--threads", type=int, default=None, help="torch threads (default 1)")
     p.add_argument("--schedule", choices=sorted(SCHEDULES), default=None,
                    help="named schedule applied before --config (paper: the paper's numbers, learn/schedules.py)")
     p.add_argument("--max-wall-min", type=float, default=None,

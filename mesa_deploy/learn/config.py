@@ -53,7 +53,7 @@ class TrainConfig:
     keep_validated: bool = False  # also save every validated RL state as val_<episode>.pt (for a later pick)
     checkpoint_interval_episodes: int = 500  # full resumable state (incl. replay memory)
     il_checkpoint_epochs: int = 10  # resumable state every … imitation epochs
-    threads: int = 2  # torch intra-op threads
+    threads: int = 1  # torch intra-op threads (2 threads ran a batch-100 update 18x slower at load 6: learning.md)
 
     def __post_init__(self) -> None:
         ints = ("il_episodes", "il_epochs", "rl_episodes", "val_episodes")
