@@ -99,6 +99,7 @@ class ZenohSettings:
     multicast_scouting: bool = False  # UDP multicast discovery on the LAN; off unless asked for
     gossip: bool = False  # gossip scouting (peers learn each other's locators); off, see module doc
     config_file: str | None = None  # a zenoh JSON5 config used as the base (see module doc)
+    config_overlay: str | None = None  # a JSON file whose keys are set last (the launcher's run credential)
     namespace: str = ""  # key prefix, e.g. "robot1" → key "robot1/scan"
     distro: str = "humble"  # ROS 2 message definitions: "humble" or "jazzy"
     allow_non_loopback: bool = False  # set only for endpoints the user gave explicitly
@@ -182,11 +183,13 @@ class ZenohSettings:
                 current = json.loads(conf.get_json(key))
                 if key in explicit or current is None or (key == "listen/endpoints" and isinstance(current, dict)):
                     _insert(conf, key, value if key in explicit else defaults[key], path)
+            apply_overlay(conf, self.config_overlay)
             _check_tls_endpoints(conf, path)
             return conf
         conf = zenoh.Config()
         for key, value in self.to_json().items():
             _insert(conf, key, value, "<settings>")
+        apply_overlay(conf, self.config_overlay)
         return conf
 
     @property
@@ -210,6 +213,33 @@ def _insert(conf: Any, key: str, value: Any, source: Any) -> None:
         conf.insert_json5(key, json.dumps(value))
     except Exception as exc:  # zenoh.ZError, e.g. a malformed endpoint
         raise ConfigError(f"{source}: zenoh rejects {key} = {value!r}: {exc}") from exc
+
+
+def apply_overlay(conf: Any, overlay: str | Path | None) -> None:
+    """Set every leaf of the JSON file ``overlay`` on ``conf`` (``{"a": {"b": 1}}`` sets ``a/b``), after
+    the config file and the settings: the launcher's run credential and the hub's access control
+    (bus/run_auth.py). Lists and ``access_control`` are set whole.
+
+    Raises:
+        ConfigError: the file cannot be read, is not a JSON object, or zenoh rejects a value.
+    """
+    if not overlay:
+        return
+    try:
+        data = json.loads(Path(overlay).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ConfigError(f"{overlay}: cannot read the zenoh config overlay ({exc})") from exc
+    if not isinstance(data, dict):
+        raise ConfigError(f"{overlay}: a zenoh config overlay must be a JSON object")
+
+    def walk(prefix: str, value: Any) -> None:
+        if isinstance(value, dict) and prefix != "access_control" and (value or not prefix):
+            for k, v in value.items():
+                walk(f"{prefix}/{k}" if prefix else str(k), v)
+        else:
+            _insert(conf, prefix, value, overlay)
+
+    walk("", data)
 
 
 def free_loopback_port() -> int:
@@ -246,6 +276,8 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
                    help="zenoh endpoint to listen on (repeatable; default tcp/127.0.0.1:0)")
     g.add_argument("--config", dest="zenoh_config", default=None, metavar="FILE",
                    help="zenoh JSON5 config file (TLS, access control, ...); flags above override it")
+    g.add_argument("--config-overlay", dest="zenoh_overlay", default=None, metavar="FILE",
+                   help="JSON file of zenoh keys set over --config (the launcher's per-run credential)")
     g.add_argument("--namespace", default="", help="topic namespace, e.g. robot1 → key robot1/scan")
     g.add_argument("--mode", dest="zenoh_mode", choices=MODES, default=None,
                    help="zenoh mode (default: the --config file's, else peer)")
@@ -268,6 +300,7 @@ def settings_from_args(args: argparse.Namespace) -> ZenohSettings:
         listen=tuple(args.listen) if args.listen else None,
         multicast_scouting=bool(args.multicast_scouting),
         config_file=args.zenoh_config,
+        config_overlay=getattr(args, "zenoh_overlay", None),
         namespace=args.namespace,
         distro=args.distro,
         allow_non_loopback=bool(explicit),
@@ -285,6 +318,8 @@ def settings_to_argv(settings: ZenohSettings) -> list[str]:
         argv += ["--listen", ep]
     if settings.config_file:
         argv += ["--config", settings.config_file]
+    if settings.config_overlay:
+        argv += ["--config-overlay", settings.config_overlay]
     if settings.namespace:
         argv += ["--namespace", settings.namespace]
     if settings.multicast_scouting:

@@ -32,6 +32,7 @@ from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 from mesa_deploy.bus import Bus, ZenohSettings, free_loopback_port, hub_settings, node_settings
 from mesa_deploy.bus.config import load_zenoh_file, stack_key_exprs
 from mesa_deploy.bus.messages import CmdVel, LaserScan, encode
+from mesa_deploy.bus.run_auth import RunCredentials
 from mesa_deploy.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -158,9 +159,10 @@ def put_until(session, key: str, payload: bytes, keys: Keys, timeout_s: float = 
 
 # ------------------------------------------------------------------ (a)-(d) on loopback
 @pytest.mark.slow
-def test_profiles_deliver_stack_keys_over_tls_both_ways_and_nothing_else(laptop_env):
-    """(a) + (c) through the real laptop topology: hub (router, laptop profile) --tls--> robot
-    (bridge profile), node = client of the hub. Stack keys pass both ways; other keys do not."""
+def test_profiles_deliver_stack_keys_over_tls_both_ways_and_nothing_else(laptop_env, tmp_path):
+    """(a) + (c) through the real laptop topology: hub (router, laptop profile + the run's overlay)
+    --tls--> robot (bridge profile), node = client of the hub with the policy's run credential, as
+    ``mesa-deploy robot`` starts them. Stack keys pass both ways; other keys do not."""
     robot_port, hub_port = free_loopback_port(), free_loopback_port()
     robot = open_robot(laptop_env, robot_port)
     try:
@@ -168,8 +170,10 @@ def test_profiles_deliver_stack_keys_over_tls_both_ways_and_nothing_else(laptop_
         forbidden = ["secret/cmd", "cmd_vel_other", "robot2/cmd_vel"]
         subs = subscribe_each(robot, ["cmd_vel", "diagnostics", *forbidden], at_robot)
         base = ZenohSettings(config_file=str(LAPTOP_PROFILE))
-        hub = hub_settings(hub_port, base).replace(connect=(f"tls/127.0.0.1:{robot_port}",))
-        with Bus(hub) as hub_bus, Bus(node_settings(hub_port, base)) as node:
+        cred = RunCredentials.generate()
+        cred.write(tmp_path, base)
+        hub = hub_settings(hub_port, cred.hub_base(base, tmp_path)).replace(connect=(f"tls/127.0.0.1:{robot_port}",))
+        with Bus(hub) as hub_bus, Bus(node_settings(hub_port, cred.node_base(base, tmp_path, "policy"))) as node:
             at_node = Keys()
             subs += subscribe_each(node.session, ["scan", "odom", *[k.replace("cmd", "scan") for k in forbidden]], at_node)
             assert node.wait_for_peers(1, timeout_s=10)
@@ -186,6 +190,69 @@ def test_profiles_deliver_stack_keys_over_tls_both_ways_and_nothing_else(laptop_
             time.sleep(0.3)
             assert not [k for k in at_robot.seen if k not in stack_key_exprs()], at_robot.seen
             assert not [k for k in at_node.seen if k not in stack_key_exprs()], at_node.seen
+    finally:
+        robot.close()
+
+
+class Payloads:
+    """Thread-safe record of (key, payload) pairs a subscriber saw."""
+
+    def __init__(self) -> None:
+        self.seen: list[tuple[str, bytes]] = []
+        self._lock = threading.Lock()
+
+    def __call__(self, sample) -> None:
+        with self._lock:
+            self.seen.append((str(sample.key_expr), sample.payload.to_bytes()))
+
+    def keys_from(self, payload: bytes) -> set[str]:
+        with self._lock:
+            return {k for k, p in self.seen if p == payload}
+
+
+COMMAND_KEYS = ["cmd_vel", "mesa/cmd_vel", "goal_pose", "initialpose"]
+
+
+@pytest.mark.slow
+def test_only_the_policy_gets_a_command_through_the_hub(laptop_env, tmp_path):
+    """``mesa-deploy robot``'s hub with the laptop profile and the run's overlay: a second user of the
+    run's dictionary (the ``node`` role: map, localization, detector, planner, recorder) gets every
+    stack key through to the robot except ``cmd_vel`` / ``mesa/cmd_vel`` / ``goal_pose`` /
+    ``initialpose``; the policy's user gets its command through (not a pose); the laptop's own user
+    of ``users.txt`` with the right password gets no session on the hub at all."""
+    robot_port, hub_port = free_loopback_port(), free_loopback_port()
+    robot = open_robot(laptop_env, robot_port)
+    try:
+        at_robot = Payloads()
+        subs = [robot.declare_subscriber(k, at_robot) for k in [*COMMAND_KEYS, "diagnostics"]]
+        base = ZenohSettings(config_file=str(LAPTOP_PROFILE))
+        cred = RunCredentials.generate()
+        cred.write(tmp_path, base, cmd_topic="mesa/cmd_vel")
+        hub = hub_settings(hub_port, cred.hub_base(base, tmp_path)).replace(connect=(f"tls/127.0.0.1:{robot_port}",))
+        with Bus(hub) as hub_bus, Bus(node_settings(hub_port, cred.node_base(base, tmp_path, "node"))) as other, \
+             Bus(node_settings(hub_port, cred.node_base(base, tmp_path, "policy"))) as policy:  # fmt: skip
+            assert hub_bus.wait_for_peers(1, timeout_s=10)
+            laptop_user = ZenohSettings(mode="client", connect=(f"tcp/127.0.0.1:{hub_port}",),
+                                        config_file=str(LAPTOP_PROFILE)).to_zenoh_config()  # fmt: skip
+            laptop_user.insert_json5("connect/timeout_ms", "2000")
+            with pytest.raises(Exception, match="Unable to connect"):
+                zenoh.open(laptop_user)
+            deadline = time.monotonic() + 10
+            while time.monotonic() < deadline and not {"diagnostics", "mesa/cmd_vel"} <= (
+                    at_robot.keys_from(b"other") | at_robot.keys_from(b"policy")):  # fmt: skip
+                for key in [*COMMAND_KEYS, "diagnostics"]:
+                    other.session.put(key, b"other")
+                    policy.session.put(key, b"policy")
+                time.sleep(0.05)
+            for _ in range(10):  # the links have carried the allowed keys: the rest had their chance
+                for key in COMMAND_KEYS:
+                    other.session.put(key, b"other")
+                    policy.session.put(key, b"policy")
+                time.sleep(0.02)
+            time.sleep(0.3)
+            assert at_robot.keys_from(b"other") == {"diagnostics"}, at_robot.keys_from(b"other")
+            assert at_robot.keys_from(b"policy") == {"cmd_vel", "mesa/cmd_vel", "diagnostics"}
+        del subs
     finally:
         robot.close()
 
@@ -272,7 +339,14 @@ def test_namespace_prefixes_acl_keys(laptop_env):
     rules = json.loads(load_zenoh_file(LAPTOP_PROFILE, "tb3_1").get_json("access_control/rules"))
     stack = next(r for r in rules if r["id"] == "stack-keys")
     assert sorted(stack["key_exprs"]) == sorted(stack_key_exprs("tb3_1"))
-    assert next(r for r in rules if r["id"] == "local-all")["key_exprs"] == ["tb3_1/**"]
+    acl = RunCredentials.generate().hub_acl(ZenohSettings(config_file=str(LAPTOP_PROFILE), namespace="tb3_1"),
+                                            cmd_topic="mesa/cmd_vel")  # fmt: skip
+    by_id = {r["id"]: r for r in acl["rules"]}
+    assert by_id["stack-keys"]["key_exprs"] == stack["key_exprs"]  # the profile's robot link, namespaced
+    assert by_id["run-not-node"]["key_exprs"] == ["tb3_1/cmd_vel", "tb3_1/goal_pose", "tb3_1/initialpose",
+                                                  "tb3_1/mesa/cmd_vel"]  # fmt: skip
+    assert by_id["run-not-policy"]["key_exprs"] == ["tb3_1/goal_pose", "tb3_1/initialpose"]
+    assert acl["default_permission"] == "deny"
 
 
 def test_unset_variable_names_file_field_and_variable_not_the_password(laptop_env, monkeypatch):
