@@ -37,7 +37,9 @@ The robot side is modelled as the documented TurtleBot3 set-up has it (docs/hard
   the robot, sim s).
 
 Time: ``stamp = time offset + sim time``; each episode starts 1 s after the previous one ended so stamps
-never go back (``--time-offset-ns`` continues after a restart). Episode events are published on
+never go back (``--time-offset-ns`` continues after a restart). In realtime mode at factor 1 an episode's
+offset is at least the wall clock at its start, so stamps are wall-clock time, as a robot's synchronised
+clock gives them, and the nodes judge a sample's age on its stamp (``--stamp-clock wall``). Episode events are published on
 ``diagnostics`` as status ``sim/episode`` (values: episode, seed, outcome, time_s, collisions, ...);
 the node exits 0 after the last episode.
 """
@@ -383,6 +385,8 @@ def setup(ctx: NodeContext) -> Any:
         for e in range(a.episodes):
             stats = EpisodeStats(e, a.seed + e)
             res = world.reset(stats.seed)
+            if lag is None and a.realtime_factor == 1.0:  # realtime: stamps on the wall clock, as a robot's
+                offset = max(offset, time.time_ns())
             out.episode_start(world, offset)
             out.publish("diagnostics", DiagnosticArray(offset, (stats.status("start"),)))
             ctx.health.ok(f"episode {e} running")
