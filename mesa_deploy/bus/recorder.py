@@ -206,9 +206,10 @@ class BusRecorder:
     would depend on the machine's timing. A sample without a stamp is always written.
     """
 
-    def __init__(self, bus: Any, recorder: McapRecorder) -> None:
+    def __init__(self, bus: Any, recorder: McapRecorder | None) -> None:
+        """``recorder`` None: nothing is written until one is set (a standby, nodes/recorder.py)."""
         self.bus = bus
-        self.recorder = recorder
+        self.recorder: McapRecorder | None = recorder
         self.skipped: dict[str, int] = {}
         self.undecodable: dict[str, int] = {}
         self.last_undecodable = ""
@@ -219,9 +220,11 @@ class BusRecorder:
         self._namespace = ns
         self.subscription = bus.subscribe_raw(f"{ns}/**" if ns else "**", self._on_sample, with_attachment=True)
 
-    def feed(self, key: str, payload: bytes, encoding: str, attachment: bytes | None = None) -> None:
-        """Handle one sample as if the subscription had delivered it (e.g. a latched topic's query reply)."""
-        self._on_sample(key, payload, encoding, attachment)
+    def feed(self, key: str, payload: bytes, encoding: str, attachment: bytes | None = None,
+             log_time_ns: int | None = None) -> None:  # fmt: skip
+        """Handle one sample as if the subscription had delivered it (e.g. a latched topic's query reply,
+        or a standby's held sample with the time it was received)."""
+        self._on_sample(key, payload, encoding, attachment, log_time_ns)
 
     def _msgtype(self, topic_name: str, encoding: str) -> str | None:
         row = self.bus.topics.get(topic_name.lstrip("/"))
@@ -229,18 +232,19 @@ class BusRecorder:
             return str(row.msgtype)
         if encoding.startswith("application/cdr;"):
             msgtype = encoding.split(";", 1)[1]
-            if msgtype in self.recorder.codec.typestore.types:
+            if msgtype in self.bus.codec.typestore.types:
                 return msgtype
         return None
 
-    def _on_sample(self, key: str, payload: bytes, encoding: str, attachment: bytes | None = None) -> None:
+    def _on_sample(self, key: str, payload: bytes, encoding: str, attachment: bytes | None = None,
+                   log_time_ns: int | None = None) -> None:  # fmt: skip
         topic_name = topic_for_key(key, self._namespace)
         msgtype = self._msgtype(topic_name, encoding) if topic_name else None
         if topic_name is None or msgtype is None:
             self.skipped[key] = self.skipped.get(key, 0) + 1
             return
         try:
-            msg = self.recorder.codec.decode(msgtype, payload)
+            msg = self.bus.codec.decode(msgtype, payload)
         except CodecError as exc:
             self.undecodable[topic_name] = self.undecodable.get(topic_name, 0) + 1
             self.last_undecodable = f"{topic_name}: {exc}"
@@ -253,7 +257,8 @@ class BusRecorder:
                     self.duplicates[topic_name] = self.duplicates.get(topic_name, 0) + 1
                     return
                 recent.append((stamp, payload))
-        self.recorder.write(topic_name, msgtype, payload)
+        if self.recorder is not None:
+            self.recorder.write(topic_name, msgtype, payload, log_time_ns)
 
 
 def _stamp_of(msg: Any, attachment: bytes | None) -> int:

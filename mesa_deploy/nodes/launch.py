@@ -110,9 +110,9 @@ class Launcher:
 
         def spec(name: str, argv_fn: Any, final: bool = False) -> NodeSpec:
             # the policy stops after its inputs (no decision can follow its final stop), the recorder last
-            stage = {"policy": 1, "recorder": 2, "live_view": 2}.get(name, 0)
-            # the recorder restarts at once: while it is down nothing is recorded (docs/reliability.md)
-            delay = 0.0 if name == "recorder" else None
+            stage = {"policy": 1, "recorder": 2, "recorder_standby": 2, "live_view": 2}.get(name, 0)
+            # the recorders restart at once: the restarted one is the next standby (docs/reliability.md)
+            delay = 0.0 if name.startswith("recorder") else None
             return NodeSpec(name, argv_fn, self.ready_dir / name, final=final, stop_stage=stage, restart_delay_s=delay)
 
         if cfg.record is not None:
@@ -120,6 +120,11 @@ class Launcher:
             expect = [a for n in names for a in ("--expect", n)]
             specs.append(spec("recorder", lambda: _module("recorder") + ["--out", str(self.next_recording())]
                               + expect + ["--ready-file", str(self.ready_dir / "recorder")] + bus_argv))  # fmt: skip
+            # a warm standby beside it: takes over (from its held samples) when the active one dies;
+            # its file exists only once it has taken over (nodes/recorder.py)
+            specs.append(spec("recorder_standby", lambda: _module("recorder") + ["--standby", "--out",
+                              str(self.next_recording())] + expect
+                              + ["--ready-file", str(self.ready_dir / "recorder_standby")] + bus_argv))  # fmt: skip
         if cfg.foxglove_port is not None:
             specs.append(spec("live_view", lambda: _module("live_view") + ["--port", str(cfg.foxglove_port),
                               "--ready-file", str(self.ready_dir / "live_view")] + bus_argv))  # fmt: skip

@@ -75,7 +75,8 @@ class StackRun:
 
     @property
     def recordings(self) -> list[Path]:
-        return self.launcher.recordings
+        """The MCAP files written, in start order (a standby recorder's file exists once it took over)."""
+        return [p for p in self.launcher.recordings if p.exists()]
 
     @property
     def episode_events(self) -> list[dict[str, str]]:
@@ -156,9 +157,12 @@ class StackRun:
                     bus.subscribe("ground_truth/pose", self.scoring.on_truth_pose)
                     bus.subscribe("ground_truth/humans", self.scoring.on_truth_humans)
                     bus.subscribe("humans", self.scoring.on_humans)
-                code = self._supervise()
+                try:
+                    code = self._supervise()
+                finally:  # the nodes stop while the hub still carries their last words (the recorder hears them)
+                    self.sup.shutdown()
         finally:
-            self.sup.shutdown()
+            self.sup.shutdown()  # (already done unless the hub failed to open)
             remove_run_markers(cfg.run_dir, self.ready_dir)
             if self.credentials is not None:  # the run's password means nothing once its hub is gone
                 shutil.rmtree(cfg.run_dir / AUTH_DIR, ignore_errors=True)

@@ -1,7 +1,8 @@
 """SIGKILL every node at a seeded random moment of a realtime episode (real processes on loopback):
 the supervisor restarts it, while its output is stale the robot is commanded to stop within 0.5 s,
-and the episode still reaches the goal. The recorder's kill loses at most 1 s of data and
-``mesa-deploy recover`` makes the file whole (both ROS readers read every message).
+and the episode still reaches the goal. The recorder's kill loses at most 1 s of the killed file's tail,
+``mesa-deploy recover`` makes that file whole (both ROS readers read every message), and the warm
+standby recorder takes over with what it held: no sample heard around the kill is missing from both files.
 
 Measured on the listener's clock (see conftest): last sample of the killed node's output → first zero
 ``cmd_vel``. For the policy itself there is nobody left to publish a stop: the sim's robot-side
@@ -13,6 +14,7 @@ its death makes nothing stale: it is only restarted.
 
 from __future__ import annotations
 
+import os
 import warnings
 
 import pytest
@@ -133,11 +135,17 @@ def test_killing_sim_policy_and_recorder_stops_the_robot_loses_under_a_second(tm
     n_mc = sum(1 for m in read_ros2_messages(str(fixed)) if m.ros_msg is not None)
     assert n_rb == n_mc == s.message_count
     rec = stamps_by_topic(fixed)
-    part2 = stamps_by_topic(second)
+    part2 = stamps_by_topic(second)  # the standby's file: it took over from its held samples
+    kill = kills["recorder"]
+    report.append(f"load average at the end: {os.getloadavg()[0]:.1f}")
     for topic in LOSS_TOPICS:
-        loss = recorder_loss(listener, kills["recorder"], rec, topic)
-        gap = (min(part2["/" + topic]) - max(rec["/" + topic])) / 1e9
-        report.append(f"kill recorder, {topic}: heard {loss.heard}, lost {len(loss.lost)} ({loss.lost_s:.2f} s); "
-                      f"not recorded while restarting {gap:.2f} s")  # fmt: skip
+        loss = recorder_loss(listener, kill, rec, topic)
+        overlap = (max(rec["/" + topic]) - min(part2["/" + topic])) / 1e9
+        heard = [s.stamp_ns for s in listener.get(topic) if kill.t - 2.0 < s.t < kill.t + 5.0]
+        missing = [x for x in heard if x not in rec["/" + topic] | part2["/" + topic]]
+        report.append(f"kill recorder, {topic}: killed file's tail lost {len(loss.lost)} ({loss.lost_s:.2f} s); "
+                      f"standby file overlaps it by {overlap:.2f} s; heard around the kill {len(heard)}, "
+                      f"in neither file {len(missing)}")  # fmt: skip
         assert loss.tail_only and loss.lost_s <= MAX_LOSS_S, loss
+        assert heard and not missing, (topic, len(missing), len(heard))
     assert sum(1 for _ in iter_valid_records(fixed)) > 0
