@@ -427,3 +427,28 @@ def test_bus_recorder_records_a_resent_stamped_sample_once(tmp_path):
     assert sink.duplicates == {"/scan": 21, "/cmd_vel": 20}
     rb, mc = read_both(path)
     assert {k: len(v) for k, v in rb.items()} == {k: len(v) for k, v in mc.items()} == {"/scan": 10, "/cmd_vel": 20}
+
+
+def test_standby_holds_its_window_and_takes_over_in_order(tmp_path):
+    """A standby recorder (nodes/recorder.py) writes nothing, holds the last ``hold_s`` of samples by
+    receive time, and on take-over writes them (with those times) before what arrives live."""
+    from mesa_deploy.bus import Bus, ZenohSettings
+    from mesa_deploy.bus.mcap_tools import iter_valid_records
+    from mesa_deploy.bus.messages import LaserScan, decode, encode
+    from mesa_deploy.bus.recorder import McapRecorder
+    from mesa_deploy.nodes.recorder import LatchedOnceRecorder
+
+    with Bus(ZenohSettings(listen=())) as bus:
+        sink = LatchedOnceRecorder(bus, None, hold_s=0.5)
+        t0 = 1_000_000_000_000
+        for i in range(10):  # 0.1 s apart: only the last 0.5 s (stamps 4..9) are still held at the end
+            sink.feed("scan", encode(LaserScan(stamp_ns=i + 1)), "", None, t0 + i * 100_000_000)
+        assert sink.standby and sink.recorder is None
+        out = tmp_path / "standby.mcap"
+        rec = McapRecorder(out, bus.codec)
+        assert sink.take_over(rec) == 6 and not sink.standby
+        sink.feed("scan", encode(LaserScan(stamp_ns=99)), "")
+        rec.close()
+    msgs = [r for r in iter_valid_records(out) if type(r).__name__ == "Message"]
+    assert [decode(LaserScan, bytes(m.data)).stamp_ns for m in msgs] == [5, 6, 7, 8, 9, 10, 99]
+    assert [m.log_time for m in msgs[:6]] == [t0 + i * 100_000_000 for i in range(4, 10)]
