@@ -4,7 +4,10 @@ Humans live in ``max_humans`` slots. Each flow (:class:`~.scenario.FlowConfig`) 
 of 1–3 at Poisson times into its spawn rectangle; members stand side by side across the walking
 direction, share the group's speed and keep their offset at every route point, so the group
 keeps a loose formation. Velocities come from :func:`mesa_deploy.crowd.orca.orca_velocities`
-(B = 1) with the map's wall outline segments and, optionally, the robot as an extra agent. After
+(B = 1) with the map's walls as RVO2 obstacles and, optionally, the robot as an extra agent: the
+physics world's wall boxes (:func:`~.walls.boxes_to_world`) become counter-clockwise convex
+4-vertex polygons (:func:`mesa_deploy.crowd.orca.box_polygons`), the same obstacle algorithm as
+the crowd world; without boxes the outline segments are used as two-sided walls. After
 integration, :func:`~.walls.push_out_of_walls` guarantees no disc overlaps a wall (counted in
 ``wall_pushes``). A human leaves at its goal or when stuck for ``stuck_timeout_s``.
 
@@ -25,7 +28,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..crowd.orca import orca_velocities, preferred_velocities
+from ..crowd.orca import box_polygons, obstacle_edges, orca_velocities, preferred_velocities
 from ..nav.map_file import OCCUPIED_MIN, OccupancyMap
 from .scenario import FlowConfig, HumansConfig
 from .walls import point_segment_distance, push_out_of_walls
@@ -44,13 +47,26 @@ class HumanCrowd:
 
     Args:
         cfg: :class:`HumansConfig`; occ_map: the map (spawn points must be on passable cells);
-        walls: (S, 4) outline segments [m]; rng: the crowd's random stream.
+        walls: (S, 4) outline segments [m] (spawn clearance, push-out); rng: the crowd's random stream.
+        wall_boxes: ``(centres (K, 2), half_extents (K, 2), yaw)`` of the solid boxes
+            (:func:`~.walls.boxes_to_world`), the obstacles ORCA avoids; None: the outline segments.
     """
 
-    def __init__(self, cfg: HumansConfig, occ_map: OccupancyMap, walls: np.ndarray, rng: np.random.Generator):
+    def __init__(
+        self,
+        cfg: HumansConfig,
+        occ_map: OccupancyMap,
+        walls: np.ndarray,
+        rng: np.random.Generator,
+        wall_boxes: tuple[np.ndarray, np.ndarray, float] | None = None,
+    ):
         self.cfg = cfg
         self.map = occ_map
         self.walls = np.asarray(walls, dtype=np.float64).reshape(-1, 4)
+        if wall_boxes is not None:
+            self.obstacles = obstacle_edges(box_polygons(*wall_boxes))
+        else:
+            self.obstacles = obstacle_edges([s.reshape(2, 2) for s in self.walls])
         self.rng = rng
         n = cfg.max_humans
         self.pos = np.zeros((n, 2))
@@ -211,7 +227,7 @@ class HumanCrowd:
             }
         new_vel = orca_velocities(
             self.pos[None], self.vel[None], pref[None], self.radius[None], self.speed[None], act[None], dt,
-            orca_cfg, walls=self.walls if self.walls.shape[0] else None, **extra,
+            orca_cfg, obstacles=self.obstacles if self.obstacles.shape[0] else None, **extra,
         )[0]  # fmt: skip
         new_vel[~act] = 0.0
         nxt = self.pos + new_vel * dt

@@ -263,7 +263,8 @@ class PhysicsWorld:
             p.stepSimulation(physicsClientId=self.client)
         pl, pr, _, _ = self.robot.encoders()
         self.odom.reset(pl, pr)
-        self.crowd = HumanCrowd(self.sim.humans, self.map, self.wall_segments, np.random.default_rng(crowd_ss))
+        self.crowd = HumanCrowd(self.sim.humans, self.map, self.wall_segments, np.random.default_rng(crowd_ss),
+                                wall_boxes=(centres, half, grid_yaw))
         robot_xy = np.array([sx, sy])
         for slot in self.crowd.populate([(robot_xy, self.model.radius_m + 0.5)]):
             self._add_human(slot)
