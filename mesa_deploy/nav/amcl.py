@@ -211,6 +211,7 @@ class ParticleFilter(MixturePhase):
         self.see_through_fraction = float("nan")  # share of checked beams through walls at the last estimate
         self.n_relocalisations = 0  # global re-seedings (lost, no local candidate)
         self.n_skipped = 0  # updates without a measurement (fewer than min_scored_beams left)
+        self.n_coasted = 0  # updates without a measurement (not OK and the map hidden: RecoveryConfig.coast_score)
         self.beams_on_people = 0  # beams not scored: on a detected person (total)
         self.beams_on_unknown = 0  # beams not scored: on an unknown cell (total)
         self.beams_unmapped = 0  # beams not scored: far from the map at a trusted predicted pose (total)
@@ -326,7 +327,7 @@ class ParticleFilter(MixturePhase):
             if d < self.config.update_min_d_m and a < self.config.update_min_a_rad:
                 return self._idle_check(odom, scan, people, d, a)
             self.particles = sample(self.particles, self._odom_last, odom, self.config.motion, self.rng)
-            self.recovery.moved(d)
+            self.recovery.moved(d, a)
         self._force = False
         predicted = self.pose_at(odom) if self._estimate is not None else self._mean_pose()
         self._odom_last = odom.copy()
@@ -351,6 +352,12 @@ class ParticleFilter(MixturePhase):
             self._estimate = self._compute_estimate(odom)
             self._n_updates += 1
             return True
+        if self._coast(checked, predicted):
+            self.n_coasted += 1  # the map hidden while unhealthy: odometry only, the recovery still runs
+            self._estimate = self._compute_estimate(odom)
+            self._n_updates += 1
+            self._check_health(checked, odom, coasted=True)
+            return True
         if self._seed_pending:
             self._seed_pending = False
             extra = self._track_pose(odom) if self._reseed_extra else None
@@ -363,6 +370,17 @@ class ParticleFilter(MixturePhase):
         if self._n_updates % self.config.resample_interval == 0:
             self._resample()
         return True
+
+    def _coast(self, checked: ScanData, predicted: np.ndarray) -> bool:
+        """While not OK, with a track and no re-seeding pending: the scan (people and unknown cells
+        rejected) explains less than ``RecoveryConfig.coast_score`` of its beams at the predicted pose."""
+        rc = self.config.recovery
+        if (rc.coast_score <= 0 or self.monitor.state == Health.OK or self._estimate is None
+                or self._mixture is not None or self._global_phase or self._seed_pending or self.recovery.good is None):
+            return False
+        score, n = hit_score(self.field.distance_at, checked, predicted, np.asarray(self.config.sensor_offset_xy_yaw),
+                             self.config.health.hit_m)
+        return n > 0 and score < rc.coast_score
 
     def _idle_check(self, odom: np.ndarray, scan: ScanData, people: np.ndarray | None, d: float, a: float) -> bool:
         """A robot standing still gets no filter update (gating); every ``idle_check_scans``-th such
@@ -391,7 +409,7 @@ class ParticleFilter(MixturePhase):
         return self.recovery.track_pose(odom, None if self._estimate is None else self._estimate.pose_xy_yaw)
 
     # ------------------------------------------------------------------ health and recovery
-    def _check_health(self, scan: ScanData, odom: np.ndarray) -> None:
+    def _check_health(self, scan: ScanData, odom: np.ndarray, coasted: bool = False) -> None:
         """Health sample at the estimate; while it is bad the divergence recovery (:mod:`.loc_recovery`):
         local relocalisation, global re-seeding when lost."""
         if self._mixture is not None or self._estimate is None:
@@ -411,7 +429,7 @@ class ParticleFilter(MixturePhase):
             return self.recovery.local_search(self.field, self._dfield, self.coarse_table, self.in_free_space, scan,
                                               est, odom, self.monitor.last)
 
-        verdict = self.recovery.after_sample(sample_, self.monitor, state == Health.OK, est, odom, search)
+        verdict = self.recovery.after_sample(sample_, self.monitor, state == Health.OK, est, odom, search, coasted)
         if verdict.relocalise_to is not None:
             self._redraw_around(verdict.relocalise_to, odom)
         if verdict.go_global and self.config.global_init == "scan_match":

@@ -60,6 +60,9 @@ class RecoveryConfig:
     local_max_m: float = 1.5  # ... at most [m]
     local_yaw_rad: float = math.radians(20.0)  # yaw half-window [rad]
     local_yaw_growth: float = math.radians(5.0)  # ... plus this per metre driven [rad/m]
+    local_yaw_turn_growth: float = 0.05  # ... plus this per radian turned (spinning in place) [rad/rad]
+    coast_score: float = 0.5  # while not OK: hit share at the predicted pose below this → not scored (0 off) [-]
+    hold_window: bool = True  # while not OK the estimate may not leave the window: redrawn at the track [-]
     local_step_m: float = 0.1  # candidate grid spacing [m]
     local_yaw_n: int = 9  # candidate headings over the yaw window [-]
     local_refine: int = 8  # candidates polished by Gauss–Newton [-]
@@ -78,7 +81,7 @@ class RecoveryConfig:
 
     def __post_init__(self) -> None:
         for name in ("local_radius_m", "local_growth", "local_max_m", "local_yaw_rad", "local_yaw_growth",
-                     "local_step_m", "local_margin_nats", "confirm_xy_m", "track_prior_nats", "global_after_m",
+                     "local_yaw_turn_growth", "coast_score", "local_step_m", "local_margin_nats", "confirm_xy_m", "track_prior_nats", "global_after_m",
                      "switch_nats", "idle_max_d_m", "idle_max_a_rad", "local_clearance_m"):
             v = getattr(self, name)
             if not math.isfinite(v) or v < 0:
@@ -139,6 +142,7 @@ class DivergenceRecovery:
         self.global_loc = global_loc
         self.offset = np.asarray(sensor_offset_xy_yaw, dtype=np.float64)
         self.n_local_relocalisations = 0  # clouds moved to a confirmed local scan-match candidate
+        self.n_track_resets = 0  # clouds redrawn at the track: the estimate had left the window while not OK
         self.n_idle = 0  # gated scans in a row while not OK (idle checks)
         self.step_m = 0.0  # odometry distance of the last update [m]
         self.reset()
@@ -147,13 +151,15 @@ class DivergenceRecovery:
         """Forget the track (a new initial pose or global localisation)."""
         self.good: tuple[np.ndarray, np.ndarray] | None = None  # (pose, odom) of the last OK update
         self.driven_m = 0.0  # odometry distance since the last OK update [m]
+        self.turned_rad = 0.0  # odometry rotation since the last OK update [rad]
         self.cand: tuple[np.ndarray, np.ndarray, int] | None = None  # (pose, odom, confirmations)
         self.n_suspect = 0
         self.suspect_m = 0.0  # odometry distance over the current run of suspect updates [m]
 
-    def moved(self, d_m: float) -> None:
-        """The filter integrated ``d_m`` of odometry in this update."""
+    def moved(self, d_m: float, a_rad: float = 0.0) -> None:
+        """The filter integrated ``d_m`` and ``a_rad`` (absolute) of odometry in this update."""
         self.driven_m += d_m
+        self.turned_rad += abs(a_rad)
         self.step_m = d_m
 
     def idle_due(self, d_m: float, a_rad: float) -> bool:
@@ -180,7 +186,7 @@ class DivergenceRecovery:
         """(radius [m], yaw half-width [rad]) of the window around the track pose."""
         c = self.config
         return min(c.local_max_m, c.local_radius_m + c.local_growth * self.driven_m), \
-            c.local_yaw_rad + c.local_yaw_growth * self.driven_m
+            c.local_yaw_rad + c.local_yaw_growth * self.driven_m + c.local_yaw_turn_growth * self.turned_rad
 
     def random_poses(self, n: int, rng: np.random.Generator, track: np.ndarray) -> np.ndarray:
         """(n, 3) augmented MCL random particles, uniform in the window around ``track``."""
@@ -193,17 +199,20 @@ class DivergenceRecovery:
         return out
 
     def after_sample(self, sample: HealthSample, monitor: HealthMonitor, ok: bool, estimate_pose: np.ndarray,
-                     odom: np.ndarray, search: Callable[[], np.ndarray | None]) -> Verdict:
+                     odom: np.ndarray, search: Callable[[], np.ndarray | None], coasted: bool = False) -> Verdict:
         """One health sample at the estimate: keep the track when OK (and the sample good), else run
-        the local ``search`` (returns a confirmed pose or None) and count toward the global trigger."""
+        the local ``search`` (returns a confirmed pose or None) and count toward the global trigger.
+        ``coasted``: the update scored no scan (the map hidden); then only beams through walls make the
+        estimate suspect, a low hit share is the crowd's, not evidence of a wrong pose."""
         if ok and not monitor.bad(sample):
             self.good = (np.asarray(estimate_pose, dtype=np.float64).copy(), odom.copy())
             self.driven_m = 0.0
+            self.turned_rad = 0.0
             self.cand = None
             self.n_suspect = 0
             return Verdict()
         found = search()
-        suspect = sample.through > self.health.degraded_through or monitor.lost_evidence(sample)
+        suspect = sample.through > self.health.degraded_through or (not coasted and monitor.lost_evidence(sample))
         if found is not None or not suspect:
             self.n_suspect, self.suspect_m = 0, 0.0
         else:
@@ -214,6 +223,13 @@ class DivergenceRecovery:
             self.n_suspect >= c.global_max_updates
         if go:
             self.n_suspect, self.suspect_m = 0, 0.0
+        if found is None and c.hold_window and self.good is not None:
+            track = self.track_pose(odom, estimate_pose)
+            radius, yaw_half = self.window()
+            off = math.hypot(*(np.asarray(estimate_pose[:2]) - track[:2]))
+            if off > radius or abs(float(wrap(estimate_pose[2] - track[2]))) > yaw_half:
+                self.n_track_resets += 1
+                found = track
         return Verdict(relocalise_to=found, go_global=go)
 
     def local_search(self, field: LikelihoodField, dfield: DistanceField, coarse_table: np.ndarray,

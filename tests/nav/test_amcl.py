@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from mesa_deploy.errors import ConfigError
 from mesa_deploy.nav.amcl import AmclConfig, ParticleFilter, kld_bound, low_variance_resample
 from mesa_deploy.nav.laser_model import LaserModelConfig, LikelihoodField
+from mesa_deploy.nav.loc_recovery import RecoveryConfig
 from mesa_deploy.nav.map_file import OccupancyMap
 from mesa_deploy.nav.motion_model import MotionModelConfig, decompose, sample
 from mesa_deploy.nav.raycast import synthetic_scan
@@ -334,9 +335,10 @@ def test_global_localisation_converges_within_10_s_of_motion(room):
 
 def test_kidnapping_triggers_random_particles(room):
     """A kidnapped filter starts injecting random particles (with w_avg over all beams; relocalising
-    is likely, not certain: docs/navigation.md)."""
+    is likely, not certain: docs/navigation.md). Coasting and the window hold off: the mechanism alone."""
     true = np.array([2.0, 2.0, 0.0])
-    pf = ParticleFilter(room, AmclConfig(recovery_on_all_beams=True), seed=2)
+    cfg = AmclConfig(recovery_on_all_beams=True, recovery=RecoveryConfig(coast_score=0.0, hold_window=False))
+    pf = ParticleFilter(room, cfg, seed=2)
     pf.set_pose(true, np.diag([0.01, 0.01, 0.01]))
     for k in range(4):  # track while turning in place
         odom = np.array([0.0, 0.0, 0.25 * k])

@@ -316,3 +316,65 @@ def test_a_robot_pushed_while_standing_still_is_relocalised_without_moving(room)
         errs.append(np.hypot(*(pf.pose_at(odom)[:2] - pushed[:2])))
     assert errs[0] > 0.15 and pf.n_local_relocalisations >= 1
     assert errs[-1] < 0.05 and pf.n_relocalisations == 0
+
+
+def _ring(pose: np.ndarray, k: int, n: int) -> np.ndarray:
+    """``n`` people on a 0.55–0.8 m ring around the robot, circling it (76–88 % of the beams on them)."""
+    ang = np.linspace(0, 2 * math.pi, n + 1)[:-1] + 0.1 * k
+    rad = 0.55 + 0.25 * (np.arange(n) % 2)
+    return np.column_stack([pose[0] + rad * np.cos(ang), pose[1] + rad * np.sin(ang), np.full(n, 0.22)])
+
+
+@pytest.mark.parametrize("which,n,seed", [("room", 8, 0), ("sym", 7, 1)])
+def test_a_crowd_the_detector_misses_does_not_drag_the_filter(room, sym, which, n, seed):
+    """Tracked OK, then a ring of people nobody detects hides most of the map while the robot spins in
+    place: unhealthy, the filter coasts on odometry (scans explaining < half their beams are not scored,
+    and a low hit share alone does not trigger a global re-seeding), so the estimate stays within 0.25 m;
+    scoring those scans (coasting off) drags it > 0.4 m away."""
+    grid = room if which == "room" else sym
+    start = np.array([2.5, 1.8, 0.0]) if which == "room" else np.array([1.0, 1.6, 0.0])
+    worst = {}
+    for coast in (0.5, 0.0):
+        rng = np.random.default_rng(seed)
+        true = start.copy()
+        pf = _filter(grid, seed=seed, recovery=RecoveryConfig(coast_score=coast))
+        pf.set_pose(true, np.diag([0.05**2, 0.05**2, 0.02**2]))
+        odom, errs = np.zeros(3), []
+        for k in range(40):
+            crowd = _ring(true, k, n) if k >= 4 else None
+            pf.update(odom, synthetic_scan(grid, true, sensor_offset=OFFSET, circles_xyr=crowd, noise_std_m=0.01,
+                                           rng=rng))
+            errs.append(np.hypot(*(pf.pose_at(odom)[:2] - true[:2])))
+            move = np.array([0.0, 0.0, 0.3 if (k // 8) % 2 == 0 else -0.3])
+            true, odom = compose(true, move), compose(odom, move)
+        worst[coast] = max(errs)
+        if coast:
+            assert pf.n_coasted > 25 and pf.n_relocalisations == 0
+    assert worst[0.5] < 0.25 and worst[0.0] > 0.4, worst
+
+
+def test_the_estimate_is_held_in_the_window_around_the_track_while_unhealthy():
+    """While not OK, an estimate that leaves the window around the track (last OK pose + odometry) is
+    redrawn at the track; only a global relocalisation may take it farther."""
+    from mesa_deploy.nav.global_loc import GlobalLocConfig
+    from mesa_deploy.nav.loc_health import HealthMonitor
+    from mesa_deploy.nav.loc_recovery import DivergenceRecovery
+
+    rec = DivergenceRecovery(RecoveryConfig(), HealthConfig(), GlobalLocConfig(), OFFSET)
+    mon = HealthMonitor()
+    good = HealthSample(0.9, 0.0, 0.05)
+    rec.after_sample(good, mon, True, np.array([1.0, 1.0, 0.0]), np.zeros(3), lambda: None)
+    rec.moved(1.0, 0.5)  # 1 m driven, 0.5 rad turned: window 0.6 m, ±(20° + 5° + 0.025 rad)
+    odom = np.array([1.0, 0.0, 0.0])
+    bad = HealthSample(0.3, 0.0, 0.05)
+    radius, yaw_half = rec.window()
+    assert radius == pytest.approx(0.6) and yaw_half == pytest.approx(math.radians(25) + 0.025)
+    inside = rec.after_sample(bad, mon, False, np.array([2.5, 1.0, 0.3]), odom, lambda: None)
+    assert inside.relocalise_to is None  # 0.5 m off the track (2, 1, 0): inside
+    out = rec.after_sample(bad, mon, False, np.array([2.7, 1.0, 0.0]), odom, lambda: None)
+    assert np.allclose(out.relocalise_to, [2.0, 1.0, 0.0]) and rec.n_track_resets == 1
+    turned = rec.after_sample(bad, mon, False, np.array([2.0, 1.0, 0.6]), odom, lambda: None)
+    assert turned.relocalise_to is not None and rec.n_track_resets == 2  # yaw outside ±0.46 rad
+    found = np.array([2.1, 1.0, 0.0])
+    local = rec.after_sample(bad, mon, False, np.array([2.7, 1.0, 0.0]), odom, lambda: found)
+    assert local.relocalise_to is found and rec.n_track_resets == 2  # a confirmed local candidate wins
