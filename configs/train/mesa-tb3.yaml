@@ -1,15 +1,27 @@
-# MeSA for the TurtleBot3 burger (use with --preset tb3): unicycle 0.22 m/s, walking-speed groups, 8 m crossing.
-# Episodes are ~4x longer than the paper's (0.22 m/s), so the RL budget is smaller.
+# Use with --preset tb3 (TurtleBot3 burger: unicycle 0.22 m/s, walking-speed groups, 8 m crossing).
+# `mesa-tb3` in one run from a fresh network: imitation, then value RL with the project's stabilised
+# recipe (docs/learning.md). Self-contained: no init_checkpoint. The shipped weights of models/mesa-tb3 came from an
+# older chain of runs (1000-demo 3-epoch imitation with the paper's reward, then 1280 RL episodes at
+# collision -2.5, shipped at 1024); this config merges that chain's
+# settings into one run and has not been run to the shipped weights (their model card says so).
+policy: mesa
+world:
+  reward:
+    collision_penalty: -2.5
 il_episodes: 1000
-il_epochs: 3            # paper: 400 (with SGD); Adam fits the demos in a few epochs
+il_epochs: 3
 il_batch_size: 128
-optimizer: adam        # CrowdNav: SGD+momentum; SGD left the value too flat to steer (see model card)
+optimizer: adam
 il_lr: 0.001
-rl_episodes: 600
-rl_warmup_episodes: 100
-epsilon_decay_episodes: 400
+rl_lr: 0.0001
+rl_warmup_episodes: 0
 updates_per_episode: 5
-parallel_episodes: 32
-val_interval_episodes: 200
-checkpoint_interval_episodes: 200
+rl_demo_fraction: 0.5
+rl_n_step: 16
+epsilon_start: 0.05
+epsilon_end: 0.05
+val_interval_episodes: 256
+checkpoint_interval_episodes: 256
 threads: 1
+rl_episodes: 1280
+keep_validated: true

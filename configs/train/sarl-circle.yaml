@@ -1,16 +1,25 @@
-# SARL on CrowdNav's circle-crossing (5 humans, r 0.3, v 1, 25 s), to compare with CrowdNav's published SARL.
+# CrowdNav's circle-crossing (5 humans, r 0.3, v 1, 25 s), to compare with CrowdNav's published SARL.
+# `sarl-circle` in one run from a fresh network: imitation, then value RL with the project's stabilised
+# recipe (docs/learning.md). Self-contained: no init_checkpoint. The shipped weights of models/sarl-circle came from an
+# older chain of runs (sarl-circle imitation, then 1600 RL episodes from it); this config merges that chain's
+# settings into one run and has not been run to the shipped weights (their model card says so).
+policy: sarl
 scenario:
   name: circle-crossing
 il_episodes: 3000
-il_epochs: 3            # paper: 400 (with SGD); Adam fits the demos in a few epochs
+il_epochs: 3
 il_batch_size: 128
-optimizer: adam        # CrowdNav: SGD+momentum; SGD left the value too flat to steer (see model card)
+optimizer: adam
 il_lr: 0.001
-rl_episodes: 1500
-rl_warmup_episodes: 300
-epsilon_decay_episodes: 1000
+rl_lr: 0.0001
+rl_warmup_episodes: 0
 updates_per_episode: 5
-parallel_episodes: 32
-val_interval_episodes: 500
-checkpoint_interval_episodes: 500
+rl_demo_fraction: 0.5
+rl_n_step: 16
+epsilon_start: 0.05
+epsilon_end: 0.05
+val_interval_episodes: 320
+checkpoint_interval_episodes: 320
 threads: 1
+rl_episodes: 1600
+keep_validated: true

@@ -2,7 +2,9 @@
 model card (config, seed, command, wall time, validation figures) next to them.
 
 ``python -m mesa_deploy.learn.model_card RUN_DIR NAME [--note TEXT] [--checkpoint FILE] [--chosen-by TEXT]
-[--selection JSON]`` (``--selection``: the rows ``python -m mesa_deploy.learn.select --json`` wrote, shown as
+[--selection JSON] [--config FILE]`` (``--config``: the repository config that re-makes the model: the card
+names ``mesa-deploy train --config FILE``, the file's sha256 and whether it resolves to the checkpoint's own
+training config; ``--selection``: the rows ``python -m mesa_deploy.learn.select --json`` wrote, shown as
 a table of the candidates' figures on more validation episodes)
 """
 
@@ -10,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import hashlib
 import json
 import shutil
 from pathlib import Path
@@ -32,9 +35,24 @@ def _in_repository(command: str) -> str:
     return command.replace(f"{root}/", "") if root is not None else command
 
 
+def config_sha256(path: str | Path) -> str:
+    """sha256 of a config file's bytes (what a card names)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def reproduces(config: str | Path, train: dict, preset: str = "paper") -> bool:
+    """Whether ``mesa-deploy train --config CONFIG`` builds exactly the training config ``train``."""
+    from ..config import to_dict
+    from .cli import add_arguments, build_config
+
+    p = argparse.ArgumentParser()
+    add_arguments(p)
+    return to_dict(build_config(p.parse_args(["--config", str(config), "--preset", preset]))) == train
+
+
 def write_card(run_dir: str | Path, name: str, note: str = "", models_dir: Path = MODELS_DIR, *,
                checkpoint: str | Path | None = None, chosen_by: str = "(val SR, −val CR, −val time)",
-               selection: str | Path | None = None) -> Path:
+               selection: str | Path | None = None, config: str | Path | None = None) -> Path:
     """``checkpoint``: the file to ship (default ``RUN_DIR/best.pt``); ``chosen_by``: how it was chosen;
     ``selection``: JSON rows of :mod:`.select` (candidates scored on more validation episodes)."""
     run = Path(run_dir)
@@ -45,8 +63,9 @@ def write_card(run_dir: str | Path, name: str, note: str = "", models_dir: Path 
     shutil.copy2(src, dst / "best.pt")
     if (run / "curves.png").exists():
         shutil.copy2(run / "curves.png", dst / "curves.png")
-    if (run / "log.csv").exists():
-        shutil.copy2(run / "log.csv", dst / "log.csv")
+    for f in ("log.csv", "phases.json", "summary.json"):
+        if (run / f).exists():
+            shutil.copy2(run / f, dst / f)
     train = meta.config.get("train", {})
     rows = _val_rows(run / "log.csv") if (run / "log.csv").exists() else []
     total_wall = meta.config.get("wall_s")  # training wall time when this checkpoint was written
@@ -59,6 +78,16 @@ def write_card(run_dir: str | Path, name: str, note: str = "", models_dir: Path 
          f"{train.get('world', {}).get('robot', {})}"),
         f"- seed: {train.get('seed')}",
         f"- command: `{_in_repository(meta.config.get('command', ''))}`",
+    ]
+    if config is not None:
+        rel = _in_repository(str(Path(config).resolve()))
+        same = reproduces(config, train)
+        lines.append(f"- config: `{rel}` (sha256 `{config_sha256(config)[:16]}…`); "
+                     f"`mesa-deploy train --config {rel}` builds {'exactly this' if same else 'NOT this'} "
+                     "training config")
+    if meta.config.get("stopped"):
+        lines.append(f"- **stopped early: {meta.config['stopped']}** (wall-time budget; the run is resumable)")
+    lines += [
         f"- shipped checkpoint: RL episode {meta.config.get('rl_episode')}, chosen by {chosen_by}",
         f"- wall time until this checkpoint: {total_wall / 60:.1f} min on this project's 2-core CPU machine (shared with other "
         "jobs while it ran)" if total_wall else "- wall time: unknown",
@@ -112,9 +141,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--checkpoint", default=None, help="file to ship (default RUN_DIR/best.pt)")
     p.add_argument("--chosen-by", default="(val SR, −val CR, −val time)", help="how the shipped file was chosen")
     p.add_argument("--selection", default=None, help="JSON from python -m mesa_deploy.learn.select --json")
+    p.add_argument("--config", default=None, help="the repository config that re-makes this model")
+    p.add_argument("--note-file", default=None, help="read the note from this file")
     a = p.parse_args(argv)
-    print(write_card(a.run_dir, a.name, a.note, checkpoint=a.checkpoint, chosen_by=a.chosen_by,
-                     selection=a.selection))
+    note = Path(a.note_file).read_text() if a.note_file else a.note
+    print(write_card(a.run_dir, a.name, note, checkpoint=a.checkpoint, chosen_by=a.chosen_by,
+                     selection=a.selection, config=a.config))
     return 0
 
 

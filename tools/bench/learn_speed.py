@@ -9,14 +9,21 @@ Prints
   with ``--updates`` mini-batches per episode) for MeSA at 10 humans — an estimate from measured unit costs, not
   a run.
 
-Usage: .venv/bin/python tools/bench/learn_speed.py [--threads 1] [--parallel 32] [--updates 5]
+* where one imitation update's time goes, as ratios to the whole update measured side by side in one run
+  (interleaved, so the machine's load hits every part alike): forward, backward, optimiser step, the matrix
+  products (profiler), the bi-GRU's share, the same update on 2 threads;
+* with ``--run DIR``: the per-phase wall time of a real training run (its ``phases.json``) beside the estimate.
+
+Usage: .venv/bin/python tools/bench/learn_speed.py [--threads 1] [--parallel 32] [--updates 10] [--run DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -86,6 +93,53 @@ def update_flops(net, opt, mem, rng, world) -> float:
     return float(counter.get_total_flops())
 
 
+def update_breakdown(net, mem, rng, world, repeats: int = 5, steps: int = 20) -> dict[str, float]:
+    """Median seconds of the parts of one imitation update (batch 100), interleaved over ``repeats``."""
+    import torch.nn.functional as F
+
+    from mesa_deploy.learn.trainer import train_step_tensors
+    from mesa_deploy.policy.value_policy import to_tensors
+
+    opt = torch.optim.SGD(net.parameters(), lr=0.01, momentum=0.9)
+    b = mem.sample(rng, 100)
+    state, y, a = to_tensors(b.state), torch.from_numpy(b.reward.astype(np.float32)), torch.from_numpy(b.action)
+
+    def loss():
+        v, logits = net.forward_with_policy(*state)
+        return F.mse_loss(v, y) + F.cross_entropy(logits, a)
+
+    def forward():
+        loss()
+
+    def forward_backward():
+        opt.zero_grad()
+        loss().backward()
+
+    def update():
+        train_step_tensors(net, None, opt, state, y, None, a, world.step_discount, 1.0)
+
+    humans = state[1]
+    gru = net.human_gru
+
+    def bigru():  # the network's bi-GRU alone, forward + backward, on the batch's humans
+        gru(humans.requires_grad_(False)).sum().backward()
+
+    parts = {"update (1 thread)": (update, 1), "forward": (forward, 1), "forward + backward": (forward_backward, 1),
+             "bi-GRU forward + backward": (bigru, 1), "update (2 threads)": (update, 2)}
+    times: dict[str, list[float]] = {k: [] for k in parts}
+    threads = torch.get_num_threads()
+    for _ in range(repeats):
+        for k, (fn, th) in parts.items():
+            torch.set_num_threads(th)
+            fn()
+            t = time.perf_counter()
+            for _ in range(steps):
+                fn()
+            times[k].append((time.perf_counter() - t) / steps)
+    torch.set_num_threads(threads)
+    return {k: float(np.median(v)) for k, v in times.items()}
+
+
 def gemm_rate(n: int = 512, seconds: float = 0.5) -> float:
     """This core's sustained float32 matrix-product rate [FLOP/s] on a large square product (the best case)."""
     a, b = torch.randn(n, n), torch.randn(n, n)
@@ -103,7 +157,9 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--no-malloc-tuning", action="store_true", help="keep glibc's defaults (mesa_deploy/malloc_tuning.py)")
     ap.add_argument("--parallel", type=int, default=32)
-    ap.add_argument("--updates", type=float, default=5.0, help="mini-batches per RL episode in the estimate")
+    ap.add_argument("--updates", type=float, default=10.0, help="mini-batches per RL episode in the estimate "
+                    "(the paper schedule's updates_per_episode)")
+    ap.add_argument("--run", type=Path, default=None, help="a training run folder: print its phases.json beside the estimate")
     args = ap.parse_args()
     if not args.no_malloc_tuning:
         malloc_tuning.tune()
@@ -165,6 +221,24 @@ def main() -> None:
     # a floor no overhead removal can beat: the matrix products of the 400 imitation epochs alone, split
     # perfectly over both cores
     floor = 400 * il_rows / 100 * mm_il_s / 2
+    if args.run is not None:
+        doc = json.loads((args.run / "phases.json").read_text())
+        print(f"\nreal run {args.run} ({doc.get('stopped') or 'complete'}; {doc['cpus']} CPUs, "
+              f"{doc['threads']} torch thread(s), collection {doc['collect_backend']} x {doc['collect_workers']}):")
+        for k, p in doc["phases"].items():
+            if k == "total":
+                continue
+            done = f"{p['done']} of {p['total']} {p['unit']}s" if "done" in p else ""
+            print(f"  {k:<36} {p['wall_s'] / 60:7.1f} min  {done:<28} load average mean {p['load1_mean']:.1f}, "
+                  f"max {p['load1_max']:.1f}")
+        print(f"  {'total':<36} {doc['wall_s'] / 60:7.1f} min")
+    parts = update_breakdown(net, mem, rng, world)
+    whole = parts["update (1 thread)"]
+    print(f"\none imitation update (batch 100), parts side by side (ratio to the whole update, 1 thread; "
+          f"load average {os.getloadavg()[0]:.2f}):")
+    for k, v in parts.items():
+        print(f"  {k:<28} {v / whole:5.2f}")
+    print(f"  {'matrix products (profiler)':<28} {mm_il_s / upd_s:5.2f}  (share of an update measured separately)")
     print(f"  floor: matrix products of the 400 IL epochs alone on 2 cores ~ {floor / 60:.1f} min")
     # and the arithmetic itself: the same products at this core's best (large-matrix) rate, both cores
     flops, rate = update_flops(net, opt, mem, rng, world), gemm_rate()
