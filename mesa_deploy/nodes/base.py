@@ -11,7 +11,7 @@ A pipeline node subclasses :class:`StampedNode`::
         def on_inputs(self, got, stamp_ns):  # one complete input set → its answer (self.send) or None
             ...
 
-    main = PlannerNode.main
+    setup, main = PlannerNode.start, PlannerNode.main   # the node-module contract of nodes/runtime.py
 
 and gets, from the base:
 
@@ -166,8 +166,16 @@ class StampedNode:
                 self.ctx.subscribe(topic, lambda rec, topic=topic: self._offer(topic, rec))
 
     @classmethod
+    def start(cls, ctx: NodeContext) -> StampedNode:
+        """The node on an open context: publishers, :meth:`setup`, then the input subscriptions (the
+        ``setup(ctx)`` of :func:`.runtime.run_node`'s node-module contract)."""
+        node = cls(ctx)
+        node._start()
+        return node
+
+    @classmethod
     def main(cls, argv: list[str] | None = None) -> int:
-        def setup(ctx: NodeContext) -> None:
-            cls(ctx)._start()
+        def setup(ctx: NodeContext) -> None:  # no spin: the node works in its callbacks and timers
+            cls.start(ctx)
 
         return run_node(cls.name, argv, cls.add_arguments, setup)

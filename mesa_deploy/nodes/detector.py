@@ -130,7 +130,7 @@ class DetectorNode(StampedNode):
         self.reset_inputs()
 
 
-main = DetectorNode.main
+setup, main = DetectorNode.start, DetectorNode.main  # the node-module contract (nodes/runtime.py)
 
 
 if __name__ == "__main__":

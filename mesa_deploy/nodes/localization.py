@@ -302,7 +302,7 @@ class LocalizationNode(StampedNode):
                     self.loc.episode_seed(d.stamp_ns, int(v["seed"]))
 
 
-main = LocalizationNode.main
+setup, main = LocalizationNode.start, LocalizationNode.main  # the node-module contract (nodes/runtime.py)
 
 
 if __name__ == "__main__":

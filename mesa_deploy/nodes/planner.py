@@ -170,7 +170,7 @@ class PlannerNode(StampedNode):
                 self.ctx.log(f"replan '{v['replan']}' requested at stamp {stamp} with {len(people)} people as cost")
 
 
-main = PlannerNode.main
+setup, main = PlannerNode.start, PlannerNode.main  # the node-module contract (nodes/runtime.py)
 
 
 if __name__ == "__main__":

@@ -222,7 +222,7 @@ def torch_threads(n: int = 1) -> None:
     torch.set_num_threads(n)
 
 
-main = PolicyNode.main
+setup, main = PolicyNode.start, PolicyNode.main  # the node-module contract (nodes/runtime.py)
 
 
 if __name__ == "__main__":
