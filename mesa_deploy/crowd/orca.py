@@ -61,8 +61,8 @@ from .orca_lp import solve_velocity
 from .orca_planes import agent_halfplane, obstacle_lines
 
 __all__ = [
-    "OrcaConfig", "box_polygons", "obstacle_edges", "orca_velocities", "preferred_velocities", "segment_edges",
-    "simulate_orca",
+    "OrcaConfig", "box_polygons", "obstacle_edges", "orca_velocities", "orca_velocities_unchecked", "preferred_velocities",
+    "segment_edges", "simulate_orca",
 ]
 
 
@@ -208,6 +208,7 @@ def _orca_kernel(
 
 EDGE_COLUMNS = 12  # x1 y1 x2 y2 | ux uy | prev ux uy | next ux uy | convex1 convex2
 _EMPTY_EDGES = np.empty((1, 0, EDGE_COLUMNS))
+EMPTY_EDGES = _EMPTY_EDGES  # no obstacles, for orca_velocities_unchecked
 
 
 def _normalise(d: np.ndarray) -> np.ndarray:
@@ -397,6 +398,39 @@ def orca_velocities(
     return _orca_kernel(
         pos, vel, pref_vel, radius, max_speed, active, float(dt),
         edges, extra_pos, extra_vel, extra_radius, extra_active,
+        float(cfg.neighbor_dist_m), int(cfg.max_neighbors), float(cfg.time_horizon_s),
+        float(cfg.time_horizon_obst_s), float(cfg.radius_margin_m), float(cfg.extra_responsibility), out,
+    )  # fmt: skip
+
+
+_NO_EXTRA_CACHE: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def orca_velocities_unchecked(
+    pos: np.ndarray,
+    vel: np.ndarray,
+    pref_vel: np.ndarray,
+    radius: np.ndarray,
+    max_speed: np.ndarray,
+    active: np.ndarray,
+    dt: float,
+    cfg: OrcaConfig,
+    edges: np.ndarray,
+    extra: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
+    """:func:`orca_velocities` without argument checks, for callers whose arrays are already float64
+    (bool ``active``) of the documented shapes (the crowd world's state); ``edges`` is an edge table
+    (1 or B, E, 12), ``extra`` is ``(extra_pos, extra_vel, extra_radius, extra_active)`` or None."""
+    n_batch = pos.shape[0]
+    if extra is None:
+        extra = _NO_EXTRA_CACHE.get(n_batch)
+        if extra is None:
+            extra = (np.empty((n_batch, 0, 2)), np.empty((n_batch, 0, 2)), np.empty((n_batch, 0)),
+                     np.empty((n_batch, 0), np.bool_))
+            _NO_EXTRA_CACHE[n_batch] = extra
+    out = np.empty(pos.shape)
+    return _orca_kernel(
+        pos, vel, pref_vel, radius, max_speed, active, float(dt), edges, *extra,
         float(cfg.neighbor_dist_m), int(cfg.max_neighbors), float(cfg.time_horizon_s),
         float(cfg.time_horizon_obst_s), float(cfg.radius_margin_m), float(cfg.extra_responsibility), out,
     )  # fmt: skip

@@ -23,11 +23,12 @@ import numpy as np
 
 from ..se2 import wrap
 from .geometry import closest_approach, segment_segment_distance
-from .orca import OrcaConfig, orca_velocities
+from .orca import EMPTY_EDGES, OrcaConfig, orca_velocities_unchecked, segment_edges
 from .reward import RewardConfig, RewardTerms, reward_terms
 from .scenarios import Episode
 from .social_force import SocialForceConfig, social_force_velocities
 from .warning_zone import WarningZoneConfig, warning_zone_gap
+from .world_kernels import preferred_velocity_kernel, transition_kernel
 
 RUNNING, SUCCESS, COLLISION, TIMEOUT = 0, 1, 2, 3
 OUTCOME_NAMES = {RUNNING: "running", SUCCESS: "success", COLLISION: "collision", TIMEOUT: "timeout"}
@@ -121,13 +122,14 @@ class StepInfo(NamedTuple):
     path_increment: np.ndarray  # (B,) distance the robot moved in this step [m]
 
 
-def reset(cfg: WorldConfig, episodes: list[Episode]) -> CrowdState:
-    """Stack episodes into a batch state (humans padded to the largest N, walls to the largest W)."""
+def reset(cfg: WorldConfig, episodes: list[Episode], min_humans: int = 0, min_walls: int = 0) -> CrowdState:
+    """Stack episodes into a batch state (humans padded to the largest N, walls to the largest W, at least
+    ``min_humans`` / ``min_walls`` slots so rows can be swapped into a batch of that size)."""
     if not episodes:
         raise ValueError("reset needs at least one episode")
     B = len(episodes)
-    N = max(e.n_humans for e in episodes)
-    W = max(e.walls.shape[0] for e in episodes)
+    N = max(max(e.n_humans for e in episodes), min_humans)
+    W = max(max(e.walls.shape[0] for e in episodes), min_walls)
     hp = np.zeros((B, N, 2))
     hg = np.zeros((B, N, 2))
     hr = np.full((B, N), 0.3)
@@ -170,24 +172,14 @@ def reset(cfg: WorldConfig, episodes: list[Episode]) -> CrowdState:
 
 def human_preferred_velocity(cfg: WorldConfig, state: CrowdState) -> np.ndarray:
     """Preferred velocities (B, N, 2): towards each human's goal at its preferred speed (landing exactly on
-    the goal), plus a cohesion pull towards the member's formation slot around the group's mean centre."""
-    to_goal = state.human_goal - state.human_pos
-    dist = np.hypot(to_goal[..., 0], to_goal[..., 1])
-    speed = np.minimum(state.human_v_pref, dist / cfg.dt_s)
-    unit = to_goal / np.maximum(dist, 1e-9)[..., None]
-    pref = unit * speed[..., None]
-    if cfg.cohesion_gain_hz > 0 and state.human_pos.shape[1] > 1:
-        same = (state.human_group[:, :, None] == state.human_group[:, None, :]) & state.human_active[:, None, :]
-        centre_est = state.human_pos - state.human_offset  # each member's estimate of the group centre
-        count = same.sum(-1, keepdims=True)
-        centre = np.einsum("bij,bjk->bik", same.astype(float), centre_est) / np.maximum(count, 1)
-        slot = centre + state.human_offset
-        walking = (dist > 1e-6)[..., None] & (count > 1)
-        pref = pref + np.where(walking, cfg.cohesion_gain_hz * (slot - state.human_pos), 0.0)
-        pnorm = np.hypot(pref[..., 0], pref[..., 1])
-        scale = np.minimum(1.0, state.human_v_pref / np.maximum(pnorm, 1e-9))
-        pref = pref * scale[..., None]
-    return np.where(state.human_active[..., None], pref, 0.0)
+    the goal), plus a cohesion pull ``cohesion_gain_hz · (slot − p)`` towards the member's formation slot (the
+    group's mean centre estimate ``mean(p_j − offset_j)`` + own offset) while walking, capped at the preferred
+    speed; padding humans get 0 (numba: :func:`~.world_kernels.preferred_velocity_kernel`)."""
+    out = np.empty(state.human_pos.shape)
+    return preferred_velocity_kernel(
+        state.human_pos, state.human_goal, state.human_v_pref, state.human_active, state.human_group,
+        state.human_offset, float(cfg.dt_s), float(cfg.cohesion_gain_hz), out,
+    )  # fmt: skip
 
 
 def human_velocities(cfg: WorldConfig, state: CrowdState) -> np.ndarray:
@@ -205,7 +197,9 @@ def human_velocities(cfg: WorldConfig, state: CrowdState) -> np.ndarray:
         }
     args = (state.human_pos, state.human_vel, pref, state.human_radius, state.human_v_pref, state.human_active)
     if cfg.human_model == "orca":
-        return orca_velocities(*args, cfg.dt_s, cfg.orca, walls=walls, **extra)
+        edges = EMPTY_EDGES if walls is None else segment_edges(walls)
+        ex = tuple(extra[k] for k in ("extra_pos", "extra_vel", "extra_radius", "extra_active")) if extra else None
+        return orca_velocities_unchecked(*args, cfg.dt_s, cfg.orca, edges, ex)
     return social_force_velocities(*args, cfg.dt_s, cfg.social_force, walls=walls, **extra)
 
 
@@ -217,7 +211,8 @@ def robot_kinematics(cfg: WorldConfig, theta: np.ndarray, action: np.ndarray) ->
     |Δθ| ≤ ω_max·Δt; the robot rotates, then drives (CrowdNav's ActionRot). NaN/inf become 0.
     """
     rc = cfg.robot
-    action = np.nan_to_num(np.asarray(action, dtype=float), nan=0.0, posinf=0.0, neginf=0.0)
+    action = np.asarray(action, dtype=float)
+    action = np.where(np.isfinite(action), action, 0.0)
     theta = np.broadcast_to(theta, action.shape[:-1])
     if rc.kinematics == "holonomic":
         speed = np.hypot(action[..., 0], action[..., 1])
@@ -291,68 +286,78 @@ def step(cfg: WorldConfig, state: CrowdState, action: np.ndarray) -> tuple[Crowd
     """Advance every running episode by ``cfg.dt_s``. ``action`` is (B, 2), see :func:`robot_motion`."""
     dt = cfg.dt_s
     running = ~state.done
+    masked = not running.all()  # with every episode running the masks below change nothing
 
     h_vel = human_velocities(cfg, state)
-    h_vel = np.where(running[:, None, None], h_vel, 0.0)
+    if masked:
+        h_vel = np.where(running[:, None, None], h_vel, 0.0)
     h_new = state.human_pos + h_vel * dt
 
     action = np.asarray(action, dtype=float)
     if action.shape != (state.batch_size, 2):
         raise ValueError(f"action shape must be ({state.batch_size}, 2), got {action.shape}")
     r_vel, r_theta = robot_kinematics(cfg, state.robot_theta, action)
-    r_vel = np.where(running[:, None], r_vel, 0.0)
-    r_theta = np.where(running, r_theta, state.robot_theta)
+    if masked:
+        r_vel = np.where(running[:, None], r_vel, 0.0)
+        r_theta = np.where(running, r_theta, state.robot_theta)
     r_new = state.robot_pos + r_vel * dt
 
-    tq = transition(
-        cfg,
-        robot_pos=state.robot_pos,
-        robot_new=r_new,
-        robot_goal=state.robot_goal,
-        human_pos=state.human_pos,
-        human_new=h_new,
-        human_vel=h_vel,
-        human_radius=state.human_radius,
-        human_active=state.human_active,
-        walls=state.walls,
-    )
-    min_gap, min_wz, collided, reached = tq.min_gap, tq.min_wz_gap, tq.collided, tq.reached
+    B = state.batch_size
+    min_gap, min_wz, d_before, d_after = np.empty(B), np.empty(B), np.empty(B), np.empty(B)
+    collided, reached = np.empty(B, dtype=bool), np.empty(B, dtype=bool)
+    wz = cfg.warning_zone
+    transition_kernel(
+        state.robot_pos, r_new, state.robot_goal, state.human_pos, h_new, h_vel, state.human_radius,
+        state.human_active, state.walls, float(cfg.robot.radius_m), float(cfg.goal_radius_m), float(wz.t_step_s),
+        float(wz.k_step), float(wz.min_extent_m), float(wz.angle_wide_rad), float(wz.angle_decay_spm),
+        float(wz.angle_narrow_rad), min_gap, min_wz, collided, reached, d_before, d_after,
+    )  # fmt: skip
     t_new = state.t_s + np.where(running, dt, 0.0)
     # the last step that still ends within the limit times out, so episode time <= time limit even when the
     # limit is not a multiple of dt (identical to `t_new >= limit` when it is)
     timed_out = (t_new + dt > state.time_limit_s + 1e-9) & ~collided & ~reached
     terms = reward_terms(
         cfg.reward,
-        goal_dist_before=tq.goal_dist_before,
-        goal_dist_after=tq.goal_dist_after,
+        goal_dist_before=d_before,
+        goal_dist_after=d_after,
         min_gap=min_gap,
         min_wz_gap=min_wz,
         reached=reached,
         collided=collided,
         timed_out=timed_out,
     )
-    terms = RewardTerms(*(np.where(running, t, 0.0) for t in terms))
+    if masked:
+        terms = RewardTerms(*(np.where(running, t, 0.0) for t in terms))
     outcome = state.outcome.copy()
     outcome[running & collided] = COLLISION
     outcome[running & reached] = SUCCESS
     outcome[running & timed_out] = TIMEOUT
+    if masked:
+        r_pos = np.where(running[:, None], r_new, state.robot_pos)
+        h_pos = np.where(running[:, None, None], h_new, state.human_pos)
+        h_vel_kept = np.where(running[:, None, None], h_vel, state.human_vel)
+        min_gap = np.where(running, min_gap, np.inf)
+        min_wz = np.where(running, min_wz, np.inf)
+    else:
+        r_pos, h_pos, h_vel_kept = r_new, h_new, h_vel
     new_state = replace(
         state,
         t_s=t_new,
-        robot_pos=np.where(running[:, None], r_new, state.robot_pos),
+        robot_pos=r_pos,
         robot_vel=r_vel,
         robot_theta=r_theta,
-        human_pos=np.where(running[:, None, None], h_new, state.human_pos),
-        human_vel=np.where(running[:, None, None], h_vel, state.human_vel),
+        human_pos=h_pos,
+        human_vel=h_vel_kept,
         outcome=outcome,
     )
+    step_len = r_new - state.robot_pos
     info = StepInfo(
         reward=terms.total,
         terms=terms,
         outcome=outcome,
         newly_done=running & (outcome != RUNNING),
-        min_gap=np.where(running, min_gap, np.inf),
-        min_wz_gap=np.where(running, min_wz, np.inf),
-        path_increment=np.hypot(*(r_new - state.robot_pos).T) * running,
+        min_gap=min_gap,
+        min_wz_gap=min_wz,
+        path_increment=np.hypot(step_len[:, 0], step_len[:, 1]) * running,
     )
     return new_state, info

@@ -16,7 +16,9 @@ on an explicit :class:`~mesa_deploy.crowd.world.CrowdState`); this class only ho
   ``truncated`` on timeout, and ``info`` with the outcome name, the reward terms, the closest surface gap
   along the step and the warning-zone gap.
 
-Registered as ``gymnasium.make("MesaDeploy/CrowdNav-v0", scenario="grouped-10")``.
+Registered as ``gymnasium.make("MesaDeploy/CrowdNav-v0", scenario="grouped-10")``; the batched
+:class:`~mesa_deploy.policy.vector_env.CrowdNavVectorEnv` is its vector entry point
+(``gymnasium.make_vec(ENV_ID, num_envs=B, vectorization_mode="vector_entry_point")``).
 """
 
 from __future__ import annotations
@@ -175,4 +177,5 @@ class CrowdNavEnv(gymnasium.Env):
 
 
 if ENV_ID not in gymnasium.registry:
-    gymnasium.register(ENV_ID, entry_point="mesa_deploy.policy.gym_env:CrowdNavEnv")
+    gymnasium.register(ENV_ID, entry_point="mesa_deploy.policy.gym_env:CrowdNavEnv",
+                       vector_entry_point="mesa_deploy.policy.vector_env:CrowdNavVectorEnv")
