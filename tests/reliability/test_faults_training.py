@@ -49,8 +49,8 @@ def rl_rows(out: Path) -> list[dict[str, str]]:
 
 
 def log_rows(out: Path) -> list[dict[str, str]]:
-    """The log without the wall-clock column."""
-    return [{k: v for k, v in r.items() if k != "wall_s"} for r in rl_rows(out)]
+    """The log without the wall-clock and load-average columns."""
+    return [{k: v for k, v in r.items() if k not in ("wall_s", "load1")} for r in rl_rows(out)]
 
 
 @pytest.fixture(scope="module")

@@ -140,6 +140,16 @@ def update_breakdown(net, mem, rng, world, repeats: int = 5, steps: int = 20) ->
     return {k: float(np.median(v)) for k, v in times.items()}
 
 
+def print_breakdown(net, mem, rng, world) -> None:
+    load0 = os.getloadavg()[0]
+    parts = update_breakdown(net, mem, rng, world)
+    whole = parts["update (1 thread)"]
+    print(f"\none imitation update (batch 100), parts side by side, interleaved (ratio to the whole update on "
+          f"1 thread, which took {whole * 1e3:.1f} ms here; load average {load0:.2f} -> {os.getloadavg()[0]:.2f}):")
+    for k, v in parts.items():
+        print(f"  {k:<28} {v / whole:5.2f}")
+
+
 def gemm_rate(n: int = 512, seconds: float = 0.5) -> float:
     """This core's sustained float32 matrix-product rate [FLOP/s] on a large square product (the best case)."""
     a, b = torch.randn(n, n), torch.randn(n, n)
@@ -160,12 +170,21 @@ def main() -> None:
     ap.add_argument("--updates", type=float, default=10.0, help="mini-batches per RL episode in the estimate "
                     "(the paper schedule's updates_per_episode)")
     ap.add_argument("--run", type=Path, default=None, help="a training run folder: print its phases.json beside the estimate")
+    ap.add_argument("--breakdown-only", action="store_true", help="only the update breakdown (a few minutes less)")
     args = ap.parse_args()
     if not args.no_malloc_tuning:
         malloc_tuning.tune()
     torch.set_num_threads(args.threads)
     world = WorldConfig()
     net = make_network("mesa")
+    if args.breakdown_only:
+        space = action_space_for(world)
+        demo = collect(world, ScenarioConfig(name="grouped-10"), list(range(10**6, 10**6 + 30)), OrcaRobot(),
+                       lambda w, s, a: space.nearest(a, s.robot_pos, s.robot_goal))
+        mem = ReplayMemory(len(demo.reward), 5, 10)
+        mem.push(demo.state, demo.reward, demo.next_state, demo.terminal, demo.action)
+        print_breakdown(net, mem, np.random.default_rng(0), world)
+        return
     lat = decision_latency(net, world)
     print(f"decision latency, grouped-15, {args.threads} thread(s), malloc tuning {'off' if args.no_malloc_tuning else 'on'}, "
           f"load average {os.getloadavg()[0]:.2f}:")
@@ -232,12 +251,7 @@ def main() -> None:
             print(f"  {k:<36} {p['wall_s'] / 60:7.1f} min  {done:<28} load average mean {p['load1_mean']:.1f}, "
                   f"max {p['load1_max']:.1f}")
         print(f"  {'total':<36} {doc['wall_s'] / 60:7.1f} min")
-    parts = update_breakdown(net, mem, rng, world)
-    whole = parts["update (1 thread)"]
-    print(f"\none imitation update (batch 100), parts side by side (ratio to the whole update, 1 thread; "
-          f"load average {os.getloadavg()[0]:.2f}):")
-    for k, v in parts.items():
-        print(f"  {k:<28} {v / whole:5.2f}")
+    print_breakdown(net, mem, rng, world)
     print(f"  {'matrix products (profiler)':<28} {mm_il_s / upd_s:5.2f}  (share of an update measured separately)")
     print(f"  floor: matrix products of the 400 IL epochs alone on 2 cores ~ {floor / 60:.1f} min")
     # and the arithmetic itself: the same products at this core's best (large-matrix) rate, both cores
