@@ -227,19 +227,37 @@ def segment_edges(segments) -> np.ndarray:
     Returns:
         (..., 2 W, 12) edge table (see :func:`obstacle_edges`).
     """
-    seg = np.asarray(segments, dtype=np.float64)
-    a, b = seg[..., 0:2], seg[..., 2:4]
-    u = _normalise(b - a)
-    ones = np.ones(seg.shape[:-1] + (2,))
-    fwd = np.concatenate([a, b, u, -u, -u, ones], axis=-1)
-    bwd = np.concatenate([b, a, -u, u, u, ones], axis=-1)
-    point = np.all(a == b, axis=-1)
-    bwd[point] = np.nan
-    pad = np.isnan(seg).any(axis=-1)
-    fwd[pad] = np.nan
-    bwd[pad] = np.nan
-    out = np.stack([fwd, bwd], axis=-2)
+    seg = np.ascontiguousarray(segments, dtype=np.float64)
+    flat = seg.reshape(-1, 4)
+    out = _segment_edges_kernel(flat, np.empty((2 * flat.shape[0], EDGE_COLUMNS)))
     return out.reshape(seg.shape[:-2] + (2 * seg.shape[-2], EDGE_COLUMNS))
+
+
+@numba.njit(cache=True)
+def _segment_edges_kernel(seg, out):  # pragma: no cover - numba
+    """Rows 2k, 2k + 1 of ``out``: the two edges a->b, b->a of segment k (see :func:`segment_edges`)."""
+    nan = math.nan
+    for k in range(seg.shape[0]):
+        ax, ay, bx, by = seg[k, 0], seg[k, 1], seg[k, 2], seg[k, 3]
+        f = 2 * k
+        if math.isnan(ax) or math.isnan(ay) or math.isnan(bx) or math.isnan(by):
+            out[f, :] = nan
+            out[f + 1, :] = nan
+            continue
+        length = math.hypot(bx - ax, by - ay)
+        ux = (bx - ax) / length if length > 0.0 else nan
+        uy = (by - ay) / length if length > 0.0 else nan
+        out[f, 0], out[f, 1], out[f, 2], out[f, 3] = ax, ay, bx, by
+        out[f, 4], out[f, 5], out[f, 6], out[f, 7], out[f, 8], out[f, 9] = ux, uy, -ux, -uy, -ux, -uy
+        out[f, 10] = 1.0
+        out[f, 11] = 1.0
+        if length > 0.0:
+            out[f + 1, 0], out[f + 1, 1], out[f + 1, 2], out[f + 1, 3] = bx, by, ax, ay
+            out[f + 1, 4], out[f + 1, 5], out[f + 1, 6], out[f + 1, 7] = -ux, -uy, ux, uy
+            out[f + 1, 8], out[f + 1, 9], out[f + 1, 10], out[f + 1, 11] = ux, uy, 1.0, 1.0
+        else:
+            out[f + 1, :] = nan  # a point obstacle is one edge
+    return out
 
 
 def obstacle_edges(polygons) -> np.ndarray:

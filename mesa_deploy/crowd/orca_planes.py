@@ -146,7 +146,8 @@ def _push(lines: np.ndarray, n: int, px: float, py: float, dx: float, dy: float)
 
 @numba.njit(cache=True)
 def obstacle_halfplane(
-    edge: np.ndarray,
+    edges: np.ndarray,
+    e: int,
     ax: float,
     ay: float,
     vx: float,
@@ -159,9 +160,10 @@ def obstacle_halfplane(
     """Append the half-plane of one obstacle edge to ``lines`` (at most one row), RVO2's way.
 
     Args:
-        edge: one edge-table row (12 floats): vertex 1, vertex 2 [m], the edge's unit direction,
-            the unit directions of the previous and of the next edge, and whether vertex 1 and
-            vertex 2 are convex (1.0 / 0.0); directions are NaN for a point obstacle.
+        edges, e: the edge table and the row of this edge (12 floats: vertex 1, vertex 2 [m], the
+            edge's unit direction, the unit directions of the previous and of the next edge, and
+            whether vertex 1 and vertex 2 are convex, 1.0 / 0.0; directions are NaN for a point
+            obstacle).
         ax, ay: position of agent A [m] (world).
         vx, vy: A's current velocity [m/s].
         radius: A's radius (margin included) [m].
@@ -172,12 +174,12 @@ def obstacle_halfplane(
     Returns:
         the new number of rows (``n_lines`` or ``n_lines + 1``).
     """
-    p1x = edge[0] - ax
-    p1y = edge[1] - ay
-    p2x = edge[2] - ax
-    p2y = edge[3] - ay
-    ux = edge[4]
-    uy = edge[5]
+    p1x = edges[e, 0] - ax
+    p1y = edges[e, 1] - ay
+    p2x = edges[e, 2] - ax
+    p2y = edges[e, 3] - ay
+    ux = edges[e, 4]
+    uy = edges[e, 5]
     r_tau = radius * inv_tau_obst
     # Already covered: both cut-off circles lie beyond an earlier line.
     c1x = inv_tau_obst * p1x
@@ -198,8 +200,8 @@ def obstacle_halfplane(
     ox = p2x - p1x
     oy = p2y - p1y
     len2 = ox * ox + oy * oy
-    convex1 = edge[10] != 0.0
-    convex2 = edge[11] != 0.0
+    convex1 = edges[e, 10] != 0.0
+    convex2 = edges[e, 11] != 0.0
     point = len2 == 0.0
     if point:
         if d1 <= r2:  # overlapping a pillar: do not move deeper
@@ -222,7 +224,7 @@ def obstacle_halfplane(
             return n_lines
         if s > 1.0 and d2 <= r2:
             # Overlapping the second vertex: ignored when non-convex or when the next edge covers it.
-            if convex2 and p2x * edge[9] - p2y * edge[8] >= 0.0:
+            if convex2 and p2x * edges[e, 9] - p2y * edges[e, 8] >= 0.0:
                 n = math.sqrt(d2)
                 n_lines = _push(lines, n_lines, 0.0, 0.0, -p2y / n, p2x / n)
             return n_lines
@@ -242,7 +244,7 @@ def obstacle_halfplane(
         wx1, wy1, wx2, wy2 = p1x, p1y, p1x, p1y
         cvx_l = convex1
         cvx_r = convex1
-        nbx, nby = edge[6], edge[7]  # edge before vertex 1
+        nbx, nby = edges[e, 6], edges[e, 7]  # edge before vertex 1
         rdx, rdy = ux, uy  # "obstacle2" is this edge
         leg = math.sqrt(d1 - r2)
         llx = (p1x * leg - p1y * radius) / d1
@@ -259,19 +261,19 @@ def obstacle_halfplane(
         cvx_l = convex2
         cvx_r = convex2
         nbx, nby = ux, uy  # "obstacle1" is the next edge; the edge before it is this one
-        rdx, rdy = edge[8], edge[9]
+        rdx, rdy = edges[e, 8], edges[e, 9]
         leg = math.sqrt(d2 - r2)
         llx = (p2x * leg - p2y * radius) / d2
         lly = (p2x * radius + p2y * leg) / d2
         rlx = (p2x * leg + p2y * radius) / d2
         rly = (-p2x * radius + p2y * leg) / d2
-        cdx, cdy = edge[8], edge[9]
+        cdx, cdy = edges[e, 8], edges[e, 9]
     else:
         wx1, wy1, wx2, wy2 = p1x, p1y, p2x, p2y
         cvx_l = convex1
         cvx_r = convex2
-        nbx, nby = edge[6], edge[7]
-        rdx, rdy = edge[8], edge[9]
+        nbx, nby = edges[e, 6], edges[e, 7]
+        rdx, rdy = edges[e, 8], edges[e, 9]
         cdx, cdy = ux, uy
         if convex1:
             leg = math.sqrt(d1 - r2)
@@ -428,5 +430,5 @@ def obstacle_lines(
         k_obs += 1
     n_lines = 0
     for k in range(k_obs):
-        n_lines = obstacle_halfplane(edges[ob_id[k]], ax, ay, vx, vy, radius, inv_tau_obst, lines, n_lines)
+        n_lines = obstacle_halfplane(edges, ob_id[k], ax, ay, vx, vy, radius, inv_tau_obst, lines, n_lines)
     return n_lines
