@@ -98,6 +98,21 @@ def gym_rate(steps: int) -> float:
     return steps / (time.process_time() - t0)
 
 
+def vector_rate(num_envs: int, steps: int) -> float:
+    """CrowdNavVectorEnv (grouped-10, NEXT_STEP autoreset): env-steps per CPU second, observations included."""
+    from mesa_deploy.policy.vector_env import CrowdNavVectorEnv
+
+    env = CrowdNavVectorEnv(num_envs, "grouped-10")
+    env.reset(seed=0)
+    straight = np.full(num_envs, 1 + 4 * 16, dtype=np.int64)
+    for _ in range(5):
+        env.step(straight)
+    t0 = time.process_time()
+    for _ in range(steps):
+        env.step(straight)
+    return steps * num_envs / (time.process_time() - t0)
+
+
 def profile(cfg: WorldConfig, batch: int, steps: int) -> None:
     import cProfile
     import pstats
@@ -137,6 +152,9 @@ def main() -> None:
                   f"{r['step_only_env_steps_s']:>12,.0f} {r['wall_env_steps_s']:>14,.0f} {r['resets']:>7}")
     print(f"gymnasium CrowdNavEnv (grouped-10, B = 1, incl. observation): "
           f"{gym_rate(500 if args.quick else 3000):,.0f} env-steps/s")
+    for num_envs in (16, 256):
+        print(f"gymnasium CrowdNavVectorEnv (grouped-10, num_envs = {num_envs}, incl. observations): "
+              f"{vector_rate(num_envs, max(20, (500 if args.quick else 6000) // num_envs)):,.0f} env-steps/s")
     print("reference: CrowdNav + Python-RVO2 at 10 humans: 853 (default build), 2 824 (-O3) env-steps/s; "
           "target >= 3 000 single, >= 40 000 batched")
     if args.profile:
