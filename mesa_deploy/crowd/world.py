@@ -16,7 +16,7 @@ Finished episodes are frozen (their reward is 0) until the caller resets them.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -213,7 +213,8 @@ def robot_kinematics(cfg: WorldConfig, theta: np.ndarray, action: np.ndarray) ->
     rc = cfg.robot
     action = np.asarray(action, dtype=float)
     action = np.where(np.isfinite(action), action, 0.0)
-    theta = np.broadcast_to(theta, action.shape[:-1])
+    if np.shape(theta) != action.shape[:-1]:
+        theta = np.broadcast_to(theta, action.shape[:-1])
     if rc.kinematics == "holonomic":
         speed = np.hypot(action[..., 0], action[..., 1])
         vel = action * np.minimum(1.0, rc.v_pref_mps / np.maximum(speed, 1e-12))[..., None]
@@ -340,14 +341,10 @@ def step(cfg: WorldConfig, state: CrowdState, action: np.ndarray) -> tuple[Crowd
         min_wz = np.where(running, min_wz, np.inf)
     else:
         r_pos, h_pos, h_vel_kept = r_new, h_new, h_vel
-    new_state = replace(
-        state,
-        t_s=t_new,
-        robot_pos=r_pos,
-        robot_vel=r_vel,
-        robot_theta=r_theta,
-        human_pos=h_pos,
-        human_vel=h_vel_kept,
+    new_state = object.__new__(CrowdState)  # dataclasses.replace without its per-field checks
+    new_state.__dict__.update(state.__dict__)
+    new_state.__dict__.update(
+        t_s=t_new, robot_pos=r_pos, robot_vel=r_vel, robot_theta=r_theta, human_pos=h_pos, human_vel=h_vel_kept,
         outcome=outcome,
     )
     step_len = r_new - state.robot_pos
