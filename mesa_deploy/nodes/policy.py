@@ -9,7 +9,9 @@ Outside ``--lockstep`` a watchdog publishes a stop every ``--watchdog-period`` s
 newest decision is older than ``input_timeout_s − watchdog_period`` (the safety filter's stale-input
 rule on wall time): it checks once per period, so the first stop leaves at most ``input_timeout_s``
 (0.5 s) after the last complete input set, not one period later. A robot whose pipeline stalls (a
-node killed, samples lost) stops within 0.5 s; measured in docs/reliability.md. While the newest
+node killed, samples lost) stops within 0.5 s; measured in docs/reliability.md. A stop for stale inputs
+holds until an input set stamped after it arrives (:meth:`PolicyNode.hold`): a set that was already under
+way does not drive the robot between two stops. While the newest
 decision is fresh, the same thread re-sends it once per period: the robot-side watchdog's 0.3 s
 timeout must not fire between two decisions of a slow LiDAR (LDS-01 at 5 Hz leaves 0.2 s between
 scans, and a loaded computer more), so the watchdog stops the robot only when this node or the link
@@ -111,6 +113,8 @@ class PolicyNode(StampedNode):
         self.last_cmd: tuple | None = None  # (send, record) of the newest decision
         self.last_stamp_ns: int | None = None  # its input stamp (the watchdog judges its age)
         self.sent_ns = 0
+        # stamp-clock time of the first stop for stale inputs (None: not stopped for staleness); see hold()
+        self.stale_since_ns: int | None = None
         self.reasons: dict[str, int] = {}
         self.mode, self.transitions = "-", 0
         ctx.health.values["policy"] = desc
@@ -161,6 +165,11 @@ class PolicyNode(StampedNode):
             v_out, w_out = d.v_mps, d.w_radps
             if b.command is not None and d.reason != "invalid_input":
                 v_out, w_out, _ = core.safety.filter(b.command[0], b.command[1], sd, stamp_ns, stamp_ns)
+            if d.reason in ("stale_input", "stale_scan"):
+                self.stopped_stale()
+            if self.hold(stamp_ns) and (v_out != 0.0 or w_out != 0.0):
+                v_out, w_out = 0.0, 0.0
+                self.reasons["stale_hold"] = self.reasons.get("stale_hold", 0) + 1
         except Exception as exc:  # noqa: BLE001  # never leave the robot (or the lockstep sim) without an answer
             self.reasons["error"] = self.reasons.get("error", 0) + 1
             ctx.health.error(f"policy error, stopping: {type(exc).__name__}: {exc}")
@@ -187,6 +196,27 @@ class PolicyNode(StampedNode):
                 "resends": self.resends, "behavior": self.mode, "behavior_transitions": self.transitions,
                 **{f"safety/{k}": v for k, v in self.reasons.items()}}  # fmt: skip
 
+    def stopped_stale(self) -> None:
+        """A stop for stale inputs went out (watchdog or decision): hold it from now (:meth:`hold`)."""
+        if not self.lockstep and self.stale_since_ns is None:
+            self.stale_since_ns = self.clock.now_ns()
+
+    def hold(self, stamp_ns: int) -> bool:
+        """True while a stop for stale inputs holds: until an input set stamped after its first stop.
+
+        The watchdog judges the newest decided set's age, and a latency spike (the sim or a node starved
+        of CPU, such as a restarted process starting up) can take it past the stale threshold while a newer
+        set is already on its way or waiting for its last input. That set was captured before the stop:
+        sending it would drive between two stops while the pipeline's inputs are stale. Only data stamped
+        after the stop (the pipeline produced it since) lets the robot move again; a live pipeline delivers
+        it one latency and at most one scan period later, so the hold cannot keep it stopped."""
+        if self.stale_since_ns is None:
+            return False
+        if stamp_ns > self.stale_since_ns:
+            self.stale_since_ns = None
+            return False
+        return True
+
     def watchdog(self) -> None:
         """Outside lockstep, every ``--watchdog-period``: stop while the newest decision's data (its own stamp,
         on the stamp clock) is older than ``input_timeout − period``; else re-send it (module docstring)."""
@@ -194,6 +224,7 @@ class PolicyNode(StampedNode):
         age_s = self.clock.age_s(self.last_stamp_ns) if self.last_stamp_ns is not None else math.inf
         if age_s > self.stale_after_s:
             self.cmd.publish(CmdVel(0.0, 0.0, time.time_ns()))
+            self.stopped_stale()
             self.stops += 1
             self.ctx.health.values["stops"] = self.stops
             self.ctx.health.warn("inputs stale: stopping")

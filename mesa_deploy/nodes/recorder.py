@@ -275,8 +275,20 @@ def setup(ctx: NodeContext) -> Any:
     return spin
 
 
+STANDBY_NODE = "recorder_standby"  # the launcher's warm standby (nodes/launch.py): a node of its own
+
+
+def node_name(argv: list[str]) -> str:
+    """The node's name on ``diagnostics``: the supervisor's name for the process, so its heartbeat is the
+    process's own (``--standby`` starts the launcher's standby; a later role change keeps the name). A
+    process reporting under another node's name looks silent to the supervisor, which kills it as hung
+    after its start-up grace (with the file it took over, unclosed)."""
+    return STANDBY_NODE if "--standby" in argv else "recorder"
+
+
 def main(argv: list[str] | None = None) -> int:
-    return run_node("recorder", argv, add_arguments, setup)
+    argv = sys.argv[1:] if argv is None else argv
+    return run_node(node_name(argv), argv, add_arguments, setup)
 
 
 if __name__ == "__main__":

@@ -64,6 +64,9 @@ def assert_restarted_and_succeeded(run: StackRun, killer: Killer, code: int) -> 
     for k in killer.kills:
         st = run.sup.nodes[k.name]
         assert st.restarts == 1 and st.exits[0] == -9, (k.name, st.exits)
+    # no other node was restarted (the supervisor's hang check hears every node, the standby recorder too)
+    others = {n: st.exits for n, st in run.sup.nodes.items() if n not in killer.names and st.restarts}
+    assert not others, others
     assert code == EXIT_OK, run.node_status
     (res,) = run.results
     assert res.success and res.collisions == 0, res
@@ -121,8 +124,11 @@ def test_killing_sim_policy_and_recorder_stops_the_robot_loses_under_a_second(tm
     assert robot_stop_s <= STOP_BOUND_S + braking_s + 0.2, (robot_stop_s, braking_s)
 
     # recorder: the killed file lacks its footer; recover completes it; ≤ 1 s of what it heard is lost
+    # run.recordings: the killed file, then the standby's take-over file; the restarted recorder stays the
+    # next standby (its file would exist only had it taken over). Every file but the killed one is closed.
     first, second = run.recordings[:2]
-    assert not inspect(first).complete and inspect(second).complete
+    assert second.name == f"{first.stem}.part2.mcap", run.recordings  # the standby's --out
+    assert not inspect(first).complete and all(inspect(p).complete for p in run.recordings[1:]), run.recordings
     fixed = tmp_path / "recovered.mcap"
     assert cli_main(["recover", str(first), str(fixed)]) == 0
     s = inspect(fixed)
