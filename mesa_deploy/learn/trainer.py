@@ -268,6 +268,9 @@ class Trainer:
         k = int(p["load1_samples"])
         p["load1_mean"] = (float(p["load1_mean"]) * k + load) / (k + 1)
         p["load1_samples"], p["load1_max"] = k + 1, max(float(p["load1_max"]), load)
+        self.write_phases()
+
+    def write_phases(self) -> None:
         doc = {"phases": self.phases, "wall_s": self.wall(), "cpus": os.cpu_count(), "threads": self.cfg.threads,
                "collect_backend": self.collector.backend, "collect_workers": self.collector.workers,
                "stopped": self.stopped}
@@ -498,7 +501,7 @@ class Trainer:
         from .curves import plot_curves
 
         plot_curves(self.out / "log.csv", self.out / "curves.png", title=f"{self.cfg.policy} on {self.cfg.scenario.name}")
-        self.phase("total", 0.0)  # phases.json with the final wall time and the stop, if any
+        self.write_phases()  # with the final wall time and the stop, if any
         with (self.out / "summary.json").open("w") as f:
             json.dump({"wall_s": self.wall(), "best": self.best_key, "config": to_dict(self.cfg),
                        "command": self.command, "stopped": self.stopped, "il_epoch": self.il_epoch,
