@@ -123,8 +123,10 @@ def test_nodes_froze_their_start_up_objects_and_the_recorder_yields_the_cpu(two_
     frozen = {name: int(v["gc_frozen"]) for name, v in values.items() if "gc_frozen" in v}
     assert {"sim", "localization", "detector", "planner", "policy", "recorder"} <= set(frozen), frozen
     assert min(frozen.values()) > 10_000, frozen  # every node holds at least numpy's and zenoh's objects
-    assert int(values["recorder"]["nice"]) == min(19, os.nice(0) + 10), values["recorder"]  # 19: the cap
-    assert all("nice" not in v for name, v in values.items() if name != "recorder")
+    recorders = ("recorder", "recorder_standby")  # the active one and the warm standby (its own node name)
+    for name in recorders:
+        assert int(values[name]["nice"]) == min(19, os.nice(0) + 10), values[name]  # 19: the cap
+    assert all("nice" not in v for name, v in values.items() if name not in recorders)
 
 
 def test_same_seed_gives_the_same_messages(two_runs):
