@@ -43,6 +43,7 @@ stack-figures: $(STAMP)
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check mesa_deploy tests tools robot_side
+	$(VENV)/bin/ruff format --check mesa_deploy tests tools robot_side
 	$(PY) -m pytest -q
 
 test-fast: $(STAMP)
@@ -53,6 +54,7 @@ bench: $(STAMP)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check mesa_deploy tests tools robot_side
+	$(VENV)/bin/ruff format --check mesa_deploy tests tools robot_side
 
 clean:
 	rm -rf $(VENV) build *.egg-info

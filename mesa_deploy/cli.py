@@ -21,11 +21,23 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("crowd", "mesa_deploy.policy.cli", "2D crowd world: render an episode"),
     ("train", "mesa_deploy.learn.cli", "imitation + value RL for a crowd policy"),
     ("eval", "mesa_deploy.evaluate.cli", "benchmark: every method on the same seeded test episodes"),
-    ("report", "mesa_deploy.evaluate.cli_report", "benchmark report: docs/benchmark.md and docs/figures from results"),
+    (
+        "report",
+        "mesa_deploy.evaluate.cli_report",
+        "benchmark report: docs/benchmark.md and docs/figures from results",
+    ),
     ("inspect", "mesa_deploy.bus.cli_inspect", "MCAP recording: topics, types, counts, rates, duration"),
     ("recover", "mesa_deploy.bus.cli_recover", "MCAP recording: rewrite a truncated file as a complete one"),
-    ("sim", "mesa_deploy.nodes.cli_sim", "the deployment stack against the pybullet world, with an episode summary"),
-    ("robot", "mesa_deploy.nodes.cli_robot", "the deployment stack driving a TurtleBot3 via zenoh-bridge-ros2dds"),
+    (
+        "sim",
+        "mesa_deploy.nodes.cli_sim",
+        "the deployment stack against the pybullet world, with an episode summary",
+    ),
+    (
+        "robot",
+        "mesa_deploy.nodes.cli_robot",
+        "the deployment stack driving a TurtleBot3 via zenoh-bridge-ros2dds",
+    ),
 ]
 
 

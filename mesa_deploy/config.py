@@ -85,7 +85,9 @@ def _check_value(source: str, field: str, value: Any, tp: Any) -> Any:
     return value
 
 
-def from_mapping(cls: type[T], data: dict[str, Any] | None, *, source: str = "<config>", prefix: str = "") -> T:
+def from_mapping(
+    cls: type[T], data: dict[str, Any] | None, *, source: str = "<config>", prefix: str = ""
+) -> T:
     """Build dataclass ``cls`` from ``data``; unknown keys and wrong types raise :class:`ConfigError`.
 
     >>> from dataclasses import dataclass

@@ -98,9 +98,14 @@ def _outline(geom: ET.Element, where: str) -> np.ndarray:
     a = np.linspace(0.0, 2 * np.pi, 32, endpoint=False)
     if (b := geom.find("box")) is not None:
         sx, sy, sz = _floats(b.get("size"), 3, f"{where} box size")
-        return np.array([[i * sx, j * sy, k * sz] for i in (-0.5, 0.5) for j in (-0.5, 0.5) for k in (-0.5, 0.5)])
+        return np.array(
+            [[i * sx, j * sy, k * sz] for i in (-0.5, 0.5) for j in (-0.5, 0.5) for k in (-0.5, 0.5)]
+        )
     if (c := geom.find("cylinder")) is not None:
-        (r,), (h,) = _floats(c.get("radius"), 1, f"{where} radius"), _floats(c.get("length"), 1, f"{where} length")
+        (r,), (h,) = (
+            _floats(c.get("radius"), 1, f"{where} radius"),
+            _floats(c.get("length"), 1, f"{where} length"),
+        )
         ring = np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
         return np.vstack([np.column_stack([ring, np.full(len(a), z)]) for z in (-h / 2, h / 2)])
     if (s := geom.find("sphere")) is not None:
@@ -136,7 +141,9 @@ def parse_urdf(path: Path | str, name: str) -> RobotDescription:
             j = parent_of.get(link)
             if j is None:
                 raise ConfigError(f"{path}: link {link!r} is not connected to base_footprint")
-            poses[link] = pose(j.find("parent").get("link"), depth + 1) @ _origin(j.find("origin"), f"{path}: joint {j.get('name')!r}")  # type: ignore[union-attr,arg-type]
+            poses[link] = pose(j.find("parent").get("link"), depth + 1) @ _origin(
+                j.find("origin"), f"{path}: joint {j.get('name')!r}"
+            )  # type: ignore[union-attr,arg-type]
         return poses[link]
 
     base = _origin(joint("base_joint").find("origin"), f"{path}: joint 'base_joint'")

@@ -72,7 +72,7 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
         stack.append(n)
         for m in sorted(graph.get(n, ())):
             if state.get(m) == 1:
-                return [*stack[stack.index(m):], m]
+                return [*stack[stack.index(m) :], m]
             if m not in state and (found := visit(m)):
                 return found
         stack.pop()
@@ -113,8 +113,12 @@ def test_algorithm_packages_import_only_their_layer(package):
 def test_package_docstring_and_exports(package):
     mod = importlib.import_module(f"mesa_deploy.{package}")
     doc = (mod.__doc__ or "").strip()
-    assert len(doc.split()) >= 12 and doc != f"{package} subpackage.", f"mesa_deploy.{package} needs a docstring"
+    assert len(doc.split()) >= 12 and doc != f"{package} subpackage.", (
+        f"mesa_deploy.{package} needs a docstring"
+    )
     exported = getattr(mod, "__all__", None)
     assert exported, f"mesa_deploy.{package} has no __all__"
     for name in exported:
-        assert importlib.util.find_spec(f"mesa_deploy.{package}.{name}") is not None or hasattr(mod, name), name
+        assert importlib.util.find_spec(f"mesa_deploy.{package}.{name}") is not None or hasattr(mod, name), (
+            name
+        )

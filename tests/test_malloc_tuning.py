@@ -14,7 +14,9 @@ from mesa_deploy import malloc_tuning
 def test_tune_is_accepted_and_idempotent():
     # in a fresh interpreter, so the result does not depend on which test ran first
     code = "from mesa_deploy import malloc_tuning as m; print(m.tune(), m.tune(), m._done)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.split()
     assert out == ["True", "True", "True"]
 
 

@@ -17,8 +17,12 @@ def python_blocks(text: str) -> list[str]:
 
 
 def test_readme_results_block_is_generated_from_the_benchmark():
-    out = subprocess.run([sys.executable, str(ROOT / "tools" / "readme.py"), "--check"], capture_output=True,
-                         text=True, check=False)
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "tools" / "readme.py"), "--check"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert out.returncode == 0, out.stdout + out.stderr
 
 
@@ -37,8 +41,9 @@ def test_readme_check_sees_a_stale_table(tmp_path, monkeypatch):
 @pytest.mark.slow
 def test_readme_python_example_runs(tmp_path):
     (block,) = python_blocks((ROOT / "README.md").read_text())
-    out = subprocess.run([sys.executable, "-c", block], cwd=tmp_path, capture_output=True, text=True, check=False,
-                         timeout=600)
+    out = subprocess.run(
+        [sys.executable, "-c", block], cwd=tmp_path, capture_output=True, text=True, check=False, timeout=600
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     m = re.fullmatch(r"success (\d\.\d\d), collisions (\d\.\d\d), time (\d+\.\d\d) s", out.stdout.strip())
     assert m, out.stdout

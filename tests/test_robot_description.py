@@ -19,8 +19,12 @@ from mesa_deploy.robot_description import ROBOT_NAMES, parse_urdf, robot_descrip
 
 def test_burger_and_waffle_pi_from_their_urdfs():
     b, w = robot_description("burger"), robot_description("waffle_pi")
-    assert b.scan_xy_yaw == pytest.approx((-0.032, 0.0, 0.0)) and w.scan_xy_yaw == pytest.approx((-0.064, 0.0, 0.0))
-    assert b.scan_xyz == pytest.approx((-0.032, 0.0, 0.182)) and w.scan_xyz == pytest.approx((-0.064, 0.0, 0.132))
+    assert b.scan_xy_yaw == pytest.approx((-0.032, 0.0, 0.0)) and w.scan_xy_yaw == pytest.approx(
+        (-0.064, 0.0, 0.0)
+    )
+    assert b.scan_xyz == pytest.approx((-0.032, 0.0, 0.182)) and w.scan_xyz == pytest.approx(
+        (-0.064, 0.0, 0.132)
+    )
     assert (b.wheel_radius_m, b.wheel_separation_m) == pytest.approx((0.033, 0.160))
     assert (w.wheel_radius_m, w.wheel_separation_m) == pytest.approx((0.033, 0.287))
     # OpenCR turtlebot3_ros2 TurtleBot3Core::begin: r·2π·rpm/60, / turning radius (half the separation)
@@ -51,8 +55,11 @@ def test_defaults_are_the_burger_description():
     assert AmclConfig().sensor_offset_xy_yaw == b.scan_xy_yaw
     assert SafetyConfig().sensor_offset_xy_yaw == b.scan_xy_yaw
     s = SafetyConfig(**safety_limits("burger"))  # what the policy node builds: the firmware's clamps
-    assert (s.max_linear_mps, s.min_linear_mps, s.max_angular_radps) == (b.max_linear_mps, -b.max_linear_mps,
-                                                                         b.max_angular_radps)
+    assert (s.max_linear_mps, s.min_linear_mps, s.max_angular_radps) == (
+        b.max_linear_mps,
+        -b.max_linear_mps,
+        b.max_angular_radps,
+    )
 
 
 def test_waffle_pi_offset_and_limits_change_the_safety_filter():
@@ -72,7 +79,9 @@ def test_waffle_pi_offset_and_limits_change_the_safety_filter():
     assert ww == pytest.approx(w.max_angular_radps)
 
 
-@pytest.mark.parametrize("node", ["localization", "detector", "planner", "map"])  # policy/sim: same base_parser
+@pytest.mark.parametrize(
+    "node", ["localization", "detector", "planner", "map"]
+)  # policy/sim: same base_parser
 def test_every_node_takes_robot(node):
     import importlib
 
@@ -89,16 +98,23 @@ def test_every_node_takes_robot(node):
     assert p.parse_args(req).robot == "burger"
 
 
-@pytest.mark.parametrize("node,call", [("localization", "robot_description(a.robot)"),
-                                       ("detector", "robot_description(ctx.args.robot)"),
-                                       ("policy", "safety_limits(a.robot)")])
+@pytest.mark.parametrize(
+    "node,call",
+    [
+        ("localization", "robot_description(a.robot)"),
+        ("detector", "robot_description(ctx.args.robot)"),
+        ("policy", "safety_limits(a.robot)"),
+    ],
+)
 def test_node_setup_builds_its_config_from_robot(node, call):
     """The node's setup passes its --robot into the config it builds (AmclConfig, detector offset,
     SafetyConfig); with the description tested above, waffle_pi's −0.064 m reaches the filter, the detector
     and the safety filter."""
     import mesa_deploy.nodes
 
-    tree = ast.parse((Path(mesa_deploy.nodes.__file__).parent / f"{node}.py").read_text())  # no import (torch)
+    tree = ast.parse(
+        (Path(mesa_deploy.nodes.__file__).parent / f"{node}.py").read_text()
+    )  # no import (torch)
     setup = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "setup")
     calls = {ast.unparse(n) for n in ast.walk(setup) if isinstance(n, ast.Call)}
     assert call in calls
@@ -110,8 +126,10 @@ def test_sim_tf_static_uses_the_scenario_model():
     from mesa_deploy.nodes.runtime import NodeContext, base_parser
     from mesa_deploy.nodes.sim import FIRMWARE_LIMITS, SimPublisher
 
-    assert FIRMWARE_LIMITS["waffle_pi"] == (robot_description("waffle_pi").max_linear_mps,
-                                            robot_description("waffle_pi").max_angular_radps)
+    assert FIRMWARE_LIMITS["waffle_pi"] == (
+        robot_description("waffle_pi").max_linear_mps,
+        robot_description("waffle_pi").max_angular_radps,
+    )
     port = free_loopback_port()
     got: list = []
     with Bus(hub_settings(port)) as hub, Bus(node_settings(port)) as bus:
@@ -123,7 +141,9 @@ def test_sim_tf_static_uses_the_scenario_model():
         while not got and time.monotonic() < deadline:
             time.sleep(0.02)
     tr = {t.child_frame_id: t for t in got[0].transforms}
-    assert tr["base_scan"].translation_m.x == pytest.approx(-0.064) and tr["base_scan"].translation_m.z == pytest.approx(0.122)
+    assert tr["base_scan"].translation_m.x == pytest.approx(-0.064) and tr[
+        "base_scan"
+    ].translation_m.z == pytest.approx(0.122)
     assert tr["base_link"].translation_m.z == pytest.approx(0.010)
 
 

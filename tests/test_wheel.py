@@ -18,8 +18,20 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SKIP = shutil.ignore_patterns(".git", ".venv", "runs", "build", "dist", "*.egg-info", "__pycache__", ".hypothesis",
-                              ".pytest_cache", ".ruff_cache", "*.whl", "*.mcap")
+SKIP = shutil.ignore_patterns(
+    ".git",
+    ".venv",
+    "runs",
+    "build",
+    "dist",
+    "*.egg-info",
+    "__pycache__",
+    ".hypothesis",
+    ".pytest_cache",
+    ".ruff_cache",
+    "*.whl",
+    "*.mcap",
+)
 
 PROBE = """
 import json, mesa_deploy, mesa_deploy.resources as r
@@ -47,18 +59,47 @@ def run(cmd: list[str], cwd: Path, timeout: float = 300) -> subprocess.Completed
 def test_wheel_installs_and_runs_from_another_folder(tmp_path):
     src = tmp_path / "src"
     shutil.copytree(ROOT, src, ignore=SKIP)
-    run([sys.executable, "-m", "pip", "wheel", ".", "--no-deps", "--no-build-isolation", "-q", "-w",
-         str(tmp_path / "dist")], cwd=src)
+    run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            ".",
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(tmp_path / "dist"),
+        ],
+        cwd=src,
+    )
     (wheel,) = (tmp_path / "dist").glob("mesa_deploy-*.whl")
 
     venv = tmp_path / "venv"
     run([sys.executable, "-m", "venv", "--without-pip", str(venv)], cwd=tmp_path)
     py = venv / "bin" / "python"
-    purelib = Path(run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                       cwd=tmp_path).stdout.strip())
+    purelib = Path(
+        run(
+            [str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], cwd=tmp_path
+        ).stdout.strip()
+    )
     (purelib / "_borrowed_deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
-    run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "--no-deps", "--no-index", str(wheel)],
-        cwd=tmp_path)
+    run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "--python",
+            str(py),
+            "install",
+            "-q",
+            "--no-deps",
+            "--no-index",
+            str(wheel),
+        ],
+        cwd=tmp_path,
+    )
 
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
@@ -74,6 +115,23 @@ def test_wheel_installs_and_runs_from_another_folder(tmp_path):
 
     cli = venv / "bin" / "mesa-deploy"
     assert "--map" in run([str(cli), "sim", "--help"], cwd=elsewhere).stdout
-    out = run([str(cli), "crowd", "render", "--scenario", "grouped-10", "--n-humans", "3", "--time-limit", "2",
-               "--size", "96", "--no-progress", "--out", "episode.png"], cwd=elsewhere)
+    out = run(
+        [
+            str(cli),
+            "crowd",
+            "render",
+            "--scenario",
+            "grouped-10",
+            "--n-humans",
+            "3",
+            "--time-limit",
+            "2",
+            "--size",
+            "96",
+            "--no-progress",
+            "--out",
+            "episode.png",
+        ],
+        cwd=elsewhere,
+    )
     assert (elsewhere / "episode.png").stat().st_size > 0, out.stdout

@@ -49,19 +49,19 @@ MAPS: dict[str, dict] = {
         "resolution_m": 0.05,
         "wall_m": 0.15,
         "free": [
-            (0.0, -1.5, 16.0, 1.5),     # the corridor
-            (3.0, -2.1, 4.2, -1.5),     # south alcove 1 (0.6 m deep)
-            (9.5, -2.1, 10.5, -1.5),    # south alcove 2
-            (6.0, 1.5, 7.0, 2.0),       # north alcove
-            (1.0, 1.65, 4.5, 4.5),      # north room A
-            (2.0, 1.5, 3.0, 1.65),      # door of room A (1.0 m)
-            (10.0, 1.65, 14.0, 4.5),    # north room B
-            (12.0, 1.5, 13.0, 1.65),    # door of room B
-            (5.5, -4.5, 8.5, -1.65),    # south room C
-            (7.0, -1.65, 8.0, -1.5),    # door of room C
+            (0.0, -1.5, 16.0, 1.5),  # the corridor
+            (3.0, -2.1, 4.2, -1.5),  # south alcove 1 (0.6 m deep)
+            (9.5, -2.1, 10.5, -1.5),  # south alcove 2
+            (6.0, 1.5, 7.0, 2.0),  # north alcove
+            (1.0, 1.65, 4.5, 4.5),  # north room A
+            (2.0, 1.5, 3.0, 1.65),  # door of room A (1.0 m)
+            (10.0, 1.65, 14.0, 4.5),  # north room B
+            (12.0, 1.5, 13.0, 1.65),  # door of room B
+            (5.5, -4.5, 8.5, -1.65),  # south room C
+            (7.0, -1.65, 8.0, -1.5),  # door of room C
         ],
         "solid": [
-            (8.7, 1.2, 9.0, 1.5),       # wall column sticking 0.3 m into the corridor
+            (8.7, 1.2, 9.0, 1.5),  # wall column sticking 0.3 m into the corridor
         ],
         "circle": [],
     },
@@ -72,11 +72,7 @@ MAPS: dict[str, dict] = {
         "resolution_m": 0.05,
         "wall_m": 0.15,
         "free": [(0.0, 0.0, 14.0, 10.0)],
-        "solid": [
-            (x - 0.25, y - 0.25, x + 0.25, y + 0.25)
-            for x in (3.5, 7.0, 10.5)
-            for y in (3.3, 6.7)
-        ],
+        "solid": [(x - 0.25, y - 0.25, x + 0.25, y + 0.25) for x in (3.5, 7.0, 10.5) for y in (3.3, 6.7)],
         "circle": [(5.25, 8.6, 0.3), (8.75, 1.4, 0.3)],
     },
     # Office: a 2 m corridor along x with four rooms on each side, each behind a 1 m door.
@@ -103,12 +99,29 @@ MAPS: dict[str, dict] = {
         "free": [(0.0, 0.0, 14.0, 10.0), (14.0, 3.9, 15.2, 5.6)],  # the atrium and an exit niche
         "solid": [(6.6, 9.6, 7.2, 10.0), (0.0, 4.7, 0.4, 5.3)],  # wall columns
         "circle": [
-            (2.9, 2.1, 0.25), (5.5, 2.4, 0.3), (8.5, 2.0, 0.2), (11.1, 2.3, 0.35),
-            (2.6, 5.1, 0.3), (5.8, 4.8, 0.2), (8.3, 5.2, 0.35), (11.4, 4.9, 0.25),
-            (3.0, 7.9, 0.2), (5.6, 7.6, 0.35), (8.6, 7.9, 0.25), (11.2, 7.7, 0.3),
+            (2.9, 2.1, 0.25),
+            (5.5, 2.4, 0.3),
+            (8.5, 2.0, 0.2),
+            (11.1, 2.3, 0.35),
+            (2.6, 5.1, 0.3),
+            (5.8, 4.8, 0.2),
+            (8.3, 5.2, 0.35),
+            (11.4, 4.9, 0.25),
+            (3.0, 7.9, 0.2),
+            (5.6, 7.6, 0.35),
+            (8.6, 7.9, 0.25),
+            (11.2, 7.7, 0.3),
         ],
-        "slam": {"seed": 7, "wall_cells": (1.5, 3.5), "shell_cells": 1.5, "ragged": 0.25, "grey": 0.04,
-                 "speckles": 8, "keep_clear": [(1.2, 1.2), (12.8, 8.6)], "keep_clear_m": 0.8},
+        "slam": {
+            "seed": 7,
+            "wall_cells": (1.5, 3.5),
+            "shell_cells": 1.5,
+            "ragged": 0.25,
+            "grey": 0.04,
+            "speckles": 8,
+            "keep_clear": [(1.2, 1.2), (12.8, 8.6)],
+            "keep_clear_m": 0.8,
+        },
     },
     # SLAM-like: a cluttered store room (12 m x 8 m) with shelves, tables, boxes and bins, doors to a
     # corridor on the west and on the east; passages between the furniture are 0.8-1.5 m wide.
@@ -118,26 +131,37 @@ MAPS: dict[str, dict] = {
         "resolution_m": 0.05,
         "wall_m": 0.15,
         "free": [
-            (0.0, 0.0, 12.0, 8.0),          # the room
-            (-1.7, 2.2, -0.3, 6.6),         # west corridor
-            (-0.35, 3.5, 0.05, 4.5),        # west door (1.0 m)
-            (12.3, 0.6, 13.7, 7.2),         # east corridor
-            (11.95, 1.1, 12.35, 2.0),       # east door (0.9 m)
+            (0.0, 0.0, 12.0, 8.0),  # the room
+            (-1.7, 2.2, -0.3, 6.6),  # west corridor
+            (-0.35, 3.5, 0.05, 4.5),  # west door (1.0 m)
+            (12.3, 0.6, 13.7, 7.2),  # east corridor
+            (11.95, 1.1, 12.35, 2.0),  # east door (0.9 m)
         ],
         "solid": [
-            (1.0, 7.55, 3.6, 8.0), (4.4, 7.55, 7.0, 8.0),   # shelves on the north wall (0.45 m deep)
-            (6.0, 0.0, 9.0, 0.45),                          # shelf on the south wall
-            (3.0, 3.0, 3.45, 6.2),                          # free-standing shelf
-            (4.6, 3.1, 6.2, 3.9),                           # table
-            (8.0, 5.0, 9.6, 5.8),                           # table
-            (1.7, 1.6, 2.2, 2.1), (7.1, 1.5, 7.7, 2.1),     # boxes
-            (9.9, 2.7, 10.4, 3.2), (9.0, 3.4, 9.4, 3.8),
+            (1.0, 7.55, 3.6, 8.0),
+            (4.4, 7.55, 7.0, 8.0),  # shelves on the north wall (0.45 m deep)
+            (6.0, 0.0, 9.0, 0.45),  # shelf on the south wall
+            (3.0, 3.0, 3.45, 6.2),  # free-standing shelf
+            (4.6, 3.1, 6.2, 3.9),  # table
+            (8.0, 5.0, 9.6, 5.8),  # table
+            (1.7, 1.6, 2.2, 2.1),
+            (7.1, 1.5, 7.7, 2.1),  # boxes
+            (9.9, 2.7, 10.4, 3.2),
+            (9.0, 3.4, 9.4, 3.8),
             (5.2, 5.6, 5.8, 6.2),
-            (11.2, 3.8, 12.0, 6.0),                         # desk at the east wall
+            (11.2, 3.8, 12.0, 6.0),  # desk at the east wall
         ],
         "circle": [(4.2, 1.2, 0.2), (10.8, 7.2, 0.25), (6.9, 4.8, 0.18)],  # bins, a plant
-        "slam": {"seed": 11, "wall_cells": (1.5, 3.5), "shell_cells": 1.5, "ragged": 0.25, "grey": 0.04,
-                 "speckles": 6, "keep_clear": [(0.8, 4.0), (10.6, 6.5)], "keep_clear_m": 0.8},
+        "slam": {
+            "seed": 11,
+            "wall_cells": (1.5, 3.5),
+            "shell_cells": 1.5,
+            "ragged": 0.25,
+            "grey": 0.04,
+            "speckles": 6,
+            "keep_clear": [(0.8, 4.0), (10.6, 6.5)],
+            "keep_clear_m": 0.8,
+        },
     },
 }
 
@@ -232,7 +256,9 @@ def _slam_like(desc: dict, free: np.ndarray, solid: np.ndarray, X: np.ndarray, Y
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("names", nargs="*", default=sorted(MAPS), help=f"maps to build (default all: {sorted(MAPS)})")
+    parser.add_argument(
+        "names", nargs="*", default=sorted(MAPS), help=f"maps to build (default all: {sorted(MAPS)})"
+    )
     parser.add_argument("--out", type=Path, default=Path(__file__).resolve().parents[1] / "maps")
     args = parser.parse_args(argv)
     for name in args.names:
@@ -246,6 +272,3 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
-
-
-

@@ -84,11 +84,13 @@ def stack_block(report: str) -> str:
     keep = [header.index(c) for c in STACK_COLUMNS]
     labels = [{"collisions (episodes)": "collisions"}.get(c, c) for c in STACK_COLUMNS]
     out = ["| " + " | ".join(labels) + " |", "|" + "---|" * len(STACK_COLUMNS)]
-    for line in lines[i + 2:]:
+    for line in lines[i + 2 :]:
         if not line.startswith("|"):
             break
         cells = [c.strip() for c in line.strip("|").split("|")]
-        cells[header.index("collisions (episodes)")] = cells[header.index("collisions (episodes)")].split(" (")[0]
+        cells[header.index("collisions (episodes)")] = cells[header.index("collisions (episodes)")].split(
+            " ("
+        )[0]
         out.append("| " + " | ".join(cells[k] for k in keep) + " |")
     return "\n".join(out)
 
@@ -96,12 +98,28 @@ def stack_block(report: str) -> str:
 def demo_block() -> str:
     with tempfile.TemporaryDirectory(prefix="mesa-readme-") as tmp:
         out = subprocess.run(
-            [str(Path(sys.executable).with_name("mesa-deploy")), "sim", "--map", "corridor", "--episodes", "1",
-             "--run-dir", tmp, "--no-record"], capture_output=True, text=True, check=False, cwd=ROOT)
+            [
+                str(Path(sys.executable).with_name("mesa-deploy")),
+                "sim",
+                "--map",
+                "corridor",
+                "--episodes",
+                "1",
+                "--run-dir",
+                tmp,
+                "--no-record",
+            ],
+            capture_output=True,
+            text=True,
+            check=False,
+            cwd=ROOT,
+        )
     lines = out.stdout.splitlines()
     start = next((i for i, line in enumerate(lines) if line.lstrip().startswith("ep ")), None)
     if out.returncode not in (0, 1) or start is None:
-        raise SystemExit(f"error: the demo failed (rc {out.returncode}):\n{out.stdout[-2000:]}{out.stderr[-2000:]}")
+        raise SystemExit(
+            f"error: the demo failed (rc {out.returncode}):\n{out.stdout[-2000:]}{out.stderr[-2000:]}"
+        )
     keep = [line for line in lines[start:] if not line.startswith(("recording:", "logs:"))]
     return "```\n" + "\n".join(keep).rstrip() + "\n```"
 
@@ -124,8 +142,10 @@ def main(argv: list[str] | None = None) -> int:
     new = replace_block(new, "stack", stack_block(STACK_BENCHMARK.read_text()))
     if a.check:
         if new != text:
-            print(f"{README}: the results or stack block differs from {BENCHMARK} / {STACK_BENCHMARK}; "
-                  "run python tools/readme.py")
+            print(
+                f"{README}: the results or stack block differs from {BENCHMARK} / {STACK_BENCHMARK}; "
+                "run python tools/readme.py"
+            )
             return 1
         return 0
     if a.demo:

@@ -96,7 +96,9 @@ class Codec:
         try:
             return self.typestore.types[msgtype]
         except KeyError:
-            raise CodecError(f"unknown message type {msgtype!r} in the {self.distro.value} typestore") from None
+            raise CodecError(
+                f"unknown message type {msgtype!r} in the {self.distro.value} typestore"
+            ) from None
 
     def new(self, msgtype: str, **fields: Any) -> Any:
         """Build a rosbags message with every field not given set to its zero value.
@@ -165,11 +167,15 @@ class Codec:
         self.msg_class(msgtype)
         data = bytes(payload)
         if len(data) < CDR_HEADER_LEN or data[0] != 0 or data[1] not in _CDR_KINDS:
-            raise CodecError(f"{msgtype}: not a CDR payload (header {data[:CDR_HEADER_LEN].hex() or 'empty'})")
+            raise CodecError(
+                f"{msgtype}: not a CDR payload (header {data[:CDR_HEADER_LEN].hex() or 'empty'})"
+            )
         try:
             msg = self.typestore.deserialize_cdr(data, msgtype)
         except Exception as exc:  # SerdeError, and anything else a corrupted payload may provoke
-            raise CodecError(f"cannot decode {msgtype} ({len(data)} bytes): {type(exc).__name__}: {exc}") from exc
+            raise CodecError(
+                f"cannot decode {msgtype} ({len(data)} bytes): {type(exc).__name__}: {exc}"
+            ) from exc
         # rosbags (>= 0.11) bounds-checks every read and rejects a payload longer than the message
         # plus alignment padding; tests/bus/test_bus_codec.py pins that behaviour.
         return msg
@@ -202,4 +208,3 @@ def _cached_codec(distro: Distro) -> Codec:
 def get_codec(distro: str | Distro = Distro.HUMBLE) -> Codec:
     """Shared :class:`Codec` for ``distro`` (built once per process)."""
     return _cached_codec(parse_distro(distro))
-

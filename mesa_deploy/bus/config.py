@@ -103,7 +103,9 @@ class ZenohSettings:
     namespace: str = ""  # key prefix, e.g. "robot1" → key "robot1/scan"
     distro: str = "humble"  # ROS 2 message definitions: "humble" or "jazzy"
     allow_non_loopback: bool = False  # set only for endpoints the user gave explicitly
-    rmw: str = "bridge"  # key scheme: "bridge" (zenoh-bridge-ros2dds) or "zenoh" (rmw_zenoh_cpp, bus/rmw_zenoh.py)
+    rmw: str = (
+        "bridge"  # key scheme: "bridge" (zenoh-bridge-ros2dds) or "zenoh" (rmw_zenoh_cpp, bus/rmw_zenoh.py)
+    )
     domain_id: int = 0  # ROS_DOMAIN_ID of the robot (rmw "zenoh" keys and liveliness tokens)
 
     def __post_init__(self) -> None:
@@ -181,7 +183,11 @@ class ZenohSettings:
             explicit = self._explicit_keys
             for key, value in resolved.to_json().items():
                 current = json.loads(conf.get_json(key))
-                if key in explicit or current is None or (key == "listen/endpoints" and isinstance(current, dict)):
+                if (
+                    key in explicit
+                    or current is None
+                    or (key == "listen/endpoints" and isinstance(current, dict))
+                ):
                     _insert(conf, key, value if key in explicit else defaults[key], path)
             apply_overlay(conf, self.config_overlay)
             _check_tls_endpoints(conf, path)
@@ -270,23 +276,59 @@ def node_settings(port: int, base: ZenohSettings | None = None) -> ZenohSettings
 def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``--connect/--listen/--config/--namespace/--mode/--distro/--multicast-scouting``."""
     g = parser.add_argument_group("bus (zenoh)")
-    g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
-                   help="zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
-    g.add_argument("--listen", action="append", default=None, metavar="ENDPOINT",
-                   help="zenoh endpoint to listen on (repeatable; default tcp/127.0.0.1:0)")
-    g.add_argument("--config", dest="zenoh_config", default=None, metavar="FILE",
-                   help="zenoh JSON5 config file (TLS, access control, ...); flags above override it")
-    g.add_argument("--config-overlay", dest="zenoh_overlay", default=None, metavar="FILE",
-                   help="JSON file of zenoh keys set over --config (the launcher's per-run credential)")
+    g.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)",
+    )
+    g.add_argument(
+        "--listen",
+        action="append",
+        default=None,
+        metavar="ENDPOINT",
+        help="zenoh endpoint to listen on (repeatable; default tcp/127.0.0.1:0)",
+    )
+    g.add_argument(
+        "--config",
+        dest="zenoh_config",
+        default=None,
+        metavar="FILE",
+        help="zenoh JSON5 config file (TLS, access control, ...); flags above override it",
+    )
+    g.add_argument(
+        "--config-overlay",
+        dest="zenoh_overlay",
+        default=None,
+        metavar="FILE",
+        help="JSON file of zenoh keys set over --config (the launcher's per-run credential)",
+    )
     g.add_argument("--namespace", default="", help="topic namespace, e.g. robot1 → key robot1/scan")
-    g.add_argument("--mode", dest="zenoh_mode", choices=MODES, default=None,
-                   help="zenoh mode (default: the --config file's, else peer)")
-    g.add_argument("--distro", choices=("humble", "jazzy"), default="humble",
-                   help="ROS 2 message definitions (jazzy: cmd_vel is TwistStamped)")
-    g.add_argument("--multicast-scouting", action="store_true",
-                   help="enable UDP multicast discovery on the LAN (off by default)")
-    g.add_argument("--rmw", choices=("bridge", "zenoh"), default="bridge",
-                   help="robot-side key scheme: zenoh-bridge-ros2dds (default) or rmw_zenoh_cpp")
+    g.add_argument(
+        "--mode",
+        dest="zenoh_mode",
+        choices=MODES,
+        default=None,
+        help="zenoh mode (default: the --config file's, else peer)",
+    )
+    g.add_argument(
+        "--distro",
+        choices=("humble", "jazzy"),
+        default="humble",
+        help="ROS 2 message definitions (jazzy: cmd_vel is TwistStamped)",
+    )
+    g.add_argument(
+        "--multicast-scouting",
+        action="store_true",
+        help="enable UDP multicast discovery on the LAN (off by default)",
+    )
+    g.add_argument(
+        "--rmw",
+        choices=("bridge", "zenoh"),
+        default="bridge",
+        help="robot-side key scheme: zenoh-bridge-ros2dds (default) or rmw_zenoh_cpp",
+    )
     g.add_argument("--domain", dest="domain_id", type=int, default=0,
                    help="ROS_DOMAIN_ID of the robot (with --rmw zenoh)")  # fmt: skip
 
@@ -361,7 +403,9 @@ def expand_env(value: str, path: Path | str, field: str, *, secret: bool = False
         name = m.group(1) or m.group(2)
         if name not in os.environ:
             shown = "<hidden>" if secret else repr(value)
-            raise ConfigError(f"{path}: {field} = {shown} needs environment variable {name}, which is not set")
+            raise ConfigError(
+                f"{path}: {field} = {shown} needs environment variable {name}, which is not set"
+            )
         return os.environ[name]
 
     return _ENV_RE.sub(sub, value)
@@ -409,7 +453,9 @@ def load_zenoh_file(path: Path | str, namespace: str = "") -> Any:
     rules = json.loads(conf.get_json("access_control/rules"))
     if ns and rules:
         for rule in rules:
-            rule["key_exprs"] = [k if k.startswith(ns + "/") else f"{ns}/{k}" for k in rule.get("key_exprs", [])]
+            rule["key_exprs"] = [
+                k if k.startswith(ns + "/") else f"{ns}/{k}" for k in rule.get("key_exprs", [])
+            ]
         _insert(conf, "access_control/rules", rules, path)
     return conf
 
@@ -432,10 +478,14 @@ def _check_tls_endpoints(conf: Any, path: Path) -> None:
         if any(str(e).startswith("tls/") for e in eps):
             for f in fields:
                 if not tls.get(f):
-                    raise ConfigError(f"{path}: {key} has a tls/ endpoint but transport/link/tls/{f} is not set")
+                    raise ConfigError(
+                        f"{path}: {key} has a tls/ endpoint but transport/link/tls/{f} is not set"
+                    )
 
 
-def stack_key_exprs(namespace: str = "", distro: str = "humble", rmw: str = "bridge", domain_id: int = 0) -> list[str]:
+def stack_key_exprs(
+    namespace: str = "", distro: str = "humble", rmw: str = "bridge", domain_id: int = 0
+) -> list[str]:
     """The zenoh keys of every topic of the stack (mesa_deploy/bus/topics.py), for ACL allow-lists.
 
     ``rmw="zenoh"``: rmw_zenoh's keys with the type hash open, and its liveliness key space."""
@@ -444,6 +494,8 @@ def stack_key_exprs(namespace: str = "", distro: str = "humble", rmw: str = "bri
     if rmw == "zenoh":
         from .rmw_zenoh import topic_key_any_hash
 
-        keys = [topic_key_any_hash(domain_id, t.name, t.msgtype, namespace) for t in topic_table(distro).values()]
+        keys = [
+            topic_key_any_hash(domain_id, t.name, t.msgtype, namespace) for t in topic_table(distro).values()
+        ]
         return keys + [f"@ros2_lv/{domain_id}/**"]
     return [key_for(t, namespace) for t in topic_table(distro).values()]

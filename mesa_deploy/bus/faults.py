@@ -57,7 +57,9 @@ class FaultConfig:
             if not (v >= 0.0 and v < 60.0):
                 raise ConfigError(f"FaultConfig: field '{k}' must be in [0, 60) s, got {v!r}")
         if isinstance(self.topics, str) or not all(isinstance(t, str) and t for t in self.topics):
-            raise ConfigError(f"FaultConfig: field 'topics' must be a tuple of non-empty patterns, got {self.topics!r}")
+            raise ConfigError(
+                f"FaultConfig: field 'topics' must be a tuple of non-empty patterns, got {self.topics!r}"
+            )
 
     @property
     def enabled(self) -> bool:

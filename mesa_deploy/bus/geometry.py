@@ -43,7 +43,9 @@ class Quat:
     @property
     def yaw_rad(self) -> float:
         """Heading about +z in (-π, π] (ZYX Euler yaw)."""
-        return math.atan2(2.0 * (self.w * self.z + self.x * self.y), 1.0 - 2.0 * (self.y * self.y + self.z * self.z))
+        return math.atan2(
+            2.0 * (self.w * self.z + self.x * self.y), 1.0 - 2.0 * (self.y * self.y + self.z * self.z)
+        )
 
 
 @dataclass(frozen=True)
@@ -90,7 +92,9 @@ def header(codec: Codec, stamp_ns: int, frame_id: str) -> Any:
     if not -(2**31) <= sec < 2**31:
         raise CodecError(f"stamp_ns={stamp_ns} is outside ROS time (int32 seconds)")
     t = codec.typestore.types
-    return t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec), frame_id=frame_id)
+    return t["std_msgs/msg/Header"](
+        stamp=t["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec), frame_id=frame_id
+    )
 
 
 def stamp_from_ros(stamp: Any) -> int:
@@ -117,14 +121,20 @@ def pose_to_ros(codec: Codec, pose: Pose) -> Any:
 
 def pose_from_ros(msg: Any) -> Pose:
     p, q = msg.position, msg.orientation
-    return Pose(Vec3(float(p.x), float(p.y), float(p.z)), Quat(float(q.x), float(q.y), float(q.z), float(q.w)))
+    return Pose(
+        Vec3(float(p.x), float(p.y), float(p.z)), Quat(float(q.x), float(q.y), float(q.z), float(q.w))
+    )
 
 
 def poses_to_ros(codec: Codec, poses: Any, name: str) -> list[Any]:
     """``(N, 7)`` rows → list of geometry_msgs/Pose."""
     arr = as_array(poses, np.float64, (-1, 7), name)
     t = codec.typestore.types
-    point, quat, pose = t["geometry_msgs/msg/Point"], t["geometry_msgs/msg/Quaternion"], t["geometry_msgs/msg/Pose"]
+    point, quat, pose = (
+        t["geometry_msgs/msg/Point"],
+        t["geometry_msgs/msg/Quaternion"],
+        t["geometry_msgs/msg/Pose"],
+    )
     return [
         pose(position=point(x=r[0], y=r[1], z=r[2]), orientation=quat(x=r[3], y=r[4], z=r[5], w=r[6]))
         for r in arr.tolist()
@@ -134,7 +144,15 @@ def poses_to_ros(codec: Codec, poses: Any, name: str) -> list[Any]:
 def poses_from_ros(msgs: list[Any]) -> np.ndarray:
     """List of geometry_msgs/Pose → ``(N, 7)`` float64."""
     rows = [
-        (m.position.x, m.position.y, m.position.z, m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w)
+        (
+            m.position.x,
+            m.position.y,
+            m.position.z,
+            m.orientation.x,
+            m.orientation.y,
+            m.orientation.z,
+            m.orientation.w,
+        )
         for m in msgs
     ]
     return np.array(rows, dtype=np.float64).reshape(len(rows), 7)

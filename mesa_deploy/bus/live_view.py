@@ -69,7 +69,9 @@ class FoxgloveSink:
     def _channel(self, topic_name: str, msgtype: str) -> Any:
         ch = self._channels.get(topic_name)
         if ch is None:
-            schema = self._fg.Schema(name=msgtype, encoding="ros2msg", data=self.codec.msgdef(msgtype).encode())
+            schema = self._fg.Schema(
+                name=msgtype, encoding="ros2msg", data=self.codec.msgdef(msgtype).encode()
+            )
             ch = self._fg.Channel(topic_name, schema=schema, message_encoding="cdr")
             self._channels[topic_name] = ch
         return ch

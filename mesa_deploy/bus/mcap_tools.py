@@ -80,7 +80,9 @@ class McapSummary:
         if self.complete:
             state = "complete"
         else:
-            kind = "DAMAGED" if self.skipped_records > int(self.error.startswith("truncated")) else "TRUNCATED"
+            kind = (
+                "DAMAGED" if self.skipped_records > int(self.error.startswith("truncated")) else "TRUNCATED"
+            )
             skipped = f"; {self.skipped_records} damaged records ({self.skipped_bytes} bytes) skipped"
             state = f"{kind} ({self.error}{skipped if kind == 'DAMAGED' else ''}); run `mesa-deploy recover`"
         lines = [
@@ -150,7 +152,12 @@ def _parse(data: bytes | mmap.mmap, pos: int) -> tuple[int, list[object]]:
         return end, list(breakup_chunk(Chunk.read(body), validate_crc=True))
     if op == Opcode.MESSAGE:
         return end, [Message.read(body, length)]
-    reader = {Opcode.HEADER: Header, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel, Opcode.FOOTER: Footer}.get(op)
+    reader = {
+        Opcode.HEADER: Header,
+        Opcode.SCHEMA: Schema,
+        Opcode.CHANNEL: Channel,
+        Opcode.FOOTER: Footer,
+    }.get(op)
     return end, [reader.read(body)] if reader is not None else []
 
 
@@ -317,7 +324,9 @@ def _write_recovered(stream: BinaryIO, src: Path, header: Header | None, schemas
         channel_topic[cid] = summary.topics.setdefault(ch.topic, TopicSummary(ch.topic, name))
     for rec in iter_valid_records(src):
         if isinstance(rec, Message) and rec.channel_id in channel_ids:
-            writer.add_message(channel_ids[rec.channel_id], rec.log_time, rec.data, rec.publish_time, rec.sequence)
+            writer.add_message(
+                channel_ids[rec.channel_id], rec.log_time, rec.data, rec.publish_time, rec.sequence
+            )
             ts = channel_topic[rec.channel_id]
             ts.first_ns = rec.log_time if ts.count == 0 else min(ts.first_ns, rec.log_time)
             ts.last_ns = max(ts.last_ns, rec.log_time)

@@ -126,7 +126,8 @@ class Odometry:
             header=header(codec, self.stamp_ns, self.frame_id),
             child_frame_id=self.child_frame_id,
             pose=t["geometry_msgs/msg/PoseWithCovariance"](
-                pose=pose_to_ros(codec, self.pose), covariance=_cov(self.pose_covariance, "Odometry.pose_covariance")
+                pose=pose_to_ros(codec, self.pose),
+                covariance=_cov(self.pose_covariance, "Odometry.pose_covariance"),
             ),
             twist=t["geometry_msgs/msg/TwistWithCovariance"](
                 twist=t["geometry_msgs/msg/Twist"](
@@ -212,14 +213,18 @@ class OccupancyGrid:
             map_load_time=header(codec, self.map_load_time_ns, "").stamp, resolution=self.resolution_m,
             width=grid.shape[1], height=grid.shape[0], origin=pose_to_ros(codec, self.origin),
         )  # fmt: skip
-        return t[self.MSGTYPE](header=header(codec, self.stamp_ns, self.frame_id), info=info, data=grid.ravel())
+        return t[self.MSGTYPE](
+            header=header(codec, self.stamp_ns, self.frame_id), info=info, data=grid.ravel()
+        )
 
     @classmethod
     def from_ros(cls, msg: Any) -> OccupancyGrid:
         w, h = int(msg.info.width), int(msg.info.height)
         flat = np.asarray(msg.data, np.int8)
         if flat.size != w * h:
-            raise CodecError(f"OccupancyGrid: data has {flat.size} cells but width*height = {w}*{h} = {w * h}")
+            raise CodecError(
+                f"OccupancyGrid: data has {flat.size} cells but width*height = {w}*{h} = {w * h}"
+            )
         return cls(
             stamp_from_ros(msg.header.stamp), msg.header.frame_id, float(msg.info.resolution),
             pose_from_ros(msg.info.origin), flat.reshape(h, w), stamp_from_ros(msg.info.map_load_time),
@@ -240,7 +245,8 @@ class PoseWithCovarianceStamped:
     def to_ros(self, codec: Codec) -> Any:
         t = codec.typestore.types
         pwc = t["geometry_msgs/msg/PoseWithCovariance"](
-            pose=pose_to_ros(codec, self.pose), covariance=_cov(self.covariance, "PoseWithCovarianceStamped.covariance")
+            pose=pose_to_ros(codec, self.pose),
+            covariance=_cov(self.covariance, "PoseWithCovarianceStamped.covariance"),
         )
         return t[self.MSGTYPE](header=header(codec, self.stamp_ns, self.frame_id), pose=pwc)
 
@@ -282,7 +288,8 @@ class PoseArray:
 
     def to_ros(self, codec: Codec) -> Any:
         return codec.msg_class(self.MSGTYPE)(
-            header=header(codec, self.stamp_ns, self.frame_id), poses=poses_to_ros(codec, self.poses, "PoseArray.poses")
+            header=header(codec, self.stamp_ns, self.frame_id),
+            poses=poses_to_ros(codec, self.poses, "PoseArray.poses"),
         )
 
     @classmethod
@@ -312,12 +319,17 @@ class Path:
     def to_ros(self, codec: Codec) -> Any:
         t = codec.typestore.types
         hdr = header(codec, self.stamp_ns, self.frame_id)
-        stamped = [t["geometry_msgs/msg/PoseStamped"](header=hdr, pose=p) for p in poses_to_ros(codec, self.poses, "Path.poses")]
+        stamped = [
+            t["geometry_msgs/msg/PoseStamped"](header=hdr, pose=p)
+            for p in poses_to_ros(codec, self.poses, "Path.poses")
+        ]
         return t[self.MSGTYPE](header=hdr, poses=stamped)
 
     @classmethod
     def from_ros(cls, msg: Any) -> Path:
-        return cls(stamp_from_ros(msg.header.stamp), msg.header.frame_id, poses_from_ros([p.pose for p in msg.poses]))
+        return cls(
+            stamp_from_ros(msg.header.stamp), msg.header.frame_id, poses_from_ros([p.pose for p in msg.poses])
+        )
 
 
 @dataclass(frozen=True)
@@ -362,20 +374,27 @@ class CmdVel:
     def to_ros(self, codec: Codec) -> Any:
         t = codec.typestore.types
         twist = t["geometry_msgs/msg/Twist"](
-            linear=vec3_to_ros(codec, Vec3(self.v_mps, 0.0, 0.0)), angular=vec3_to_ros(codec, Vec3(0.0, 0.0, self.w_radps))
+            linear=vec3_to_ros(codec, Vec3(self.v_mps, 0.0, 0.0)),
+            angular=vec3_to_ros(codec, Vec3(0.0, 0.0, self.w_radps)),
         )
         if codec.distro is Distro.JAZZY:
-            return t["geometry_msgs/msg/TwistStamped"](header=header(codec, self.stamp_ns, self.frame_id), twist=twist)
+            return t["geometry_msgs/msg/TwistStamped"](
+                header=header(codec, self.stamp_ns, self.frame_id), twist=twist
+            )
         return twist
 
     @classmethod
     def from_ros(cls, msg: Any) -> CmdVel:
         if hasattr(msg, "header"):  # TwistStamped
-            return cls(msg.twist.linear.x, msg.twist.angular.z, stamp_from_ros(msg.header.stamp), msg.header.frame_id)
+            return cls(
+                msg.twist.linear.x, msg.twist.angular.z, stamp_from_ros(msg.header.stamp), msg.header.frame_id
+            )
         return cls(msg.linear.x, msg.angular.z, 0, "")
 
 
-def encode_cmd_vel(v_mps: float, w_radps: float, stamp_ns: int, distro: str | Distro = Distro.HUMBLE) -> bytes:
+def encode_cmd_vel(
+    v_mps: float, w_radps: float, stamp_ns: int, distro: str | Distro = Distro.HUMBLE
+) -> bytes:
     """cmd_vel payload for ``distro`` (Twist on Humble, TwistStamped on Jazzy), frame base_footprint."""
     return encode(CmdVel(v_mps, w_radps, stamp_ns), get_codec(distro))
 
@@ -438,7 +457,10 @@ def record_class(msgtype: str) -> type:
         CodecError: no record class exists for ``msgtype``.
     """
     for cls in RECORD_TYPES:
-        if msgtype in (getattr(cls, "MSGTYPE", None), CmdVel.msgtype_for(Distro.JAZZY) if cls is CmdVel else None):
+        if msgtype in (
+            getattr(cls, "MSGTYPE", None),
+            CmdVel.msgtype_for(Distro.JAZZY) if cls is CmdVel else None,
+        ):
             return cls
     raise CodecError(f"no bus record for message type {msgtype!r}")
 

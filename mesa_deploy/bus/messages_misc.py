@@ -49,7 +49,11 @@ class TrackedHumans:
         vel = as_array(self.velocities_mps, np.float64, (n, 2), "TrackedHumans.velocities_mps")
         rad = as_array(self.radii_m, np.float64, (n,), "TrackedHumans.radii_m")
         t = codec.typestore.types
-        human, point, vec = t["mesa_msgs/msg/TrackedHuman"], t["geometry_msgs/msg/Point"], t["geometry_msgs/msg/Vector3"]
+        human, point, vec = (
+            t["mesa_msgs/msg/TrackedHuman"],
+            t["geometry_msgs/msg/Point"],
+            t["geometry_msgs/msg/Vector3"],
+        )
         humans = [
             human(id=i, position=point(x=p[0], y=p[1], z=0.0), velocity=vec(x=v[0], y=v[1], z=0.0), radius=r)
             for i, p, v, r in zip(ids.tolist(), pos.tolist(), vel.tolist(), rad.tolist())

@@ -92,7 +92,9 @@ class Publisher:
         best_effort = topic.qos.reliability == "best_effort" and not lossless
         opts: dict[str, Any] = {
             "encoding": self._encoding,
-            "congestion_control": zenoh.CongestionControl.DROP if best_effort else zenoh.CongestionControl.BLOCK,
+            "congestion_control": zenoh.CongestionControl.DROP
+            if best_effort
+            else zenoh.CongestionControl.BLOCK,
             "priority": zenoh.Priority.INTERACTIVE_HIGH if topic.qos.express else zenoh.Priority.DATA,
             "express": topic.qos.express,
             "reliability": zenoh.Reliability.BEST_EFFORT if best_effort else zenoh.Reliability.RELIABLE,
@@ -329,7 +331,9 @@ class Bus:
         self._subscriptions.append(sub)
         return sub
 
-    def subscribe_raw(self, key_expr: str, callback: Callable[..., None], *, with_attachment: bool = False) -> Subscription:
+    def subscribe_raw(
+        self, key_expr: str, callback: Callable[..., None], *, with_attachment: bool = False
+    ) -> Subscription:
         """``callback(key, payload, encoding)`` for every sample matching ``key_expr`` (e.g. ``"**"``);
         ``with_attachment``: ``callback(key, payload, encoding, attachment)`` (bytes or None)."""
         sub = Subscription(None, key_expr)

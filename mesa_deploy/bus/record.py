@@ -22,9 +22,15 @@ from .recorder import BusRecorder, McapRecorder, RecorderConfig
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="MCAP file to write")
-    parser.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: until signalled)")
-    parser.add_argument("--flush-period", type=float, default=RecorderConfig.flush_period_s,
-                        help="seconds between forced chunk flushes (data lost on SIGKILL is at most this)")
+    parser.add_argument(
+        "--duration", type=float, default=0.0, help="stop after this many seconds (0: until signalled)"
+    )
+    parser.add_argument(
+        "--flush-period",
+        type=float,
+        default=RecorderConfig.flush_period_s,
+        help="seconds between forced chunk flushes (data lost on SIGKILL is at most this)",
+    )
     parser.add_argument("--ready-file", default=None,
                         help="touch this file once subscribed (lets a launcher or test wait for it)")  # fmt: skip
     add_zenoh_arguments(parser)
@@ -56,7 +62,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m mesa_deploy.bus.record", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m mesa_deploy.bus.record", description=__doc__.splitlines()[0]
+    )
     add_arguments(parser)
     args = parser.parse_args(argv)
     try:

@@ -70,14 +70,18 @@ class McapRecorder:
         self.codec = codec or get_codec()
         self.config = config or RecorderConfig()
         if self.config.compression not in _COMPRESSION:
-            raise MesaError(f"recorder compression {self.config.compression!r} is not one of {sorted(_COMPRESSION)}")
+            raise MesaError(
+                f"recorder compression {self.config.compression!r} is not one of {sorted(_COMPRESSION)}"
+            )
         self._own_stream = not hasattr(output, "write")
         try:
             self._stream: Any = open(output, "wb") if self._own_stream else output  # type: ignore[arg-type]  # noqa: SIM115
         except OSError as exc:
             raise MesaError(f"{output}: cannot open for writing ({exc.strerror or exc})") from exc
         self._writer = Writer(
-            self._stream, chunk_size=self.config.chunk_size_bytes, compression=_COMPRESSION[self.config.compression]
+            self._stream,
+            chunk_size=self.config.chunk_size_bytes,
+            compression=_COMPRESSION[self.config.compression],
         )
         self._writer.start(profile="ros2", library=LIBRARY)
         self._stream.flush()  # magic + header on disk at once: the file is valid MCAP from the start
@@ -110,7 +114,9 @@ class McapRecorder:
                 name=msgtype, encoding="ros2msg", data=self.codec.msgdef(msgtype).encode()
             )
         row = self._table.get(topic_name.lstrip("/"))
-        metadata = {"offered_qos_profiles": _qos_yaml(row)} if row is not None and row.msgtype == msgtype else {}
+        metadata = (
+            {"offered_qos_profiles": _qos_yaml(row)} if row is not None and row.msgtype == msgtype else {}
+        )
         cid = self._writer.register_channel(
             topic=topic_name, message_encoding="cdr", schema_id=self._schemas[msgtype], metadata=metadata
         )
@@ -218,7 +224,9 @@ class BusRecorder:
         self._recent: dict[str, collections.deque[tuple[int, bytes]]] = {}
         ns = bus.settings.namespace
         self._namespace = ns
-        self.subscription = bus.subscribe_raw(f"{ns}/**" if ns else "**", self._on_sample, with_attachment=True)
+        self.subscription = bus.subscribe_raw(
+            f"{ns}/**" if ns else "**", self._on_sample, with_attachment=True
+        )
 
     def feed(self, key: str, payload: bytes, encoding: str, attachment: bytes | None = None,
              log_time_ns: int | None = None) -> None:  # fmt: skip

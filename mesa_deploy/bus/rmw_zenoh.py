@@ -196,8 +196,10 @@ def entity_token(kind: str, domain_id: int, zid: str, node_id: int, entity_id: i
     if kind not in ("MP", "MS"):
         raise ConfigError(f"token kind {kind!r} is not MP or MS")
     ns = "/" + namespace.strip("/") if namespace.strip("/") else "/"
-    return (f"{ADMIN_SPACE}/{domain_id}/{zid}/{node_id}/{entity_id}/{kind}/%/{mangle(ns)}/{node_name}/"
-            f"{mangle(_topic_name(topic, namespace))}/{dds_type_name(msgtype)}/{type_hash(msgtype, distro)}/{qos}")
+    return (
+        f"{ADMIN_SPACE}/{domain_id}/{zid}/{node_id}/{entity_id}/{kind}/%/{mangle(ns)}/{node_name}/"
+        f"{mangle(_topic_name(topic, namespace))}/{dds_type_name(msgtype)}/{type_hash(msgtype, distro)}/{qos}"
+    )
 
 
 def parse_entity_token(key: str) -> dict[str, str] | None:
@@ -218,7 +220,9 @@ def attachment(seq: int, stamp_ns: int, gid: bytes) -> bytes:
     (zenoh serialisation: little-endian integers, the GID with its LEB128 length 16)."""
     if len(gid) != 16:
         raise ConfigError(f"rmw_zenoh GID must be 16 bytes, got {len(gid)}")
-    return seq.to_bytes(8, "little", signed=True) + stamp_ns.to_bytes(8, "little", signed=True) + b"\x10" + gid
+    return (
+        seq.to_bytes(8, "little", signed=True) + stamp_ns.to_bytes(8, "little", signed=True) + b"\x10" + gid
+    )
 
 
 def gid_of(token: str) -> bytes:

@@ -46,8 +46,17 @@ GUARDED: dict[str, str] = {"cmd_vel": "policy", "goal_pose": "sim", "initialpose
 # What a role may not send on another role's key: data, its deletion, and a reply to a query for it.
 GUARDED_MESSAGES: tuple[str, ...] = ("put", "delete", "reply")
 # Everything a local process may do otherwise (zenoh 1.10 ACL message kinds).
-ALL_MESSAGES: tuple[str, ...] = ("put", "delete", "declare_subscriber", "query", "declare_queryable", "reply",
-                                 "liveliness_token", "liveliness_query", "declare_liveliness_subscriber")
+ALL_MESSAGES: tuple[str, ...] = (
+    "put",
+    "delete",
+    "declare_subscriber",
+    "query",
+    "declare_queryable",
+    "reply",
+    "liveliness_token",
+    "liveliness_query",
+    "declare_liveliness_subscriber",
+)
 
 
 def role_of(node: str) -> str:
@@ -77,7 +86,9 @@ class RunCredentials:
 
     @classmethod
     def generate(cls) -> RunCredentials:
-        return cls(run_id=secrets.token_hex(4), passwords=tuple((r, secrets.token_urlsafe(24)) for r in ROLES))
+        return cls(
+            run_id=secrets.token_hex(4), passwords=tuple((r, secrets.token_urlsafe(24)) for r in ROLES)
+        )
 
     def user(self, role: str) -> str:
         return f"mesa-{role}-{self.run_id}"
@@ -103,7 +114,9 @@ class RunCredentials:
                                         "messages": list(ALL_MESSAGES), "key_exprs": ["**"]}]  # fmt: skip
         subjects, policies = [], []
         for role in ROLES:
-            keys = [k for topic, owner in owners.items() if owner != role for k in guarded_keys(settings, topic)]
+            keys = [
+                k for topic, owner in owners.items() if owner != role for k in guarded_keys(settings, topic)
+            ]
             rules.append({"id": f"run-not-{role}", "permission": "deny", "flows": ["ingress"],
                           "messages": list(GUARDED_MESSAGES), "key_exprs": sorted(set(keys))})  # fmt: skip
             subjects.append({"id": f"run-{role}", "usernames": [self.user(role)], "link_protocols": ["tcp"],
@@ -112,7 +125,9 @@ class RunCredentials:
                              "subjects": [f"run-{role}"]})  # fmt: skip
         acl: dict[str, Any] = {"enabled": True, "default_permission": "allow"}
         if settings.config_file:
-            base = json.loads(load_zenoh_file(settings.config_file, settings.namespace).get_json("access_control"))
+            base = json.loads(
+                load_zenoh_file(settings.config_file, settings.namespace).get_json("access_control")
+            )
             if base.get("enabled"):
                 acl["default_permission"] = base.get("default_permission") or "deny"
                 rules += base.get("rules") or []
@@ -120,7 +135,9 @@ class RunCredentials:
                 policies += base.get("policies") or []
         return {**acl, "rules": rules, "subjects": subjects, "policies": policies}
 
-    def write(self, run_dir: Path | str, settings: ZenohSettings | None = None, cmd_topic: str = "cmd_vel") -> dict[str, Path]:
+    def write(
+        self, run_dir: Path | str, settings: ZenohSettings | None = None, cmd_topic: str = "cmd_vel"
+    ) -> dict[str, Path]:
         """Write the dictionary and every overlay (0600 in a 0700 folder); returns :meth:`files`.
 
         Raises:
@@ -144,7 +161,9 @@ class RunCredentials:
                     "transport": {"auth": {"usrpwd": {"user": self.user(role), "password": self.password(role)}}},
                     "access_control": {"enabled": False}}))  # fmt: skip
         except OSError as exc:
-            raise ConfigError(f"{d}: cannot write the run's zenoh credentials ({exc.strerror or exc})") from exc
+            raise ConfigError(
+                f"{d}: cannot write the run's zenoh credentials ({exc.strerror or exc})"
+            ) from exc
         return files
 
     def hub_base(self, base: ZenohSettings, run_dir: Path | str) -> ZenohSettings:

@@ -49,7 +49,9 @@ class BusTrace:
         if phase == "start":
             self._gc_start = time.monotonic_ns()
         else:
-            self.add(("gc", f"gen{info['generation']}", info["collected"], self._gc_start, time.monotonic_ns()))
+            self.add(
+                ("gc", f"gen{info['generation']}", info["collected"], self._gc_start, time.monotonic_ns())
+            )
 
     def add(self, event: tuple) -> None:
         with self._lock:

@@ -10,6 +10,16 @@ robot policies (they live in :mod:`mesa_deploy.policy`) and imports no transport
 """
 
 __all__ = [
-    "geometry", "orca", "orca_lp", "orca_planes", "presets", "render", "reward", "rollout", "scenarios",
-    "social_force", "warning_zone", "world",
+    "geometry",
+    "orca",
+    "orca_lp",
+    "orca_planes",
+    "presets",
+    "render",
+    "reward",
+    "rollout",
+    "scenarios",
+    "social_force",
+    "warning_zone",
+    "world",
 ]

@@ -67,4 +67,3 @@ def segment_segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1:
         np.minimum(point_segment_distance(q0, p0, p1), point_segment_distance(q1, p0, p1)),
     )
     return np.where(segments_intersect(p0, p1, q0, q1), 0.0, d)
-

@@ -61,8 +61,14 @@ from .orca_lp import solve_velocity
 from .orca_planes import agent_halfplane, obstacle_lines
 
 __all__ = [
-    "OrcaConfig", "box_polygons", "obstacle_edges", "orca_velocities", "orca_velocities_unchecked", "preferred_velocities",
-    "segment_edges", "simulate_orca",
+    "OrcaConfig",
+    "box_polygons",
+    "obstacle_edges",
+    "orca_velocities",
+    "orca_velocities_unchecked",
+    "preferred_velocities",
+    "segment_edges",
+    "simulate_orca",
 ]
 
 
@@ -280,7 +286,9 @@ def obstacle_edges(polygons) -> np.ndarray:
     for poly in polygons:
         v = np.asarray(poly, dtype=np.float64)
         if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 1 or not np.isfinite(v).all():
-            raise ValueError(f"obstacle_edges: each polygon must be a finite (K >= 1, 2) array, got {v.shape}")
+            raise ValueError(
+                f"obstacle_edges: each polygon must be a finite (K >= 1, 2) array, got {v.shape}"
+            )
         k = v.shape[0]
         if k <= 2:
             e = segment_edges(np.concatenate([v[0], v[-1]])[None])
@@ -292,8 +300,20 @@ def obstacle_edges(polygons) -> np.ndarray:
         # leftOf(prev, this, next) = det(prev - next, this - prev) >= 0
         a, c = prv - nxt, v - prv
         convex = (a[:, 0] * c[:, 1] - a[:, 1] * c[:, 0] >= 0.0).astype(np.float64)
-        rows.append(np.concatenate([v, nxt, u, np.roll(u, 1, axis=0), np.roll(u, -1, axis=0),
-                                    convex[:, None], np.roll(convex, -1)[:, None]], axis=-1))
+        rows.append(
+            np.concatenate(
+                [
+                    v,
+                    nxt,
+                    u,
+                    np.roll(u, 1, axis=0),
+                    np.roll(u, -1, axis=0),
+                    convex[:, None],
+                    np.roll(convex, -1)[:, None],
+                ],
+                axis=-1,
+            )
+        )
     if not rows:
         return np.zeros((0, EDGE_COLUMNS))
     return np.concatenate(rows, axis=0)
@@ -378,8 +398,9 @@ def orca_velocities(
             walls = walls[None]
         walls = _as_array("walls", walls, (None, None, 4))
         if walls.shape[0] not in (1, n_batch):
-            raise ValueError(f"orca_velocities: walls must have shape (W, 4) or ({n_batch}, W, 4), "
-                             f"got {walls.shape}")
+            raise ValueError(
+                f"orca_velocities: walls must have shape (W, 4) or ({n_batch}, W, 4), got {walls.shape}"
+            )
         edges = segment_edges(walls)
     if obstacles is not None:
         obstacles = np.asarray(obstacles, dtype=np.float64)
@@ -387,14 +408,21 @@ def orca_velocities(
             obstacles = obstacles[None]
         obstacles = _as_array("obstacles", obstacles, (None, None, EDGE_COLUMNS))
         if obstacles.shape[0] not in (1, n_batch):
-            raise ValueError(f"orca_velocities: obstacles must have shape (E, {EDGE_COLUMNS}) or "
-                             f"({n_batch}, E, {EDGE_COLUMNS}), got {obstacles.shape}")
+            raise ValueError(
+                f"orca_velocities: obstacles must have shape (E, {EDGE_COLUMNS}) or "
+                f"({n_batch}, E, {EDGE_COLUMNS}), got {obstacles.shape}"
+            )
         if edges.shape[1] == 0:
             edges = obstacles
         else:
             rows = max(edges.shape[0], obstacles.shape[0])
-            edges = np.concatenate([np.broadcast_to(edges, (rows,) + edges.shape[1:]),
-                                    np.broadcast_to(obstacles, (rows,) + obstacles.shape[1:])], axis=1)
+            edges = np.concatenate(
+                [
+                    np.broadcast_to(edges, (rows,) + edges.shape[1:]),
+                    np.broadcast_to(obstacles, (rows,) + obstacles.shape[1:]),
+                ],
+                axis=1,
+            )
     if extra_pos is None:
         if extra_vel is not None or extra_radius is not None or extra_active is not None:
             raise ValueError("orca_velocities: extra_vel/extra_radius/extra_active given without extra_pos")
@@ -443,8 +471,12 @@ def orca_velocities_unchecked(
     if extra is None:
         extra = _NO_EXTRA_CACHE.get(n_batch)
         if extra is None:
-            extra = (np.empty((n_batch, 0, 2)), np.empty((n_batch, 0, 2)), np.empty((n_batch, 0)),
-                     np.empty((n_batch, 0), np.bool_))
+            extra = (
+                np.empty((n_batch, 0, 2)),
+                np.empty((n_batch, 0, 2)),
+                np.empty((n_batch, 0)),
+                np.empty((n_batch, 0), np.bool_),
+            )
             _NO_EXTRA_CACHE[n_batch] = extra
     out = np.empty(pos.shape)
     return _orca_kernel(

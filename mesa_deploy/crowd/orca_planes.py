@@ -191,8 +191,9 @@ def obstacle_halfplane(
         qy = lines[j, 1]
         ex = lines[j, 2]
         ey = lines[j, 3]
-        if ((c1x - qx) * ey - (c1y - qy) * ex - r_tau >= -COVERED_EPS
-                and (c2x - qx) * ey - (c2y - qy) * ex - r_tau >= -COVERED_EPS):
+        if (c1x - qx) * ey - (c1y - qy) * ex - r_tau >= -COVERED_EPS and (c2x - qx) * ey - (
+            c2y - qy
+        ) * ex - r_tau >= -COVERED_EPS:
             return n_lines
     d1 = p1x * p1x + p1y * p1y
     d2 = p2x * p2x + p2y * p2y

@@ -32,7 +32,9 @@ def tb3_world() -> WorldConfig:
     footprint circle is ≈ 0.105 m; 0.2 m adds a safety margin). Humans see the robot (as people in a real
     corridor do): a 0.22 m/s robot cannot escape humans walking at up to 0.8 m/s who ignore it."""
     return WorldConfig(
-        robot=RobotConfig(radius_m=0.2, v_pref_mps=0.22, kinematics="unicycle", w_max_radps=2.84, visible=True)
+        robot=RobotConfig(
+            radius_m=0.2, v_pref_mps=0.22, kinematics="unicycle", w_max_radps=2.84, visible=True
+        )
     )
 
 
@@ -40,6 +42,12 @@ def tb3_scenario() -> ScenarioConfig:
     """Walking-speed groups for a 0.22 m/s robot: 8 m crossing (the paper's real run), 60 s limit, 0–10 humans
     per episode (deployment sees anything from an empty corridor to a crowd)."""
     return ScenarioConfig(
-        name="grouped-10", n_humans_min=0, human_radius_m=(0.2, 0.35), human_speed_mps=(0.3, 0.8), time_limit_s=60.0,
-        robot_start=(0.0, -4.0), robot_goal=(0.0, 4.0), robot_radius_m=0.2,
+        name="grouped-10",
+        n_humans_min=0,
+        human_radius_m=(0.2, 0.35),
+        human_speed_mps=(0.3, 0.8),
+        time_limit_s=60.0,
+        robot_start=(0.0, -4.0),
+        robot_goal=(0.0, 4.0),
+        robot_radius_m=0.2,
     )

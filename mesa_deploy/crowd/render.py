@@ -30,7 +30,16 @@ from .world import OUTCOME_NAMES, CrowdState
 
 OUT_EXTENSIONS = (".gif", ".mp4", ".png")
 _GROUP_COLOURS = (
-    "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf",
+    "#1f77b4",
+    "#ff7f0e",
+    "#2ca02c",
+    "#d62728",
+    "#9467bd",
+    "#8c564b",
+    "#e377c2",
+    "#7f7f7f",
+    "#bcbd22",
+    "#17becf",
 )  # fmt: skip  (matplotlib's tab10)
 _ROBOT_COLOUR = "#ffd400"
 
@@ -87,36 +96,68 @@ def _finite_walls(walls: np.ndarray) -> np.ndarray:
     return walls[np.all(np.isfinite(walls), axis=1)]
 
 
-def scene_from_trajectory(traj: Trajectory, b: int, robot_radius_m: float, zone_cfg: WarningZoneConfig,
-                          label: str = "") -> tuple[Scene, list[Frame]]:
+def scene_from_trajectory(
+    traj: Trajectory, b: int, robot_radius_m: float, zone_cfg: WarningZoneConfig, label: str = ""
+) -> tuple[Scene, list[Frame]]:
     """Scene and frames (one per recorded instant up to the end of episode ``b``) of a rollout."""
     act = traj.human_active[b]
     n_steps = int(traj.steps[b])
-    scene = Scene(robot_radius_m, traj.robot_start[b], traj.robot_goal[b], traj.human_radius[b, act],
-                  traj.human_group[b, act], _finite_walls(traj.walls[b]), zone_cfg, label)
+    scene = Scene(
+        robot_radius_m,
+        traj.robot_start[b],
+        traj.robot_goal[b],
+        traj.human_radius[b, act],
+        traj.human_group[b, act],
+        _finite_walls(traj.walls[b]),
+        zone_cfg,
+        label,
+    )
     frames = []
     final = OUTCOME_NAMES[int(traj.outcome[b])]
     for t in range(n_steps + 1):
-        frames.append(Frame(
-            t_s=t * traj.dt_s,
-            robot_pos=traj.robot_pos[t, b],
-            robot_theta=float(traj.robot_theta[t, b]),
-            robot_path=traj.robot_pos[: t + 1, b],
-            human_pos=traj.human_pos[t, b][act],
-            human_vel=traj.human_vel[t, b][act],
-            outcome=final if t == n_steps else "running",
-        ))
+        frames.append(
+            Frame(
+                t_s=t * traj.dt_s,
+                robot_pos=traj.robot_pos[t, b],
+                robot_theta=float(traj.robot_theta[t, b]),
+                robot_path=traj.robot_pos[: t + 1, b],
+                human_pos=traj.human_pos[t, b][act],
+                human_vel=traj.human_vel[t, b][act],
+                outcome=final if t == n_steps else "running",
+            )
+        )
     return scene, frames
 
 
-def scene_from_state(state: CrowdState, b: int, robot_radius_m: float, zone_cfg: WarningZoneConfig,
-                     robot_path: np.ndarray, label: str = "") -> tuple[Scene, Frame]:
+def scene_from_state(
+    state: CrowdState,
+    b: int,
+    robot_radius_m: float,
+    zone_cfg: WarningZoneConfig,
+    robot_path: np.ndarray,
+    label: str = "",
+) -> tuple[Scene, Frame]:
     """Scene and current frame of episode ``b`` of a live batch state (the gymnasium adapter's render)."""
     act = state.human_active[b]
-    scene = Scene(robot_radius_m, state.robot_start[b], state.robot_goal[b], state.human_radius[b, act],
-                  state.human_group[b, act], _finite_walls(state.walls[b]), zone_cfg, label)
-    frame = Frame(float(state.t_s[b]), state.robot_pos[b], float(state.robot_theta[b]), robot_path,
-                  state.human_pos[b][act], state.human_vel[b][act], OUTCOME_NAMES[int(state.outcome[b])])
+    scene = Scene(
+        robot_radius_m,
+        state.robot_start[b],
+        state.robot_goal[b],
+        state.human_radius[b, act],
+        state.human_group[b, act],
+        _finite_walls(state.walls[b]),
+        zone_cfg,
+        label,
+    )
+    frame = Frame(
+        float(state.t_s[b]),
+        state.robot_pos[b],
+        float(state.robot_theta[b]),
+        robot_path,
+        state.human_pos[b][act],
+        state.human_vel[b][act],
+        OUTCOME_NAMES[int(state.outcome[b])],
+    )
     return scene, frame
 
 
@@ -142,7 +183,9 @@ def _title(scene: Scene, frame: Frame, final_outcome: str, final_time_s: float) 
 class EpisodeCanvas:
     """A figure with one artist per object; :meth:`draw` moves them to a frame (no re-layout per frame)."""
 
-    def __init__(self, scene: Scene, extent: tuple[float, float, float, float], cfg: RenderConfig = RenderConfig()):
+    def __init__(
+        self, scene: Scene, extent: tuple[float, float, float, float], cfg: RenderConfig = RenderConfig()
+    ):
         self.scene, self.cfg = scene, cfg
         inch = cfg.size_px / cfg.dpi
         self.fig = Figure(figsize=(inch, inch), dpi=cfg.dpi)
@@ -163,8 +206,9 @@ class EpisodeCanvas:
         self.zones = []
         if cfg.show_zones:
             for i in range(n):
-                poly = Polygon(np.zeros((3, 2)), closed=True, fc=colours[i], ec=colours[i], alpha=cfg.zone_alpha,
-                               lw=0.5)
+                poly = Polygon(
+                    np.zeros((3, 2)), closed=True, fc=colours[i], ec=colours[i], alpha=cfg.zone_alpha, lw=0.5
+                )
                 ax.add_patch(poly)
                 self.zones.append(poly)
         self.humans = []
@@ -189,8 +233,9 @@ class EpisodeCanvas:
         for i, poly in enumerate(self.zones):
             poly.set_xy(sector_polygon(frame.human_pos[i], float(heading[i]), float(r_wz[i]), float(ang[i])))
         self.robot.center = (float(frame.robot_pos[0]), float(frame.robot_pos[1]))
-        tip = frame.robot_pos + self.scene.robot_radius_m * np.array([np.cos(frame.robot_theta),
-                                                                      np.sin(frame.robot_theta)])
+        tip = frame.robot_pos + self.scene.robot_radius_m * np.array(
+            [np.cos(frame.robot_theta), np.sin(frame.robot_theta)]
+        )
         self.heading.set_data([frame.robot_pos[0], tip[0]], [frame.robot_pos[1], tip[1]])
         self.path.set_data(frame.robot_path[:, 0], frame.robot_path[:, 1])
         self.title.set_text(title)
@@ -201,8 +246,12 @@ class EpisodeCanvas:
         return np.asarray(self.canvas.buffer_rgba())[..., :3].copy()
 
 
-def frame_rgb(scene: Scene, frame: Frame, extent: tuple[float, float, float, float] | None = None,
-              cfg: RenderConfig = RenderConfig()) -> np.ndarray:
+def frame_rgb(
+    scene: Scene,
+    frame: Frame,
+    extent: tuple[float, float, float, float] | None = None,
+    cfg: RenderConfig = RenderConfig(),
+) -> np.ndarray:
     """One frame as an (H, W, 3) uint8 image; ``extent`` defaults to :func:`arena_extent` of this frame."""
     if extent is None:
         extent = arena_extent(scene, [frame.human_pos, frame.robot_path], cfg.margin_m)
@@ -215,15 +264,25 @@ def check_out_path(path: str | Path) -> Path:
     """Validate an output path's extension (``.gif``, ``.mp4``, ``.png``); raises :class:`ConfigError`."""
     path = Path(path)
     if path.suffix.lower() not in OUT_EXTENSIONS:
-        raise ConfigError(f"--out {str(path)!r}: unknown extension {path.suffix!r}; use one of {list(OUT_EXTENSIONS)}")
+        raise ConfigError(
+            f"--out {str(path)!r}: unknown extension {path.suffix!r}; use one of {list(OUT_EXTENSIONS)}"
+        )
     return path
 
 
-def _animate(scene: Scene, frames: list[Frame], path: Path, fps: float, cfg: RenderConfig,
-             progress: Callable[[int], None] | None) -> None:
+def _animate(
+    scene: Scene,
+    frames: list[Frame],
+    path: Path,
+    fps: float,
+    cfg: RenderConfig,
+    progress: Callable[[int], None] | None,
+) -> None:
     from matplotlib import animation, rcParams
 
-    extent = arena_extent(scene, [np.stack([f.human_pos for f in frames]), frames[-1].robot_path], cfg.margin_m)
+    extent = arena_extent(
+        scene, [np.stack([f.human_pos for f in frames]), frames[-1].robot_path], cfg.margin_m
+    )
     canvas = EpisodeCanvas(scene, extent, cfg)
     if path.suffix.lower() == ".mp4":
         import imageio_ffmpeg
@@ -237,7 +296,9 @@ def _animate(scene: Scene, frames: list[Frame], path: Path, fps: float, cfg: Ren
     final = frames[-1]
     with writer.saving(canvas.fig, str(path), dpi=cfg.dpi):
         for k, frame in enumerate(frames):
-            canvas.draw(frame, _title(scene, frame, final.outcome if k == len(frames) - 1 else "running", final.t_s))
+            canvas.draw(
+                frame, _title(scene, frame, final.outcome if k == len(frames) - 1 else "running", final.t_s)
+            )
             writer.grab_frame()
             if progress is not None:
                 progress(1)
@@ -245,17 +306,29 @@ def _animate(scene: Scene, frames: list[Frame], path: Path, fps: float, cfg: Ren
 
 def _summary(scene: Scene, frames: list[Frame], path: Path, cfg: RenderConfig, path_length_m: float) -> None:
     """Static PNG: every human's track, the robot's path with time marks, the final frame on top."""
-    extent = arena_extent(scene, [np.stack([f.human_pos for f in frames]), frames[-1].robot_path], cfg.margin_m)
+    extent = arena_extent(
+        scene, [np.stack([f.human_pos for f in frames]), frames[-1].robot_path], cfg.margin_m
+    )
     canvas = EpisodeCanvas(scene, extent, cfg)
     ax = canvas.ax
     tracks = np.stack([f.human_pos for f in frames])  # (T, N, 2)
     for i, g in enumerate(scene.human_group):
         ax.plot(tracks[:, i, 0], tracks[:, i, 1], color=group_colour(g), lw=1.0, alpha=0.6)
-        ax.add_patch(Circle(tuple(tracks[0, i]), float(scene.human_radius[i]), fc="none", ec=group_colour(g),
-                            lw=0.6, ls=":"))
+        ax.add_patch(
+            Circle(
+                tuple(tracks[0, i]),
+                float(scene.human_radius[i]),
+                fc="none",
+                ec=group_colour(g),
+                lw=0.6,
+                ls=":",
+            )
+        )
     every = max(1, round(2.0 / max(frames[1].t_s - frames[0].t_s, 1e-9))) if len(frames) > 1 else 1
     for f in frames[::every]:
-        ax.add_patch(Circle(tuple(f.robot_pos), scene.robot_radius_m, fc=_ROBOT_COLOUR, ec="k", lw=0.4, alpha=0.35))
+        ax.add_patch(
+            Circle(tuple(f.robot_pos), scene.robot_radius_m, fc=_ROBOT_COLOUR, ec="k", lw=0.4, alpha=0.35)
+        )
         ax.annotate(f"{f.t_s:.0f}", tuple(f.robot_pos), fontsize=6, ha="center", va="center")
     final = frames[-1]
     head = f"{scene.label}\n" if scene.label else ""
@@ -263,8 +336,16 @@ def _summary(scene: Scene, frames: list[Frame], path: Path, cfg: RenderConfig, p
     canvas.fig.savefig(str(path), dpi=cfg.dpi)
 
 
-def render_episode(scene: Scene, frames: list[Frame], path: str | Path, *, fps: float, path_length_m: float,
-                   cfg: RenderConfig = RenderConfig(), progress: Callable[[int], None] | None = None) -> Path:
+def render_episode(
+    scene: Scene,
+    frames: list[Frame],
+    path: str | Path,
+    *,
+    fps: float,
+    path_length_m: float,
+    cfg: RenderConfig = RenderConfig(),
+    progress: Callable[[int], None] | None = None,
+) -> Path:
     """Write an episode to ``path``: ``.gif`` / ``.mp4`` animation (one image per frame at ``fps``) or a
     ``.png`` summary. Creates the parent directory. Raises :class:`ConfigError` for a bad extension or fps."""
     path = check_out_path(path)

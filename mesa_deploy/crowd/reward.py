@@ -76,7 +76,9 @@ def reward_terms(
     if cfg.route_only_outside_wz:
         route = np.where(intruding, 0.0, route)
     gap = np.maximum(min_gap, 0.0)
-    discomfort = np.where(min_gap < cfg.discomfort_dist_m, cfg.discomfort_gain * (gap - cfg.discomfort_dist_m), 0.0)
+    discomfort = np.where(
+        min_gap < cfg.discomfort_dist_m, cfg.discomfort_gain * (gap - cfg.discomfort_dist_m), 0.0
+    )
     navigation = np.where(reached, cfg.goal_reward, 0.0) + np.where(collided, cfg.collision_penalty, 0.0)
     timeout = np.where(timed_out, cfg.timeout_penalty, 0.0)
     return RewardTerms(warning, route, discomfort, navigation, timeout)

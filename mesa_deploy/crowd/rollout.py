@@ -68,7 +68,13 @@ def rollout(
     state = reset(cfg, episodes)
     if max_steps is None:
         max_steps = int(np.ceil(state.time_limit_s.max() / cfg.dt_s)) + 1
-    rp, rv, rt, hp, hv = [state.robot_pos], [state.robot_vel], [state.robot_theta], [state.human_pos], [state.human_vel]
+    rp, rv, rt, hp, hv = (
+        [state.robot_pos],
+        [state.robot_vel],
+        [state.robot_theta],
+        [state.human_pos],
+        [state.human_vel],
+    )
     alive, rew, gap, wz, inc = [], [], [], [], []
     for _ in range(max_steps):
         if state.done.all():
@@ -81,7 +87,12 @@ def rollout(
         state, info = step(cfg, state, action)
         rp.append(state.robot_pos), rv.append(state.robot_vel), rt.append(state.robot_theta)
         hp.append(state.human_pos), hv.append(state.human_vel)
-        rew.append(info.reward), gap.append(info.min_gap), wz.append(info.min_wz_gap), inc.append(info.path_increment)
+        (
+            rew.append(info.reward),
+            gap.append(info.min_gap),
+            wz.append(info.min_wz_gap),
+            inc.append(info.path_increment),
+        )
     B = state.batch_size
 
     def stack(xs: list, empty_shape: tuple) -> np.ndarray:

@@ -30,7 +30,9 @@ class ScenarioConfig:
 
     name: str = "grouped-10"
     n_humans: int | None = None  # number of humans [-]
-    n_humans_min: int | None = None  # if set, each episode draws its count uniformly from [n_humans_min, n] [-]
+    n_humans_min: int | None = (
+        None  # if set, each episode draws its count uniformly from [n_humans_min, n] [-]
+    )
     human_radius_m: Range | None = None  # uniform range of human radii [m]
     human_speed_mps: Range | None = None  # uniform range of preferred speeds [m/s]
     time_limit_s: float | None = None  # episode time limit [s]
@@ -84,7 +86,9 @@ class Episode:
 class _Placer:
     """Keeps placed discs (starts and goals separately) and accepts a new one only if it is clear."""
 
-    def __init__(self, robot_start: np.ndarray, robot_goal: np.ndarray, robot_radius: float, robot_margin: float):
+    def __init__(
+        self, robot_start: np.ndarray, robot_goal: np.ndarray, robot_radius: float, robot_margin: float
+    ):
         self.starts: list[tuple[np.ndarray, float]] = [(robot_start, robot_radius + robot_margin)]
         self.goals: list[tuple[np.ndarray, float]] = [(robot_goal, robot_radius + robot_margin)]
         # robot start must also stay clear of human goals and vice versa
@@ -262,8 +266,12 @@ def _corridor(cfg: ScenarioConfig, seed: int) -> Episode:
     def centre(rng: np.random.Generator):
         x = rng.uniform(-lane, lane)
         if rng.random() < 0.5:  # walking towards the robot (−y)
-            return np.array([x, rng.uniform(-2.0, 9.0)]), np.array([rng.uniform(-lane, lane), rng.uniform(-L + 0.5, -L + 4.0)])
-        return np.array([x, rng.uniform(-5.0, 5.0)]), np.array([rng.uniform(-lane, lane), rng.uniform(L - 4.0, L - 0.5)])
+            return np.array([x, rng.uniform(-2.0, 9.0)]), np.array(
+                [rng.uniform(-lane, lane), rng.uniform(-L + 0.5, -L + 4.0)]
+            )
+        return np.array([x, rng.uniform(-5.0, 5.0)]), np.array(
+            [rng.uniform(-lane, lane), rng.uniform(L - 4.0, L - 0.5)]
+        )
 
     return _grouped_like(cfg, seed, d, centre, 3, walls)
 

@@ -93,14 +93,22 @@ class SocialForceConfig:
             value = getattr(self, name)
             if not value > 0:
                 raise ConfigError(f"SocialForceConfig: field '{name}' must be > 0, got {value!r}")
-        nonneg = ("agent_strength_mps2", "wall_strength_mps2", "body_stiffness_kg_per_s2",
-                  "friction_kg_per_m_s", "extra_responsibility")
+        nonneg = (
+            "agent_strength_mps2",
+            "wall_strength_mps2",
+            "body_stiffness_kg_per_s2",
+            "friction_kg_per_m_s",
+            "extra_responsibility",
+        )
         for name in nonneg:
             value = getattr(self, name)
             if not value >= 0:
                 raise ConfigError(f"SocialForceConfig: field '{name}' must be >= 0, got {value!r}")
-        if isinstance(self.implicit_iterations, bool) or not isinstance(self.implicit_iterations, int) \
-                or self.implicit_iterations < 1:
+        if (
+            isinstance(self.implicit_iterations, bool)
+            or not isinstance(self.implicit_iterations, int)
+            or self.implicit_iterations < 1
+        ):
             raise ConfigError(
                 f"SocialForceConfig: field 'implicit_iterations' must be an integer >= 1, "
                 f"got {self.implicit_iterations!r}"
@@ -171,8 +179,16 @@ def _profile(cfg: SocialForceConfig, overlap: np.ndarray, range_m: float) -> tup
     return value, slope
 
 
-def _pairs(cfg: SocialForceConfig, c: _Crowd, nx: np.ndarray, ny: np.ndarray, overlap: np.ndarray,
-           mask: np.ndarray, strength: np.ndarray, range_m: float) -> _Pairs:
+def _pairs(
+    cfg: SocialForceConfig,
+    c: _Crowd,
+    nx: np.ndarray,
+    ny: np.ndarray,
+    overlap: np.ndarray,
+    mask: np.ndarray,
+    strength: np.ndarray,
+    range_m: float,
+) -> _Pairs:
     """Radial force, stiffness and friction for pairs with unit vectors n and overlap r - d [m]."""
     k_m = cfg.body_stiffness_kg_per_s2 / cfg.mass_kg
     kappa_m = cfg.friction_kg_per_m_s / cfg.mass_kg
@@ -237,8 +253,9 @@ def _check(name: str, arr: np.ndarray, shape: tuple[int, ...]) -> None:
         raise ValueError(f"social force: {name} must have shape {shape}, got {arr.shape}")
 
 
-def _prepare(cfg, pos, vel, pref_vel, radius, active, walls, extra_pos, extra_vel, extra_radius,
-             extra_active) -> _Crowd:
+def _prepare(
+    cfg, pos, vel, pref_vel, radius, active, walls, extra_pos, extra_vel, extra_radius, extra_active
+) -> _Crowd:
     pos = np.asarray(pos, dtype=np.float64)
     if pos.ndim != 3 or pos.shape[-1] != 2:
         raise ValueError(f"social force: pos must be (B, N, 2), got shape {pos.shape}")
@@ -280,20 +297,44 @@ def _prepare(cfg, pos, vel, pref_vel, radius, active, walls, extra_pos, extra_ve
     has_dir = speed > _EPS_M
     e = pref_vel / np.where(has_dir, speed, 1.0)[..., None]
     o_scale = np.concatenate([np.ones((B, N)), np.full(ea.shape, cfg.extra_responsibility)], axis=1)
-    return _Crowd(pos, vel, pref_vel, radius, active, e, has_dir, walls, ep, ev,
-                  np.concatenate([radius, er], axis=1), np.concatenate([active, ea], axis=1), o_scale)
+    return _Crowd(
+        pos,
+        vel,
+        pref_vel,
+        radius,
+        active,
+        e,
+        has_dir,
+        walls,
+        ep,
+        ev,
+        np.concatenate([radius, er], axis=1),
+        np.concatenate([active, ea], axis=1),
+        o_scale,
+    )
 
 
-def social_forces(pos, vel, pref_vel, radius, active, cfg: SocialForceConfig = SocialForceConfig(),
-                  walls=None, extra_pos=None, extra_vel=None, extra_radius=None,
-                  extra_active=None) -> SocialForces:
+def social_forces(
+    pos,
+    vel,
+    pref_vel,
+    radius,
+    active,
+    cfg: SocialForceConfig = SocialForceConfig(),
+    walls=None,
+    extra_pos=None,
+    extra_vel=None,
+    extra_radius=None,
+    extra_active=None,
+) -> SocialForces:
     """Explicit accelerations at the current state: the right-hand side of HFV 2000 eq. 1 over m.
 
     Same arguments as :func:`social_force_velocities` (minus ``max_speed``, ``dt``). Friction uses the
     current velocities. Returns :class:`SocialForces` of (B, N, 2) arrays [m/s^2], zero for inactive rows.
     """
-    c = _prepare(cfg, pos, vel, pref_vel, radius, active, walls, extra_pos, extra_vel, extra_radius,
-                 extra_active)
+    c = _prepare(
+        cfg, pos, vel, pref_vel, radius, active, walls, extra_pos, extra_vel, extra_radius, extra_active
+    )
     ag = _agent_pairs(cfg, c, c.pos, np.concatenate([c.pos, c.extra_pos], axis=1))
     o_vel = np.concatenate([c.vel, c.extra_vel], axis=1)
     rel = o_vel[:, None, :, :] - c.vel[:, :, None, :]  # v_j - v_i
@@ -324,9 +365,21 @@ def _clip_speed(v: np.ndarray, vmax: np.ndarray) -> np.ndarray:
     return v * scale[..., None]
 
 
-def social_force_velocities(pos, vel, pref_vel, radius, max_speed, active, dt,
-                            cfg: SocialForceConfig = SocialForceConfig(), walls=None, extra_pos=None,
-                            extra_vel=None, extra_radius=None, extra_active=None) -> np.ndarray:
+def social_force_velocities(
+    pos,
+    vel,
+    pref_vel,
+    radius,
+    max_speed,
+    active,
+    dt,
+    cfg: SocialForceConfig = SocialForceConfig(),
+    walls=None,
+    extra_pos=None,
+    extra_vel=None,
+    extra_radius=None,
+    extra_active=None,
+) -> np.ndarray:
     """New human velocities after one backward-Euler social-force step (see the module docstring).
 
     Args:
@@ -345,8 +398,9 @@ def social_force_velocities(pos, vel, pref_vel, radius, max_speed, active, dt,
     """
     if not dt > 0:
         raise ValueError(f"social force: dt must be > 0, got {dt!r}")
-    c = _prepare(cfg, pos, vel, pref_vel, radius, active, walls, extra_pos, extra_vel, extra_radius,
-                 extra_active)
+    c = _prepare(
+        cfg, pos, vel, pref_vel, radius, active, walls, extra_pos, extra_vel, extra_radius, extra_active
+    )
     B, N, _ = c.pos.shape
     max_speed = np.asarray(max_speed, dtype=np.float64)
     _check("max_speed", max_speed, (B, N))
@@ -373,8 +427,9 @@ def social_force_velocities(pos, vel, pref_vel, radius, max_speed, active, dt,
     return u
 
 
-def _newton_solve(ag: _Pairs, wp: _Pairs | None, extra_vel: np.ndarray, u: np.ndarray, base: np.ndarray,
-                  dt: float, h: float) -> np.ndarray:
+def _newton_solve(
+    ag: _Pairs, wp: _Pairs | None, extra_vel: np.ndarray, u: np.ndarray, base: np.ndarray, dt: float, h: float
+) -> np.ndarray:
     """One Newton iteration of the backward-Euler step at iterate u (B, N, 2); returns the new iterate.
 
     Solves ``[(1 + h) I + dt^2 L_K + dt L_C] u' = base + dt F_radial(q) + dt^2 L_K u (+ extras' friction)``

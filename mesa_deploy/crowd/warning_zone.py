@@ -96,9 +96,7 @@ def warning_zone_gap(
     return d - np.asarray(robot_radius)[..., None]
 
 
-def sector_polygon(
-    apex: np.ndarray, heading: float, radius: float, angle: float, n: int = 32
-) -> np.ndarray:
+def sector_polygon(apex: np.ndarray, heading: float, radius: float, angle: float, n: int = 32) -> np.ndarray:
     """Polygon (n+2, 2) outlining a sector, for drawing."""
     ts = heading + np.linspace(-angle / 2, angle / 2, n)
     arc = apex + radius * np.stack([np.cos(ts), np.sin(ts)], axis=-1)

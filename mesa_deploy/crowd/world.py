@@ -195,15 +195,28 @@ def human_velocities(cfg: WorldConfig, state: CrowdState) -> np.ndarray:
             "extra_radius": np.full((B, 1), cfg.robot.radius_m),
             "extra_active": ~state.done[:, None],
         }
-    args = (state.human_pos, state.human_vel, pref, state.human_radius, state.human_v_pref, state.human_active)
+    args = (
+        state.human_pos,
+        state.human_vel,
+        pref,
+        state.human_radius,
+        state.human_v_pref,
+        state.human_active,
+    )
     if cfg.human_model == "orca":
         edges = EMPTY_EDGES if walls is None else segment_edges(walls)
-        ex = tuple(extra[k] for k in ("extra_pos", "extra_vel", "extra_radius", "extra_active")) if extra else None
+        ex = (
+            tuple(extra[k] for k in ("extra_pos", "extra_vel", "extra_radius", "extra_active"))
+            if extra
+            else None
+        )
         return orca_velocities_unchecked(*args, cfg.dt_s, cfg.orca, edges, ex)
     return social_force_velocities(*args, cfg.dt_s, cfg.social_force, walls=walls, **extra)
 
 
-def robot_kinematics(cfg: WorldConfig, theta: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def robot_kinematics(
+    cfg: WorldConfig, theta: np.ndarray, action: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Clamp ``action`` (..., 2) to the robot's kinematics; return (velocity (..., 2), heading (...)).
 
     Holonomic: ``action`` is a world-frame velocity, its norm clipped to v_pref; the heading follows the
@@ -344,7 +357,12 @@ def step(cfg: WorldConfig, state: CrowdState, action: np.ndarray) -> tuple[Crowd
     new_state = object.__new__(CrowdState)  # dataclasses.replace without its per-field checks
     new_state.__dict__.update(state.__dict__)
     new_state.__dict__.update(
-        t_s=t_new, robot_pos=r_pos, robot_vel=r_vel, robot_theta=r_theta, human_pos=h_pos, human_vel=h_vel_kept,
+        t_s=t_new,
+        robot_pos=r_pos,
+        robot_vel=r_vel,
+        robot_theta=r_theta,
+        human_pos=h_pos,
+        human_vel=h_vel_kept,
         outcome=outcome,
     )
     step_len = r_new - state.robot_pos

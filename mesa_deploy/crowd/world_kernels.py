@@ -21,7 +21,9 @@ TWO_PI = 2.0 * math.pi
 
 
 @numba.njit(cache=True)
-def preferred_velocity_kernel(pos, goal, v_pref, active, group, offset, dt, gain, out):  # pragma: no cover - numba
+def preferred_velocity_kernel(
+    pos, goal, v_pref, active, group, offset, dt, gain, out
+):  # pragma: no cover - numba
     """(B, N, 2) preferred velocities into ``out`` (see ``world.human_preferred_velocity``)."""
     n_batch, n = pos.shape[0], pos.shape[1]
     dist = np.empty(n)

@@ -7,6 +7,16 @@ or a Ray cluster, :mod:`.metrics` scores each episode (:mod:`.stack_metrics` a d
 """
 
 __all__ = [
-    "cli", "cli_report", "figures", "methods", "metrics", "published", "report", "results", "runner",
-    "stack_metrics", "stats", "tables",
+    "cli",
+    "cli_report",
+    "figures",
+    "methods",
+    "metrics",
+    "published",
+    "report",
+    "results",
+    "runner",
+    "stack_metrics",
+    "stats",
+    "tables",
 ]

@@ -26,20 +26,36 @@ from .tables import results_table
 
 
 def add_backend_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--backend", choices=["process", "ray", "serial"], default="process",
-                   help="process pool (default), a Ray cluster, or this process")
+    p.add_argument(
+        "--backend",
+        choices=["process", "ray", "serial"],
+        default="process",
+        help="process pool (default), a Ray cluster, or this process",
+    )
     p.add_argument("--address", default=None, help="Ray cluster address (ray backend; default: local Ray)")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes / local Ray CPUs")
     p.add_argument("--chunk-size", type=int, default=25, help="episodes per batched rollout (work unit)")
     p.add_argument("--models", type=Path, default=DEFAULT_MODELS_DIR, help="folder of shipped models")
-    p.add_argument("--checkpoint", action="append", default=[], metavar="NAME=FILE",
-                   help="checkpoint for a learned method (repeatable), e.g. mesa=runs/train/x/best.pt")
+    p.add_argument(
+        "--checkpoint",
+        action="append",
+        default=[],
+        metavar="NAME=FILE",
+        help="checkpoint for a learned method (repeatable), e.g. mesa=runs/train/x/best.pt",
+    )
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenario", default="grouped-10", help="crowd scenario (grouped-10, grouped-15, circle-crossing, ...)")
-    p.add_argument("--policies", default=None,
-                   help=f"comma-separated methods from {','.join(METHODS)} (default: all that can run)")
+    p.add_argument(
+        "--scenario",
+        default="grouped-10",
+        help="crowd scenario (grouped-10, grouped-15, circle-crossing, ...)",
+    )
+    p.add_argument(
+        "--policies",
+        default=None,
+        help=f"comma-separated methods from {','.join(METHODS)} (default: all that can run)",
+    )
     p.add_argument("--episodes", type=int, default=500, help="test episodes per method")
     p.add_argument("--seed-base", type=int, default=TEST_SEED_BASE, help="first test seed")
     p.add_argument("--out", type=Path, default=None, help="output folder (default runs/eval/<scenario>)")
@@ -57,8 +73,9 @@ def parse_checkpoints(items: list[str]) -> dict[str, str]:
     return out
 
 
-def resolve_methods(names: list[str] | None, scenario: str, models: Path, overrides: dict[str, str]) -> tuple[
-        list[MethodSpec], list[str]]:
+def resolve_methods(
+    names: list[str] | None, scenario: str, models: Path, overrides: dict[str, str]
+) -> tuple[list[MethodSpec], list[str]]:
     """MethodSpecs for ``names`` (None: every method that can run). Returns (specs, skipped names).
 
     Raises:
@@ -99,10 +116,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"skipped (no model in {args.models}): {', '.join(skipped)}", file=sys.stderr)
     spec = EvalSpec(scenario=scenario, methods=tuple(specs), episodes=args.episodes, seed_base=args.seed_base)
     out = writable_dir(args.out or Path("runs/eval") / args.scenario, "--out")  # before any episode runs
-    result = evaluate(spec, backend=args.backend, workers=args.workers, chunk_size=args.chunk_size,
-                      address=args.address)
+    result = evaluate(
+        spec, backend=args.backend, workers=args.workers, chunk_size=args.chunk_size, address=args.address
+    )
     save_results(result, out, command_line())
     print(results_table(summary_dict(result)["methods"]))
-    print(f"{spec.episodes} episodes x {len(specs)} methods in {result.wall_s:.1f} s "
-          f"({args.backend}, {args.workers} workers) -> {out}/episodes.csv, summary.json")
+    print(
+        f"{spec.episodes} episodes x {len(specs)} methods in {result.wall_s:.1f} s "
+        f"({args.backend}, {args.workers} workers) -> {out}/episodes.csv, summary.json"
+    )
     return 0

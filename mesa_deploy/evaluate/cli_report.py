@@ -23,16 +23,31 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--results", type=Path, default=Path("runs/eval"), help="saved results folder")
     p.add_argument("--docs", type=Path, default=Path("docs"), help="where benchmark.md and figures/ go")
     p.add_argument("--rerun", action="store_true", help="evaluate again even when saved results match")
-    p.add_argument("--panel-seed", type=int, default=None, help="test seed of the trajectory panel (default: first)")
+    p.add_argument(
+        "--panel-seed", type=int, default=None, help="test seed of the trajectory panel (default: first)"
+    )
     add_backend_arguments(p)
 
 
 def run(args: argparse.Namespace) -> int:
     scenarios = [s.strip() for s in args.scenarios.split(",") if s.strip()]
-    backend = {"backend": args.backend, "workers": args.workers, "chunk_size": args.chunk_size, "address": args.address}
+    backend = {
+        "backend": args.backend,
+        "workers": args.workers,
+        "chunk_size": args.chunk_size,
+        "address": args.address,
+    }
     results = [
-        ensure_results(s, models=args.models, episodes=args.episodes, seed_base=args.seed_base,
-                       results_dir=args.results, rerun=args.rerun, command=command_line(), **backend)
+        ensure_results(
+            s,
+            models=args.models,
+            episodes=args.episodes,
+            seed_base=args.seed_base,
+            results_dir=args.results,
+            rerun=args.rerun,
+            command=command_line(),
+            **backend,
+        )
         for s in scenarios
     ]
     panel_scenario = scenarios[0]
@@ -41,9 +56,17 @@ def run(args: argparse.Namespace) -> int:
     panel = one_episode(panel_scenario, seed, specs)
     empty_specs, _ = resolve_methods(None, "empty", args.models, {})  # learned: the grouped-10 models
     empty = one_episode("empty", 0, empty_specs)
-    path = write_report(results, docs=args.docs, models=args.models, results_dir=args.results,
-                        command=command_line(), panel=panel, empty=empty, panel_seed=seed,
-                        panel_scenario=panel_scenario)
+    path = write_report(
+        results,
+        docs=args.docs,
+        models=args.models,
+        results_dir=args.results,
+        command=command_line(),
+        panel=panel,
+        empty=empty,
+        panel_seed=seed,
+        panel_scenario=panel_scenario,
+    )
     for r in results:
         print(f"{r.name}: {'reused' if r.reused else 'evaluated'} {len(r.columns)} methods")
     print(f"wrote {path} and {args.docs / 'figures'}")

@@ -105,8 +105,12 @@ def deviation_spread(per_scenario: dict[str, dict[str, np.ndarray]], out_png: st
         labels = list(data)
         vals = [np.asarray(v, float)[np.isfinite(v)] for v in data.values()]
         ax.boxplot([v if v.size else [np.nan] for v in vals], showfliers=True)
-        ax.set_xticks(range(1, len(labels) + 1), [f"{lab}\n(n={v.size})" for lab, v in zip(labels, vals)],
-                      rotation=30, fontsize=7)
+        ax.set_xticks(
+            range(1, len(labels) + 1),
+            [f"{lab}\n(n={v.size})" for lab, v in zip(labels, vals)],
+            rotation=30,
+            fontsize=7,
+        )
         ax.set(title=f"{scen}: mean deviation per successful episode", ylabel="deviation [m]")
     fig.tight_layout()
     fig.savefig(out_png, dpi=90)
@@ -130,8 +134,11 @@ def learning_curves(logs: dict[str, Path], out_png: str | Path) -> Path | None:
             rows = [r for r in csv.DictReader(f) if r.get("val_sr") not in ("", None)]
         if rows:
             ep = np.array([_float(r.get("episode") or "0") for r in rows])
-            series[name] = (ep, np.array([_float(r["val_sr"]) for r in rows]),
-                            np.array([_float(r.get("val_return", "")) for r in rows]))
+            series[name] = (
+                ep,
+                np.array([_float(r["val_sr"]) for r in rows]),
+                np.array([_float(r.get("val_return", "")) for r in rows]),
+            )
     if not series:
         return None
     plt = _plt()

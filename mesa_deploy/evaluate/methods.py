@@ -39,8 +39,17 @@ LEARNED = ("mesa", "sarl", "lstm_rl", "cadrl", "cam_rl")
 HEAD = {"mesa_head": "mesa"}  # one-pass policy-head rows -> the network they use
 NON_LEARNED = ("orca", "social_force", "goal_seeker")
 METHODS = (*LEARNED, *HEAD, *NON_LEARNED)
-LABELS = {"mesa": "MeSA", "mesa_head": "mesa (head)", "sarl": "SARL", "lstm_rl": "LSTM-RL", "cadrl": "CADRL",
-          "cam_rl": "CAM-RL", "orca": "ORCA", "social_force": "Social force", "goal_seeker": "goal seeker"}
+LABELS = {
+    "mesa": "MeSA",
+    "mesa_head": "mesa (head)",
+    "sarl": "SARL",
+    "lstm_rl": "LSTM-RL",
+    "cadrl": "CADRL",
+    "cam_rl": "CAM-RL",
+    "orca": "ORCA",
+    "social_force": "Social force",
+    "goal_seeker": "goal seeker",
+}
 MODEL_SUFFIX = {"circle-crossing": "-circle"}  # models folder naming per scenario (model cards)
 DEFAULT_MODELS_DIR = models_dir()
 
@@ -159,7 +168,9 @@ def build_policy(spec: MethodSpec, world: WorldConfig):
         from ..policy.baselines import GoalSeeker, OrcaRobot, SocialForceRobot
 
         if spec.checkpoint is not None:
-            raise ConfigError(f"method {spec.name!r} is not learned and takes no checkpoint (got {spec.checkpoint!r})")
+            raise ConfigError(
+                f"method {spec.name!r} is not learned and takes no checkpoint (got {spec.checkpoint!r})"
+            )
         return {"orca": OrcaRobot, "social_force": SocialForceRobot, "goal_seeker": GoalSeeker}[spec.name]()
     if spec.checkpoint is None:
         raise ConfigError(f"method {spec.name!r} needs a checkpoint (none given and none shipped)")
@@ -173,4 +184,6 @@ def build_policy(spec: MethodSpec, world: WorldConfig):
             f"{spec.checkpoint}: network robot_dim {got} does not fit the {world.robot.kinematics} robot "
             f"of this benchmark (robot_dim {want})"
         )
-    return EpisodewiseValuePolicy(network, action_space_for(world), "head" if spec.name in HEAD else "lookahead")
+    return EpisodewiseValuePolicy(
+        network, action_space_for(world), "head" if spec.name in HEAD else "lookahead"
+    )

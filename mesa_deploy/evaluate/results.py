@@ -60,13 +60,26 @@ def summary_dict(result: EvalResult, command: str = "") -> dict[str, Any]:
     desc = spec.describe()
     for m, d in zip(spec.methods, desc["methods"]):
         cols = result.columns[m.name]
-        methods[m.name] = {"label": LABELS.get(m.name, m.name), "checkpoint": d["checkpoint"],
-                           "sha256": d["sha256"], "summary": summarize(cols), "outcomes": outcome_lists(cols)}
-    return _clean({
-        "format": "mesa-deploy/eval", "command": command, "spec": desc, "fingerprint": spec.fingerprint(),
-        "methods": methods, "statistics": statistics(result.columns),
-        "wall_s": result.wall_s, "backend": result.backend, "workers": result.workers,
-    })
+        methods[m.name] = {
+            "label": LABELS.get(m.name, m.name),
+            "checkpoint": d["checkpoint"],
+            "sha256": d["sha256"],
+            "summary": summarize(cols),
+            "outcomes": outcome_lists(cols),
+        }
+    return _clean(
+        {
+            "format": "mesa-deploy/eval",
+            "command": command,
+            "spec": desc,
+            "fingerprint": spec.fingerprint(),
+            "methods": methods,
+            "statistics": statistics(result.columns),
+            "wall_s": result.wall_s,
+            "backend": result.backend,
+            "workers": result.workers,
+        }
+    )
 
 
 def save_results(result: EvalResult, out_dir: str | Path, command: str = "") -> Path:
@@ -107,9 +120,16 @@ def load_columns(path: str | Path) -> dict[str, dict[str, np.ndarray]]:
             cols[k].append(r[k])
     conv = {}
     for name, cols in out.items():
-        conv[name] = {k: (np.array(v, dtype=object) if k == "outcome" else
-                          np.array(v, dtype=np.int64) if k in INT_COLUMNS else np.array(v, dtype=float))
-                      for k, v in cols.items()}
+        conv[name] = {
+            k: (
+                np.array(v, dtype=object)
+                if k == "outcome"
+                else np.array(v, dtype=np.int64)
+                if k in INT_COLUMNS
+                else np.array(v, dtype=float)
+            )
+            for k, v in cols.items()
+        }
     return conv
 
 

@@ -79,8 +79,10 @@ class EvalSpec:
             "metrics": to_dict(self.metrics),
             "episodes": self.episodes,
             "seed_base": self.seed_base,
-            "methods": [{"name": m.name, "checkpoint": m.checkpoint, "sha256": file_sha256(m.checkpoint)}
-                        for m in self.methods],
+            "methods": [
+                {"name": m.name, "checkpoint": m.checkpoint, "sha256": file_sha256(m.checkpoint)}
+                for m in self.methods
+            ],
         }
 
     def fingerprint(self) -> str:

@@ -127,7 +127,9 @@ class EpisodeResult:
     contacts_robot: int = 0  # contacts where the robot moved into the human
     contacts_human: int = 0  # contacts where the human moved into the robot
     contact_speeds: tuple[tuple[float, float], ...] = ()  # (robot, human) approach speeds per contact [m/s]
-    reason: str = ""  # why a failed episode failed: the behaviour's give-up, what it was doing at a timeout, ...
+    reason: str = (
+        ""  # why a failed episode failed: the behaviour's give-up, what it was doing at a timeout, ...
+    )
 
     @property
     def success(self) -> bool:
@@ -169,7 +171,9 @@ class EpisodeMeter:
                        solid_cells(scene.grid, self.config.visibility.occupied_threshold,
                                    self.config.visibility.unknown_blocks))  # fmt: skip
         self._pose: dict[int, np.ndarray] = {}  # stamp -> truth (x, y, yaw)
-        self._humans: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}  # stamp -> truth (pos, vel, r)
+        self._humans: dict[
+            int, tuple[np.ndarray, np.ndarray, np.ndarray]
+        ] = {}  # stamp -> truth (pos, vel, r)
         self._estimate: dict[int, np.ndarray] = {}  # stamp -> amcl (x, y, yaw)
         self._tracks: dict[int, np.ndarray] = {}  # stamp -> tracked positions (T, 2)
 
@@ -217,7 +221,9 @@ class EpisodeMeter:
             if est is not None:
                 loc_err.append(float(np.hypot(*(est[:2] - robot[:2]))))
                 yaw_err.append(abs(wrap(float(est[2] - robot[2]))))
-            robot_vel = np.zeros(2) if prev is None else (robot[:2] - prev[1][:2]) / max((s - prev[0]) * 1e-9, 1e-9)
+            robot_vel = (
+                np.zeros(2) if prev is None else (robot[:2] - prev[1][:2]) / max((s - prev[0]) * 1e-9, 1e-9)
+            )
             prev = (s, robot)
             truth = self._humans.get(s)
             if truth is None:
@@ -243,7 +249,9 @@ class EpisodeMeter:
             if tracks is not None:
                 vis = self._visible(robot, pos, rad)
                 t, f, n = match_detections(tracks, pos, robot[:2], cfg.eval_range_m, cfg.match_distance_m)
-                tv, _, nv = match_detections(tracks, pos[vis], robot[:2], cfg.eval_range_m, cfg.match_distance_m)
+                tv, _, nv = match_detections(
+                    tracks, pos[vis], robot[:2], cfg.eval_range_m, cfg.match_distance_m
+                )
                 tp, fp, fn, tp_all, fn_all = tp + tv, fp + f, fn + nv, tp_all + t, fn_all + n
         reached = sim_outcome == "success"
         outcome = "collision" if reached and collisions else sim_outcome
@@ -304,8 +312,10 @@ def format_total(results: list[EpisodeResult]) -> str:
     if n == 0:
         return "no episode finished"
     succ = [r for r in results if r.success]
-    tp, fp, fn, tp_all, fn_all = (sum(getattr(r, k) for r in results)
-                                  for k in ("det_tp", "det_fp", "det_fn", "det_tp_all", "det_fn_all"))
+    tp, fp, fn, tp_all, fn_all = (
+        sum(getattr(r, k) for r in results)
+        for k in ("det_tp", "det_fp", "det_fn", "det_tp_all", "det_fn_all")
+    )
     loc = [r.loc_error_mean_m for r in results if math.isfinite(r.loc_error_mean_m)]
     n_reached = sum(r.reached_goal for r in results)
     n_timeout = sum(r.outcome == "timeout" for r in results)

@@ -153,8 +153,18 @@ def compare(
             ra, ob = _values(ref_cols, metric, on), _values(cols, metric, on)
             mwu = mann_whitney(ra, ob)
             paired = paired_test(ra[ia], ob[ib], kind)
-            rows.append({"metric": metric, "label": label, "kind": kind, "on": on, "reference": ref_name,
-                         "baseline": name, "mwu": asdict(mwu), "paired": asdict(paired)})
+            rows.append(
+                {
+                    "metric": metric,
+                    "label": label,
+                    "kind": kind,
+                    "on": on,
+                    "reference": ref_name,
+                    "baseline": name,
+                    "mwu": asdict(mwu),
+                    "paired": asdict(paired),
+                }
+            )
     p_adj = holm([r["paired"]["p"] for r in rows])
     m_adj = holm([r["mwu"]["p"] for r in rows])
     for r, pa, ma in zip(rows, p_adj, m_adj):

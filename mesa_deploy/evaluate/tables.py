@@ -11,8 +11,20 @@ from .stats import fmt_p
 
 MAIN = ("sr", "cr", "to", "nt_s", "pl_m", "ar")  # the paper's Table I/II columns
 EXTRA = ("min_gap_m", "discomfort_freq", "wz_rate", "path_irregularity_radpm", "jerk_mps3", "deviation_m")
-DIGITS = {"sr": 2, "cr": 2, "to": 2, "nt_s": 2, "pl_m": 2, "ar": 4, "min_gap_m": 3, "discomfort_freq": 3,
-          "wz_rate": 3, "path_irregularity_radpm": 3, "jerk_mps3": 1, "deviation_m": 2}
+DIGITS = {
+    "sr": 2,
+    "cr": 2,
+    "to": 2,
+    "nt_s": 2,
+    "pl_m": 2,
+    "ar": 4,
+    "min_gap_m": 3,
+    "discomfort_freq": 3,
+    "wz_rate": 3,
+    "path_irregularity_radpm": 3,
+    "jerk_mps3": 1,
+    "deviation_m": 2,
+}
 
 
 def fmt(x: Any, digits: int = 2) -> str:
@@ -71,14 +83,28 @@ def stats_table(stats: dict[str, Any], labels: dict[str, str]) -> str:
     if not rows:
         return "No statistics (fewer than two methods evaluated)."
     lines = [f"Reference: **{labels.get(ref, ref)}** vs each other method.", ""]
-    lines += _head(["Metric", "vs", "U", "p (MWU)", "RBC", "CLES", "paired test", "p (paired)", "p Holm (paired)"])
+    lines += _head(
+        ["Metric", "vs", "U", "p (MWU)", "RBC", "CLES", "paired test", "p (paired)", "p Holm (paired)"]
+    )
     for r in rows:
         mw, pa = r["mwu"], r["paired"]
-        lines.append("| " + " | ".join([
-            r["label"], labels.get(r["baseline"], r["baseline"]), fmt(mw["u"], 1), fmt_p(_f(mw["p"])),
-            fmt(mw["rbc"], 3), fmt(mw["cles"], 3), f"{pa['test']} (n={pa['n_pairs']})", fmt_p(_f(pa["p"])),
-            fmt_p(_f(r["p_holm"])),
-        ]) + " |")
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    r["label"],
+                    labels.get(r["baseline"], r["baseline"]),
+                    fmt(mw["u"], 1),
+                    fmt_p(_f(mw["p"])),
+                    fmt(mw["rbc"], 3),
+                    fmt(mw["cles"], 3),
+                    f"{pa['test']} (n={pa['n_pairs']})",
+                    fmt_p(_f(pa["p"])),
+                    fmt_p(_f(r["p_holm"])),
+                ]
+            )
+            + " |"
+        )
     return "\n".join(lines)
 
 

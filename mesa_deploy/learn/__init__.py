@@ -7,5 +7,13 @@ into ``mesa_deploy/models/`` with its card (``mesa-deploy train``). See ``docs/l
 """
 
 __all__ = [
-    "cli", "collect", "config", "curves", "distill", "memory", "model_card", "select", "trainer",
+    "cli",
+    "collect",
+    "config",
+    "curves",
+    "distill",
+    "memory",
+    "model_card",
+    "select",
+    "trainer",
 ]

@@ -23,23 +23,44 @@ PRESETS = {
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--policy", default=None,
-                   help="network: mesa, sarl, lstm_rl, cadrl, cam_rl (default: the config's policy, else mesa)")
-    p.add_argument("--scenario", default=None, help="crowd scenario (default grouped-10; tb3 preset: its own)")
+    p.add_argument(
+        "--policy",
+        default=None,
+        help="network: mesa, sarl, lstm_rl, cadrl, cam_rl (default: the config's policy, else mesa)",
+    )
+    p.add_argument(
+        "--scenario", default=None, help="crowd scenario (default grouped-10; tb3 preset: its own)"
+    )
     p.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="robot/scenario preset")
     p.add_argument("--config", type=Path, help="YAML file with TrainConfig fields (overrides the preset)")
     p.add_argument("--seed", type=int, default=None, help="run seed (default 0)")
-    p.add_argument("--out", type=Path, default=None, help="output directory (default runs/train/<policy>-<scenario>)")
+    p.add_argument(
+        "--out", type=Path, default=None, help="output directory (default runs/train/<policy>-<scenario>)"
+    )
     p.add_argument("--resume", action="store_true", help="continue from OUT/train_state.pt")
     p.add_argument("--threads", type=int, default=None, help="torch threads (default 1)")
-    p.add_argument("--schedule", choices=sorted(SCHEDULES), default=None,
-                   help="named schedule applied before --config (paper: the paper's numbers, learn/schedules.py)")
-    p.add_argument("--max-wall-min", type=float, default=None,
-                   help="stop cleanly after this many minutes of wall time (resumable with --resume); "
-                        "the run's summary.json and phases.json say where it stopped")
-    p.add_argument("--backend", choices=["process", "ray", "serial"], default="process",
-                   help="where RL episode chunks are collected (results do not depend on it; learn/parallel.py)")
-    p.add_argument("--workers", type=int, default=2, help="collection worker processes / local Ray CPUs (default 2)")
+    p.add_argument(
+        "--schedule",
+        choices=sorted(SCHEDULES),
+        default=None,
+        help="named schedule applied before --config (paper: the paper's numbers, learn/schedules.py)",
+    )
+    p.add_argument(
+        "--max-wall-min",
+        type=float,
+        default=None,
+        help="stop cleanly after this many minutes of wall time (resumable with --resume); "
+        "the run's summary.json and phases.json say where it stopped",
+    )
+    p.add_argument(
+        "--backend",
+        choices=["process", "ray", "serial"],
+        default="process",
+        help="where RL episode chunks are collected (results do not depend on it; learn/parallel.py)",
+    )
+    p.add_argument(
+        "--workers", type=int, default=2, help="collection worker processes / local Ray CPUs (default 2)"
+    )
     p.add_argument("--address", default=None, help="Ray cluster address (ray backend; default: local Ray)")
 
 
@@ -89,7 +110,9 @@ def _merge(obj, data: dict, source: str, prefix: str = ""):
     fields = {f.name: f for f in dataclasses.fields(obj)}
     unknown = sorted(set(data) - set(fields))
     if unknown:
-        raise ConfigError(f"{source}: unknown field(s) {[prefix + k for k in unknown]}; known: {sorted(fields)}")
+        raise ConfigError(
+            f"{source}: unknown field(s) {[prefix + k for k in unknown]}; known: {sorted(fields)}"
+        )
     changes = {}
     for k, v in data.items():
         cur = getattr(obj, k)
@@ -114,12 +137,12 @@ def run(args: argparse.Namespace) -> int:
     if args.max_wall_min is not None and not args.max_wall_min > 0:
         raise ConfigError(f"--max-wall-min must be > 0, got {args.max_wall_min!r}")
     max_wall_s = None if args.max_wall_min is None else 60.0 * args.max_wall_min
-    trainer = Trainer(cfg, out, command=command, backend=args.backend, workers=args.workers,
-                      address=args.address)
+    trainer = Trainer(
+        cfg, out, command=command, backend=args.backend, workers=args.workers, address=args.address
+    )
     trainer.run(resume=args.resume, max_wall_s=max_wall_s)
     if trainer.stopped is not None:
         print(f"stopped: {trainer.stopped} -> {out} (resume with --resume)")
     else:
         print(f"done: {out} (best.pt, last.pt, log.csv, phases.json, curves.png)")
     return 0
-

@@ -62,7 +62,9 @@ def collect(
         return np.stack([s[k] for s in steps])[t_of, b_of]
 
     def gather_js(k: int) -> JointState:
-        return JointState(*(np.stack([getattr(s[k], f) for s in steps])[t_of, b_of] for f in JointState._fields))
+        return JointState(
+            *(np.stack([getattr(s[k], f) for s in steps])[t_of, b_of] for f in JointState._fields)
+        )
 
     reward = gather(2)
     disc = cfg.step_discount

@@ -36,10 +36,16 @@ class TrainConfig:
     epsilon_start: float = 0.5
     epsilon_end: float = 0.1
     epsilon_decay_episodes: int = 4000
-    explore_top_k: int = 0  # 0: ε picks uniformly among all actions (paper); k > 0: among the k best lookahead scores
+    explore_top_k: int = (
+        0  # 0: ε picks uniformly among all actions (paper); k > 0: among the k best lookahead scores
+    )
     rl_n_step: int = 1  # TD target over n steps: Σ γ̄^k r + γ̄^n V_target(s_{t+n}); 1 = TD(0) (paper eq. 3)
-    rl_demo_fraction: float = 0.0  # share of each RL mini-batch drawn from the IL demonstrations (their MC returns)
-    init_checkpoint: str | None = None  # start from these weights (e.g. an IL result) instead of a fresh network
+    rl_demo_fraction: float = (
+        0.0  # share of each RL mini-batch drawn from the IL demonstrations (their MC returns)
+    )
+    init_checkpoint: str | None = (
+        None  # start from these weights (e.g. an IL result) instead of a fresh network
+    )
     target_update_episodes: int = 50  # copy the value network to the target network every … episodes
     memory_capacity: int = 100_000  # RL replay rows (CrowdNav: 100 000)
     optimizer: Literal["sgd", "adam"] = "sgd"  # CrowdNav: SGD with momentum 0.9
@@ -53,16 +59,27 @@ class TrainConfig:
     keep_validated: bool = False  # also save every validated RL state as val_<episode>.pt (for a later pick)
     checkpoint_interval_episodes: int = 500  # full resumable state (incl. replay memory)
     il_checkpoint_epochs: int = 10  # resumable state every … imitation epochs
-    threads: int = 1  # torch intra-op threads (2 threads ran a batch-100 update 18x slower at load 6: learning.md)
+    threads: int = (
+        1  # torch intra-op threads (2 threads ran a batch-100 update 18x slower at load 6: learning.md)
+    )
 
     def __post_init__(self) -> None:
         ints = ("il_episodes", "il_epochs", "rl_episodes", "val_episodes")
         for name in ints:
             if getattr(self, name) < 0:
                 raise ValueError(f"train.{name} must be >= 0, got {getattr(self, name)!r}")
-        for name in ("il_batch_size", "rl_batch_size", "parallel_episodes", "memory_capacity", "threads",
-                     "val_interval_episodes", "checkpoint_interval_episodes", "target_update_episodes",
-                     "collect_chunk_episodes", "il_checkpoint_epochs"):
+        for name in (
+            "il_batch_size",
+            "rl_batch_size",
+            "parallel_episodes",
+            "memory_capacity",
+            "threads",
+            "val_interval_episodes",
+            "checkpoint_interval_episodes",
+            "target_update_episodes",
+            "collect_chunk_episodes",
+            "il_checkpoint_epochs",
+        ):
             if getattr(self, name) <= 0:
                 raise ValueError(f"train.{name} must be > 0, got {getattr(self, name)!r}")
         for name in ("il_lr", "rl_lr"):  # a NaN or negative rate trains to garbage or fails inside torch
@@ -80,7 +97,9 @@ class TrainConfig:
         if self.explore_top_k < 0:
             raise ValueError(f"train.explore_top_k must be >= 0, got {self.explore_top_k!r}")
         if not (0 <= self.epsilon_end <= 1 and 0 <= self.epsilon_start <= 1):
-            raise ValueError(f"epsilon_start/epsilon_end must be in [0, 1], got {self.epsilon_start}, {self.epsilon_end}")
+            raise ValueError(
+                f"epsilon_start/epsilon_end must be in [0, 1], got {self.epsilon_start}, {self.epsilon_end}"
+            )
 
     def epsilon(self, episode: int) -> float:
         """Linear decay over the first ``epsilon_decay_episodes`` RL episodes, then constant."""

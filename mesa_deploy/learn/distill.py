@@ -47,8 +47,15 @@ class _HeadDriver:
         return self.space.to_env(logits.argmax(-1).numpy(), state.robot_pos, state.robot_goal)
 
 
-def _labelled(world: WorldConfig, scenario: ScenarioConfig, seeds: list[int], driver, teacher: ValuePolicy,
-              chunk: int, desc: str) -> tuple[torch.Tensor, torch.Tensor]:
+def _labelled(
+    world: WorldConfig,
+    scenario: ScenarioConfig,
+    seeds: list[int],
+    driver,
+    teacher: ValuePolicy,
+    chunk: int,
+    desc: str,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """(trunk inputs, lookahead labels) of every state ``driver`` visits on ``seeds``."""
     if driver is teacher:  # the lookahead drives: its own choice is the label
         label = lambda w, s, a: teacher.last.best
@@ -63,12 +70,23 @@ def _labelled(world: WorldConfig, scenario: ScenarioConfig, seeds: list[int], dr
     humans = np.concatenate([pad(p.state.humans) for p in parts])
     mask = np.concatenate([pad(p.state.mask) for p in parts])
     labels = np.concatenate([p.action for p in parts])
-    return (torch.from_numpy(robot), torch.from_numpy(humans), torch.from_numpy(mask)), torch.from_numpy(labels)
+    return (torch.from_numpy(robot), torch.from_numpy(humans), torch.from_numpy(mask)), torch.from_numpy(
+        labels
+    )
 
 
 def distill_head(
-    net: torch.nn.Module, world: WorldConfig, scenario: ScenarioConfig, seeds: list[int], *, epochs: int = 5,
-    batch_size: int = 128, lr: float = 1e-3, seed: int = 0, chunk: int = 32, dagger_seeds: list[list[int]] = (),
+    net: torch.nn.Module,
+    world: WorldConfig,
+    scenario: ScenarioConfig,
+    seeds: list[int],
+    *,
+    epochs: int = 5,
+    batch_size: int = 128,
+    lr: float = 1e-3,
+    seed: int = 0,
+    chunk: int = 32,
+    dagger_seeds: list[list[int]] = (),
 ) -> torch.nn.Module:
     """Return a copy of ``net`` whose ``policy_head`` imitates the lookahead on ``seeds``' greedy episodes,
     then on the states the head itself visits on each list of ``dagger_seeds`` (one DAgger round each)."""
@@ -108,10 +126,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("dst")
     ap.add_argument("--episodes", type=int, default=500)
     ap.add_argument("--epochs", type=int, default=5)
-    ap.add_argument("--dagger", type=int, default=0, help="DAgger rounds after the first fit (head drives, lookahead labels)")
+    ap.add_argument(
+        "--dagger",
+        type=int,
+        default=0,
+        help="DAgger rounds after the first fit (head drives, lookahead labels)",
+    )
     a = ap.parse_args(argv)
     if a.episodes < 1 or a.epochs < 1 or a.dagger < 0:
-        ap.error(f"need --episodes >= 1, --epochs >= 1, --dagger >= 0; got {a.episodes}, {a.epochs}, {a.dagger}")
+        ap.error(
+            f"need --episodes >= 1, --epochs >= 1, --dagger >= 0; got {a.episodes}, {a.epochs}, {a.dagger}"
+        )
     torch.set_num_threads(1)
     net, meta = load_checkpoint(a.src)
     train = meta.config.get("train", {})
@@ -121,15 +146,21 @@ def main(argv: list[str] | None = None) -> int:
     cfg = _merge(cfg, {k: v for k, v in train.items() if k in ("world", "scenario")}, a.src)
     # a stream disjoint from IL/RL/val/test: rl_seed(900 000 + ...) lies beyond any RL run's episodes
     seeds = [cfg.rl_seed(900_000 + i) for i in range(a.episodes)]
-    dagger = [[cfg.rl_seed(900_000 + (r + 1) * a.episodes + i) for i in range(a.episodes)] for r in range(a.dagger)]
+    dagger = [
+        [cfg.rl_seed(900_000 + (r + 1) * a.episodes + i) for i in range(a.episodes)] for r in range(a.dagger)
+    ]
     student = distill_head(net, cfg.world, cfg.scenario, seeds, epochs=a.epochs, dagger_seeds=dagger)
     from .trainer import validate
 
     v = validate(cfg.world, cfg, student)
     info: dict[str, Any] = dict(meta.config)
     info.update(v)
-    info["head_distilled"] = {"episodes": a.episodes, "epochs": a.epochs, "dagger_rounds": a.dagger,
-                              "from": meta.weights_sha256}
+    info["head_distilled"] = {
+        "episodes": a.episodes,
+        "epochs": a.epochs,
+        "dagger_rounds": a.dagger,
+        "from": meta.weights_sha256,
+    }
     save_checkpoint(a.dst, student, policy_name=meta.policy_name, config=info, extra=meta.extra)
     print(f"head agreement with the lookahead on validation: {v['head_agreement']:.3f}; {a.dst}")
     return 0

@@ -29,9 +29,16 @@ class Batch(NamedTuple):
 
 def concat_batches(a: Batch, b: Batch) -> Batch:
     """Rows of ``a`` then ``b`` (same human padding)."""
-    js = lambda x, y: JointState(*(np.concatenate([getattr(x, f), getattr(y, f)]) for f in JointState._fields))
-    return Batch(js(a.state, b.state), np.concatenate([a.reward, b.reward]), js(a.next_state, b.next_state),
-                 np.concatenate([a.terminal, b.terminal]), np.concatenate([a.action, b.action]))
+    js = lambda x, y: JointState(
+        *(np.concatenate([getattr(x, f), getattr(y, f)]) for f in JointState._fields)
+    )
+    return Batch(
+        js(a.state, b.state),
+        np.concatenate([a.reward, b.reward]),
+        js(a.next_state, b.next_state),
+        np.concatenate([a.terminal, b.terminal]),
+        np.concatenate([a.action, b.action]),
+    )
 
 
 class ReplayMemory:
@@ -60,7 +67,11 @@ class ReplayMemory:
         return self.size
 
     def push(
-        self, state: JointState, reward: np.ndarray, next_state: JointState, terminal: np.ndarray,
+        self,
+        state: JointState,
+        reward: np.ndarray,
+        next_state: JointState,
+        terminal: np.ndarray,
         action: np.ndarray | None = None,
     ) -> None:
         """Append K rows (state arrays with leading dim K; fewer humans than capacity are zero-padded)."""
@@ -76,7 +87,10 @@ class ReplayMemory:
             raise ValueError(f"state has {n} humans, memory holds {self.n_humans}")
         for dst, src in ((self.robot, state.robot), (self.next_robot, next_state.robot)):
             dst[idx] = src
-        for dst_h, dst_m, src in ((self.humans, self.mask, state), (self.next_humans, self.next_mask, next_state)):
+        for dst_h, dst_m, src in (
+            (self.humans, self.mask, state),
+            (self.next_humans, self.next_mask, next_state),
+        ):
             dst_h[idx] = 0.0
             dst_m[idx] = False
             dst_h[idx, : src.humans.shape[1]] = src.humans
@@ -100,7 +114,17 @@ class ReplayMemory:
         return self.batch(rng.integers(0, self.size, size=batch_size))
 
     def state_dict(self) -> dict[str, np.ndarray]:
-        names = ("robot", "humans", "mask", "next_robot", "next_humans", "next_mask", "reward", "terminal", "action")
+        names = (
+            "robot",
+            "humans",
+            "mask",
+            "next_robot",
+            "next_humans",
+            "next_mask",
+            "reward",
+            "terminal",
+            "action",
+        )
         d = {n: getattr(self, n)[: self.capacity] for n in names}
         d["meta"] = np.array([self.size, self.head, self.overwrites, self.capacity], np.int64)
         return d
@@ -109,6 +133,16 @@ class ReplayMemory:
         size, head, overwrites, capacity = (int(x) for x in d["meta"])
         if capacity != self.capacity or d["humans"].shape[1:] != self.humans.shape[1:]:
             raise ValueError("memory shape mismatch on resume")
-        for n in ("robot", "humans", "mask", "next_robot", "next_humans", "next_mask", "reward", "terminal", "action"):
+        for n in (
+            "robot",
+            "humans",
+            "mask",
+            "next_robot",
+            "next_humans",
+            "next_mask",
+            "reward",
+            "terminal",
+            "action",
+        ):
             getattr(self, n)[:] = d[n]
         self.size, self.head, self.overwrites = size, head, overwrites

@@ -50,9 +50,17 @@ def reproduces(config: str | Path, train: dict, preset: str = "paper") -> bool:
     return to_dict(build_config(p.parse_args(["--config", str(config), "--preset", preset]))) == train
 
 
-def write_card(run_dir: str | Path, name: str, note: str = "", models_dir: Path = MODELS_DIR, *,
-               checkpoint: str | Path | None = None, chosen_by: str = "(val SR, −val CR, −val time)",
-               selection: str | Path | None = None, config: str | Path | None = None) -> Path:
+def write_card(
+    run_dir: str | Path,
+    name: str,
+    note: str = "",
+    models_dir: Path = MODELS_DIR,
+    *,
+    checkpoint: str | Path | None = None,
+    chosen_by: str = "(val SR, −val CR, −val time)",
+    selection: str | Path | None = None,
+    config: str | Path | None = None,
+) -> Path:
     """``checkpoint``: the file to ship (default ``RUN_DIR/best.pt``); ``chosen_by``: how it was chosen;
     ``selection``: JSON rows of :mod:`.select` (candidates scored on more validation episodes)."""
     run = Path(run_dir)
@@ -72,25 +80,35 @@ def write_card(run_dir: str | Path, name: str, note: str = "", models_dir: Path 
     lines = [
         f"# Model card: `{name}`",
         "",
-        (f"- network: `{meta.network_name}` ({sum(p.numel() for p in net.parameters())} parameters), "
-         f"weights sha256 `{meta.weights_sha256[:16]}…`"),
-        (f"- scenario: `{train.get('scenario', {}).get('name')}`; robot: "
-         f"{train.get('world', {}).get('robot', {})}"),
+        (
+            f"- network: `{meta.network_name}` ({sum(p.numel() for p in net.parameters())} parameters), "
+            f"weights sha256 `{meta.weights_sha256[:16]}…`"
+        ),
+        (
+            f"- scenario: `{train.get('scenario', {}).get('name')}`; robot: "
+            f"{train.get('world', {}).get('robot', {})}"
+        ),
         f"- seed: {train.get('seed')}",
         f"- command: `{_in_repository(meta.config.get('command', ''))}`",
     ]
     if config is not None:
         rel = _in_repository(str(Path(config).resolve()))
         same = reproduces(config, train)
-        lines.append(f"- config: `{rel}` (sha256 `{config_sha256(config)[:16]}…`); "
-                     f"`mesa-deploy train --config {rel}` builds {'exactly this' if same else 'NOT this'} "
-                     "training config")
+        lines.append(
+            f"- config: `{rel}` (sha256 `{config_sha256(config)[:16]}…`); "
+            f"`mesa-deploy train --config {rel}` builds {'exactly this' if same else 'NOT this'} "
+            "training config"
+        )
     if meta.config.get("stopped"):
-        lines.append(f"- **stopped early: {meta.config['stopped']}** (wall-time budget; the run is resumable)")
+        lines.append(
+            f"- **stopped early: {meta.config['stopped']}** (wall-time budget; the run is resumable)"
+        )
     lines += [
         f"- shipped checkpoint: RL episode {meta.config.get('rl_episode')}, chosen by {chosen_by}",
         f"- wall time until this checkpoint: {total_wall / 60:.1f} min on this project's 2-core CPU machine (shared with other "
-        "jobs while it ran)" if total_wall else "- wall time: unknown",
+        "jobs while it ran)"
+        if total_wall
+        else "- wall time: unknown",
         "",
         "## Validation (100 held-out episodes, seeds 100000–100099, greedy lookahead)",
         "",
@@ -106,8 +124,11 @@ def write_card(run_dir: str | Path, name: str, note: str = "", models_dir: Path 
     lines += [
         "",
         "Selected checkpoint's validation: "
-        + ", ".join(f"{k} = {v:.3f}" for k, v in meta.config.items()
-                    if k.startswith(("val_", "head")) and isinstance(v, (int, float))),
+        + ", ".join(
+            f"{k} = {v:.3f}"
+            for k, v in meta.config.items()
+            if k.startswith(("val_", "head")) and isinstance(v, (int, float))
+        ),
         "",
         "![learning curves](curves.png)",
         "",
@@ -116,8 +137,10 @@ def write_card(run_dir: str | Path, name: str, note: str = "", models_dir: Path 
         sel = json.loads(Path(selection).read_text())
         n = sorted({int(r["episodes"]) for r in sel})
         lines += [
-            (f"## Candidates on {', '.join(map(str, n))} validation episodes (seeds from 100000, paper reward; "
-             "`python -m mesa_deploy.learn.select`)"),
+            (
+                f"## Candidates on {', '.join(map(str, n))} validation episodes (seeds from 100000, paper reward; "
+                "`python -m mesa_deploy.learn.select`)"
+            ),
             "",
             "| checkpoint | RL episode | SR | CR | TO | time of successes [s] | discounted return |",
             "|---|---|---|---|---|---|---|",
@@ -128,7 +151,14 @@ def write_card(run_dir: str | Path, name: str, note: str = "", models_dir: Path 
         lines.append("")
     if note:
         lines += ["## Notes", "", note, ""]
-    lines += ["## Full training config", "", "```yaml", yaml.safe_dump(train, sort_keys=False).rstrip(), "```", ""]
+    lines += [
+        "## Full training config",
+        "",
+        "```yaml",
+        yaml.safe_dump(train, sort_keys=False).rstrip(),
+        "```",
+        "",
+    ]
     (dst / "README.md").write_text("\n".join(lines))
     return dst
 
@@ -139,14 +169,25 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("name")
     p.add_argument("--note", default="")
     p.add_argument("--checkpoint", default=None, help="file to ship (default RUN_DIR/best.pt)")
-    p.add_argument("--chosen-by", default="(val SR, −val CR, −val time)", help="how the shipped file was chosen")
+    p.add_argument(
+        "--chosen-by", default="(val SR, −val CR, −val time)", help="how the shipped file was chosen"
+    )
     p.add_argument("--selection", default=None, help="JSON from python -m mesa_deploy.learn.select --json")
     p.add_argument("--config", default=None, help="the repository config that re-makes this model")
     p.add_argument("--note-file", default=None, help="read the note from this file")
     a = p.parse_args(argv)
     note = Path(a.note_file).read_text() if a.note_file else a.note
-    print(write_card(a.run_dir, a.name, note, checkpoint=a.checkpoint, chosen_by=a.chosen_by,
-                     selection=a.selection, config=a.config))
+    print(
+        write_card(
+            a.run_dir,
+            a.name,
+            note,
+            checkpoint=a.checkpoint,
+            chosen_by=a.chosen_by,
+            selection=a.selection,
+            config=a.config,
+        )
+    )
     return 0
 
 

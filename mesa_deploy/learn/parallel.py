@@ -79,8 +79,13 @@ def collect_chunk(task: ChunkTask) -> Collected:
         net = make_network(task.policy, **task.net_kwargs)
         net.load_state_dict(task.weights)
         net.eval()
-        policy = ValuePolicy(net, action_space_for(task.world), epsilon=task.epsilon,
-                             explore_top_k=task.explore_top_k, rng=chunk_rng(*task.rng_key))
+        policy = ValuePolicy(
+            net,
+            action_space_for(task.world),
+            epsilon=task.epsilon,
+            explore_top_k=task.explore_top_k,
+            rng=chunk_rng(*task.rng_key),
+        )
         return collect(task.world, task.scenario, list(task.seeds), policy, lambda w, s, a: policy.last.best)
     finally:
         torch.set_num_threads(threads)
@@ -112,8 +117,9 @@ class Collector:
         if self.backend == "process":
             if self._pool is None:
                 ctx = mp.get_context("spawn")  # no fork after torch has started threads
-                self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx,
-                                                    initializer=_one_thread)
+                self._pool = cf.ProcessPoolExecutor(
+                    max_workers=self.workers, mp_context=ctx, initializer=_one_thread
+                )
             return list(self._pool.map(collect_chunk, tasks))
         return self._map_ray(tasks)
 
@@ -142,4 +148,3 @@ class Collector:
         if self._ray is not None and self._ray_started:
             self._ray.shutdown()
         self._ray = None
-

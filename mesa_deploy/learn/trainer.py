@@ -57,8 +57,24 @@ from .memory import Batch, ReplayMemory, concat_batches
 from .parallel import ChunkTask, Collector, round_chunks
 
 LOG_FIELDS = [
-    "phase", "episode", "epoch", "epsilon", "loss", "value_loss", "policy_loss", "train_sr", "train_cr",
-    "val_sr", "val_cr", "val_to", "val_time_s", "val_return", "head_agreement", "memory", "wall_s", "load1",
+    "phase",
+    "episode",
+    "epoch",
+    "epsilon",
+    "loss",
+    "value_loss",
+    "policy_loss",
+    "train_sr",
+    "train_cr",
+    "val_sr",
+    "val_cr",
+    "val_to",
+    "val_time_s",
+    "val_return",
+    "head_agreement",
+    "memory",
+    "wall_s",
+    "load1",
 ]
 
 
@@ -73,23 +89,41 @@ def _has_head(net: torch.nn.Module) -> bool:
 
 
 def train_step(
-    net: torch.nn.Module, target: torch.nn.Module | None, opt: torch.optim.Optimizer, batch: Batch,
-    discount: float, head_weight: float,
+    net: torch.nn.Module,
+    target: torch.nn.Module | None,
+    opt: torch.optim.Optimizer,
+    batch: Batch,
+    discount: float,
+    head_weight: float,
 ) -> tuple[float, float]:
     """One regression step; returns (value loss, policy loss)."""
     y = torch.from_numpy(batch.reward.astype(np.float32))
     nxt = None
     if target is not None:
         nxt = (*to_tensors(batch.next_state), torch.from_numpy(np.asarray(batch.terminal, bool)))
-    return train_step_tensors(net, target, opt, to_tensors(batch.state), y, nxt, torch.from_numpy(batch.action),
-                              discount, head_weight)
+    return train_step_tensors(
+        net,
+        target,
+        opt,
+        to_tensors(batch.state),
+        y,
+        nxt,
+        torch.from_numpy(batch.action),
+        discount,
+        head_weight,
+    )
 
 
 def train_step_tensors(
-    net: torch.nn.Module, target: torch.nn.Module | None, opt: torch.optim.Optimizer,
-    state: tuple[torch.Tensor, torch.Tensor, torch.Tensor], y: torch.Tensor,
-    next_state: tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor] | None, labels: torch.Tensor,
-    discount: float, head_weight: float,
+    net: torch.nn.Module,
+    target: torch.nn.Module | None,
+    opt: torch.optim.Optimizer,
+    state: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+    y: torch.Tensor,
+    next_state: tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor] | None,
+    labels: torch.Tensor,
+    discount: float,
+    head_weight: float,
 ) -> tuple[float, float]:
     """:func:`train_step` on tensors: ``state`` (robot, humans, mask), value targets ``y`` (B,) (the reward
     when ``target`` is given), ``next_state`` (robot, humans, mask, terminal) for the TD target
@@ -122,7 +156,9 @@ def train_step_tensors(
     return float(value_loss.detach()), float(policy_loss.detach())
 
 
-def validate(world: WorldConfig, cfg: TrainConfig, net: torch.nn.Module, n: int | None = None) -> dict[str, float]:
+def validate(
+    world: WorldConfig, cfg: TrainConfig, net: torch.nn.Module, n: int | None = None
+) -> dict[str, float]:
     """Greedy lookahead on the held-out validation seeds; also how often MeSA's head agrees with it."""
     from ..crowd.scenarios import make_episode
     from ..crowd.world import reset, step
@@ -148,7 +184,9 @@ def validate(world: WorldConfig, cfg: TrainConfig, net: torch.nn.Module, n: int 
     rates = outcome_rates(state.outcome)
     succ = state.outcome == 1
     return {
-        "val_sr": rates["sr"], "val_cr": rates["cr"], "val_to": rates["to"],
+        "val_sr": rates["sr"],
+        "val_cr": rates["cr"],
+        "val_to": rates["to"],
         "val_time_s": float(state.t_s[succ].mean()) if succ.any() else float("nan"),
         "val_return": float(ret.mean()),
         "head_agreement": agree / total if total else float("nan"),
@@ -157,8 +195,14 @@ def validate(world: WorldConfig, cfg: TrainConfig, net: torch.nn.Module, n: int 
 
 class Trainer:
     def __init__(
-        self, cfg: TrainConfig, out_dir: str | Path, *, command: str = "", backend: str = "process",
-        workers: int = 2, address: str | None = None,
+        self,
+        cfg: TrainConfig,
+        out_dir: str | Path,
+        *,
+        command: str = "",
+        backend: str = "process",
+        workers: int = 2,
+        address: str | None = None,
     ):
         self.cfg = cfg
         self.world = cfg.world
@@ -172,7 +216,9 @@ class Trainer:
         self.n_humans = max(1, self._max_humans())
         self.net = make_network(cfg.policy, robot_dim=robot_dim(self.world.robot.kinematics))
         if _has_head(self.net) and self.net.config.n_actions != self.space.n:
-            self.net = make_network(cfg.policy, robot_dim=robot_dim(self.world.robot.kinematics), n_actions=self.space.n)
+            self.net = make_network(
+                cfg.policy, robot_dim=robot_dim(self.world.robot.kinematics), n_actions=self.space.n
+            )
         self.net_kwargs: dict[str, Any] = {"robot_dim": robot_dim(self.world.robot.kinematics)}
         if _has_head(self.net):
             self.net_kwargs["n_actions"] = self.net.config.n_actions
@@ -180,7 +226,9 @@ class Trainer:
             self._load_init(cfg.init_checkpoint)
         self.target = copy.deepcopy(self.net)
         self.demo: ReplayMemory | None = None  # IL demonstrations (MC returns), mixed into RL batches
-        self.memory = ReplayMemory(cfg.memory_capacity, robot_dim(self.world.robot.kinematics), self.n_humans, HUMAN_DIM)
+        self.memory = ReplayMemory(
+            cfg.memory_capacity, robot_dim(self.world.robot.kinematics), self.n_humans, HUMAN_DIM
+        )
         self.opt = _optimizer(cfg, self.net.parameters(), cfg.rl_lr)
         self.il_done = False
         self.il_epoch = 0  # imitation epochs done
@@ -202,7 +250,9 @@ class Trainer:
         try:
             self.net.load_state_dict(net.state_dict())
         except RuntimeError as exc:
-            raise CheckpointError(f"{path}: weights do not fit a {self.cfg.policy} network for this world: {exc}") from exc
+            raise CheckpointError(
+                f"{path}: weights do not fit a {self.cfg.policy} network for this world: {exc}"
+            ) from exc
 
     def demonstrations(self) -> tuple[ReplayMemory, dict[str, float]]:
         """ORCA-robot demonstrations on the IL seeds, each row labelled with its Monte-Carlo return and the
@@ -256,11 +306,13 @@ class Trainer:
                 w.writeheader()
             w.writerow({k: row.get(k, "") for k in LOG_FIELDS} | {"load1": f"{os.getloadavg()[0]:.2f}"})
 
-    def phase(self, name: str, seconds: float, done: int | None = None, total: int | None = None,
-              unit: str = "") -> None:
+    def phase(
+        self, name: str, seconds: float, done: int | None = None, total: int | None = None, unit: str = ""
+    ) -> None:
         """Add ``seconds`` of wall time to phase ``name`` (with units done so far) and rewrite phases.json."""
-        p = self.phases.setdefault(name, {"wall_s": 0.0, "unit": unit, "load1_samples": 0, "load1_mean": 0.0,
-                                          "load1_max": 0.0})
+        p = self.phases.setdefault(
+            name, {"wall_s": 0.0, "unit": unit, "load1_samples": 0, "load1_mean": 0.0, "load1_max": 0.0}
+        )
         p["wall_s"] = float(p["wall_s"]) + seconds
         if done is not None:
             p["done"], p["total"] = done, total
@@ -271,9 +323,15 @@ class Trainer:
         self.write_phases()
 
     def write_phases(self) -> None:
-        doc = {"phases": self.phases, "wall_s": self.wall(), "cpus": os.cpu_count(), "threads": self.cfg.threads,
-               "collect_backend": self.collector.backend, "collect_workers": self.collector.workers,
-               "stopped": self.stopped}
+        doc = {
+            "phases": self.phases,
+            "wall_s": self.wall(),
+            "cpus": os.cpu_count(),
+            "threads": self.cfg.threads,
+            "collect_backend": self.collector.backend,
+            "collect_workers": self.collector.workers,
+            "stopped": self.stopped,
+        }
         tmp = self.out / "phases.json.tmp"
         tmp.write_text(json.dumps(doc, indent=1))
         os.replace(tmp, self.out / "phases.json")
@@ -288,8 +346,15 @@ class Trainer:
         return v
 
     def _meta(self, extra: dict[str, Any] | None = None) -> dict[str, Any]:
-        return {"train": to_dict(self.cfg), "command": self.command, "wall_s": self.wall(),
-                "il_epoch": self.il_epoch, "rl_episode": self.rl_episode, "stopped": self.stopped, **(extra or {})}
+        return {
+            "train": to_dict(self.cfg),
+            "command": self.command,
+            "wall_s": self.wall(),
+            "il_epoch": self.il_epoch,
+            "rl_episode": self.rl_episode,
+            "stopped": self.stopped,
+            **(extra or {}),
+        }
 
     def save_model(self, name: str, extra: dict[str, Any] | None = None) -> None:
         from ..policy.checkpoint import save_checkpoint
@@ -299,11 +364,19 @@ class Trainer:
     def save_state(self) -> None:
         mem = {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in self.memory.state_dict().items()}
         state = {
-            "net": self.net.state_dict(), "target": self.target.state_dict(), "opt": self.opt.state_dict(),
-            "memory": mem, "rng": json.dumps(self.rng.bit_generator.state), "torch_rng": torch.get_rng_state(),
-            "il_done": self.il_done, "il_epoch": self.il_epoch, "rl_episode": self.rl_episode,
-            "wall_s": self.wall(), "phases": json.dumps(self.phases),
-            "best_key": json.dumps(self.best_key), "config": json.dumps(to_dict(self.cfg)),
+            "net": self.net.state_dict(),
+            "target": self.target.state_dict(),
+            "opt": self.opt.state_dict(),
+            "memory": mem,
+            "rng": json.dumps(self.rng.bit_generator.state),
+            "torch_rng": torch.get_rng_state(),
+            "il_done": self.il_done,
+            "il_epoch": self.il_epoch,
+            "rl_episode": self.rl_episode,
+            "wall_s": self.wall(),
+            "phases": json.dumps(self.phases),
+            "best_key": json.dumps(self.best_key),
+            "config": json.dumps(to_dict(self.cfg)),
             "log_bytes": (self.out / "log.csv").stat().st_size if (self.out / "log.csv").exists() else 0,
         }
         tmp = self.out / "train_state.pt.tmp"
@@ -318,10 +391,14 @@ class Trainer:
         if json.loads(s["config"]) != to_dict(self.cfg):
             from ..errors import ConfigError
 
-            raise ConfigError(f"{path}: saved training config differs from the requested one; use a new --out")
+            raise ConfigError(
+                f"{path}: saved training config differs from the requested one; use a new --out"
+            )
         self.net.load_state_dict(s["net"])
         self.target.load_state_dict(s["target"])
-        self.opt = _optimizer(self.cfg, self.net.parameters(), self.cfg.rl_lr if s["il_done"] else self.cfg.il_lr)
+        self.opt = _optimizer(
+            self.cfg, self.net.parameters(), self.cfg.rl_lr if s["il_done"] else self.cfg.il_lr
+        )
         self.opt.load_state_dict(s["opt"])
         self.memory.load_state_dict({k: v.numpy() for k, v in s["memory"].items()})
         self.rng.bit_generator.state = json.loads(s["rng"])
@@ -353,7 +430,10 @@ class Trainer:
         if self.il_epoch == 0:  # a resumed run keeps the optimiser state it saved
             self.opt = _optimizer(cfg, self.net.parameters(), cfg.il_lr)
         # the demonstrations as tensors once (zero-copy views of the memory): a mini-batch is an index_select
-        d = {k: torch.from_numpy(getattr(demo, k)[:rows]) for k in ("robot", "humans", "mask", "reward", "action")}
+        d = {
+            k: torch.from_numpy(getattr(demo, k)[:rows])
+            for k in ("robot", "humans", "mask", "reward", "action")
+        }
         bar = tqdm(range(self.il_epoch, cfg.il_epochs), desc="imitation", unit="epoch", leave=False)
         for epoch in bar:
             t = time.time()
@@ -363,14 +443,32 @@ class Trainer:
             for k in range(0, rows, cfg.il_batch_size):
                 idx = perm[k : k + cfg.il_batch_size]
                 v, p_ = train_step_tensors(
-                    self.net, None, self.opt, (d["robot"][idx], d["humans"][idx], d["mask"][idx]), d["reward"][idx],
-                    None, d["action"][idx], self.world.step_discount, cfg.policy_head_weight)
+                    self.net,
+                    None,
+                    self.opt,
+                    (d["robot"][idx], d["humans"][idx], d["mask"][idx]),
+                    d["reward"][idx],
+                    None,
+                    d["action"][idx],
+                    self.world.step_discount,
+                    cfg.policy_head_weight,
+                )
                 vl, pl, nb = vl + v, pl + p_, nb + 1
             self.il_epoch = epoch + 1
             bar.set_postfix(value_loss=f"{vl / nb:.4f}")
-            self.log({"phase": "il", "epoch": epoch, "value_loss": vl / nb, "policy_loss": pl / nb,
-                      "loss": (vl + pl) / nb, "train_sr": demo_rates["sr"], "train_cr": demo_rates["cr"],
-                      "memory": rows, "wall_s": self.wall()})
+            self.log(
+                {
+                    "phase": "il",
+                    "epoch": epoch,
+                    "value_loss": vl / nb,
+                    "policy_loss": pl / nb,
+                    "loss": (vl + pl) / nb,
+                    "train_sr": demo_rates["sr"],
+                    "train_cr": demo_rates["cr"],
+                    "memory": rows,
+                    "wall_s": self.wall(),
+                }
+            )
             self.phase("imitation", time.time() - t, self.il_epoch, cfg.il_epochs, "epoch")
             if self.il_epoch < cfg.il_epochs and self._out_of_time():
                 self.stopped = f"imitation stopped after epoch {self.il_epoch} of {cfg.il_epochs}"
@@ -380,7 +478,9 @@ class Trainer:
         bar.close()
         if self.stopped is not None:  # the partial imitation result: validated and saved, state resumable
             v = self.validate()
-            self.log({"phase": "il_val", "episode": 0, "epoch": self.il_epoch - 1, **v, "wall_s": self.wall()})
+            self.log(
+                {"phase": "il_val", "episode": 0, "epoch": self.il_epoch - 1, **v, "wall_s": self.wall()}
+            )
             self._maybe_best(v)
             self.save_model("last.pt", v)
             self.save_state()
@@ -407,7 +507,9 @@ class Trainer:
         rounds = 0
         bar = tqdm(total=cfg.rl_episodes, initial=self.rl_episode, desc="RL", unit="ep")
         next_val = (self.rl_episode // cfg.val_interval_episodes + 1) * cfg.val_interval_episodes
-        next_ckpt = (self.rl_episode // cfg.checkpoint_interval_episodes + 1) * cfg.checkpoint_interval_episodes
+        next_ckpt = (
+            self.rl_episode // cfg.checkpoint_interval_episodes + 1
+        ) * cfg.checkpoint_interval_episodes
         next_target = (self.rl_episode // cfg.target_update_episodes + 1) * cfg.target_update_episodes
         while self.rl_episode < cfg.rl_episodes:
             if max_rounds is not None and rounds >= max_rounds:
@@ -418,8 +520,17 @@ class Trainer:
             epsilon = cfg.epsilon(self.rl_episode)
             weights = {k: v.detach().clone() for k, v in self.net.state_dict().items()}
             tasks = [
-                ChunkTask(cfg.policy, self.net_kwargs, weights, self.world, cfg.scenario,
-                          tuple(cfg.rl_seed(e) for e in range(a, a + k)), epsilon, cfg.explore_top_k, (cfg.seed, a))
+                ChunkTask(
+                    cfg.policy,
+                    self.net_kwargs,
+                    weights,
+                    self.world,
+                    cfg.scenario,
+                    tuple(cfg.rl_seed(e) for e in range(a, a + k)),
+                    epsilon,
+                    cfg.explore_top_k,
+                    (cfg.seed, a),
+                )
                 for a, k in round_chunks(self.rl_episode, n, cfg.collect_chunk_episodes)
             ]
             parts = self.collector.map(tasks)  # in episode order, whatever the backend
@@ -437,8 +548,14 @@ class Trainer:
             if self.rl_episode > cfg.rl_warmup_episodes:
                 updates = round(cfg.updates_per_episode * n)
                 for _ in range(updates):
-                    v, p_ = train_step(self.net, self.target, self.opt, self.rl_batch(),
-                                       self.world.step_discount**cfg.rl_n_step, cfg.policy_head_weight)
+                    v, p_ = train_step(
+                        self.net,
+                        self.target,
+                        self.opt,
+                        self.rl_batch(),
+                        self.world.step_discount**cfg.rl_n_step,
+                        cfg.policy_head_weight,
+                    )
                     vl, pl = vl + v, pl + p_
             if self.rl_episode >= next_target:
                 self.target.load_state_dict(self.net.state_dict())
@@ -449,10 +566,18 @@ class Trainer:
             out_of_time = self.rl_episode < cfg.rl_episodes and self._out_of_time()
             if out_of_time:
                 self.stopped = f"RL stopped at episode {self.rl_episode} of {cfg.rl_episodes}"
-            row = {"phase": "rl", "episode": self.rl_episode, "epsilon": epsilon,
-                   "value_loss": vl / max(updates, 1), "policy_loss": pl / max(updates, 1),
-                   "loss": (vl + pl) / max(updates, 1), "train_sr": rates["sr"], "train_cr": rates["cr"],
-                   "memory": len(self.memory), "wall_s": self.wall()}
+            row = {
+                "phase": "rl",
+                "episode": self.rl_episode,
+                "epsilon": epsilon,
+                "value_loss": vl / max(updates, 1),
+                "policy_loss": pl / max(updates, 1),
+                "loss": (vl + pl) / max(updates, 1),
+                "train_sr": rates["sr"],
+                "train_cr": rates["cr"],
+                "memory": len(self.memory),
+                "wall_s": self.wall(),
+            }
             if self.rl_episode >= next_val or self.rl_episode >= cfg.rl_episodes or out_of_time:
                 v = self.validate()
                 row.update(v)
@@ -473,7 +598,9 @@ class Trainer:
                 break
         bar.close()
 
-    def run(self, resume: bool = False, max_rounds: int | None = None, max_wall_s: float | None = None) -> Path:
+    def run(
+        self, resume: bool = False, max_rounds: int | None = None, max_wall_s: float | None = None
+    ) -> Path:
         """Imitation then RL (resuming from ``train_state.pt`` with ``resume``); ``max_wall_s`` is a wall-time
         budget for this call: the run stops cleanly at the next epoch or round after it (``self.stopped``)."""
         self.deadline = None if max_wall_s is None else time.time() + max_wall_s
@@ -484,8 +611,10 @@ class Trainer:
 
     def _run(self, resume: bool, max_rounds: int | None) -> Path:
         if resume and self.load_state():
-            tqdm.write(f"resumed from {self.out / 'train_state.pt'} at IL epoch {self.il_epoch}, "
-                       f"RL episode {self.rl_episode}")
+            tqdm.write(
+                f"resumed from {self.out / 'train_state.pt'} at IL epoch {self.il_epoch}, "
+                f"RL episode {self.rl_episode}"
+            )
         else:
             for name in ("log.csv", "phases.json"):
                 if (self.out / name).exists():
@@ -500,10 +629,24 @@ class Trainer:
             return self.out  # max_rounds: a simulated crash
         from .curves import plot_curves
 
-        plot_curves(self.out / "log.csv", self.out / "curves.png", title=f"{self.cfg.policy} on {self.cfg.scenario.name}")
+        plot_curves(
+            self.out / "log.csv",
+            self.out / "curves.png",
+            title=f"{self.cfg.policy} on {self.cfg.scenario.name}",
+        )
         self.write_phases()  # with the final wall time and the stop, if any
         with (self.out / "summary.json").open("w") as f:
-            json.dump({"wall_s": self.wall(), "best": self.best_key, "config": to_dict(self.cfg),
-                       "command": self.command, "stopped": self.stopped, "il_epoch": self.il_epoch,
-                       "rl_episode": self.rl_episode}, f, indent=1)
+            json.dump(
+                {
+                    "wall_s": self.wall(),
+                    "best": self.best_key,
+                    "config": to_dict(self.cfg),
+                    "command": self.command,
+                    "stopped": self.stopped,
+                    "il_epoch": self.il_epoch,
+                    "rl_episode": self.rl_episode,
+                },
+                f,
+                indent=1,
+            )
         return self.out

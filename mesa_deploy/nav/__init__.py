@@ -8,7 +8,24 @@ these to the bus. See ``docs/navigation.md``.
 """
 
 __all__ = [
-    "amcl", "behavior", "costmap", "detection", "global_loc", "laser_model", "loc_health", "map_file",
-    "mixture", "motion_model", "planner", "pose_input", "raycast", "resampling", "safety", "scan",
-    "scan_match", "subgoal", "tracking", "visibility",
+    "amcl",
+    "behavior",
+    "costmap",
+    "detection",
+    "global_loc",
+    "laser_model",
+    "loc_health",
+    "map_file",
+    "mixture",
+    "motion_model",
+    "planner",
+    "pose_input",
+    "raycast",
+    "resampling",
+    "safety",
+    "scan",
+    "scan_match",
+    "subgoal",
+    "tracking",
+    "visibility",
 ]

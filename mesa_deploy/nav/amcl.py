@@ -112,17 +112,29 @@ class AmclConfig:
     resample_interval: int = 1  # filter updates between resamplings [-]
     recovery_alpha_slow: float = 0.001  # slow average rate (ROS AMCL suggested value; Nav2 ships 0 = off) [-]
     recovery_alpha_fast: float = 0.1  # fast average rate (ROS AMCL suggested value; Nav2 ships 0 = off) [-]
-    beam_skip_max_random_fraction: float = 1.0  # suspend beam skipping above this recovery probability (1 = never) [-]
+    beam_skip_max_random_fraction: float = (
+        1.0  # suspend beam skipping above this recovery probability (1 = never) [-]
+    )
     recovery_on_all_beams: bool = False  # w_avg over all beams (True) or the beams kept by beam skipping [-]
     global_anneal_start: float = 0.02  # after global_localise: first likelihood exponent (1 = off) [-]
     global_anneal_growth: float = 1.8  # ... multiplied by this each update until it reaches 1 [-]
     global_max_particles: int = 10000  # particles of global_localise, kept as the cap while annealing [-]
-    global_init: Literal["uniform", "scan_match"] = "scan_match"  # how the first scan after global_localise seeds [-]
-    global_loc: GlobalLocConfig = field(default_factory=GlobalLocConfig)  # scan_match seeding, mixture, consistency
+    global_init: Literal["uniform", "scan_match"] = (
+        "scan_match"  # how the first scan after global_localise seeds [-]
+    )
+    global_loc: GlobalLocConfig = field(
+        default_factory=GlobalLocConfig
+    )  # scan_match seeding, mixture, consistency
     health: HealthConfig = field(default_factory=HealthConfig)  # beam rejection, health states
-    recovery: RecoveryConfig = field(default_factory=RecoveryConfig)  # divergence recovery (:mod:`.loc_recovery`)
-    non_free_weight: float = 1e-6  # weight factor of a particle outside free space (wall / unknown cell; 1 = off) [-]
-    sensor_offset_xy_yaw: tuple[float, float, float] = BURGER.scan_xy_yaw  # base_scan in base_footprint (robot_description)
+    recovery: RecoveryConfig = field(
+        default_factory=RecoveryConfig
+    )  # divergence recovery (:mod:`.loc_recovery`)
+    non_free_weight: float = (
+        1e-6  # weight factor of a particle outside free space (wall / unknown cell; 1 = off) [-]
+    )
+    sensor_offset_xy_yaw: tuple[float, float, float] = (
+        BURGER.scan_xy_yaw
+    )  # base_scan in base_footprint (robot_description)
     motion: MotionModelConfig = field(default_factory=MotionModelConfig)
     laser: LaserModelConfig = field(default_factory=LaserModelConfig)
 
@@ -137,13 +149,19 @@ class AmclConfig:
                 f"{self.global_anneal_start}, {self.global_anneal_growth}"
             )
         if self.global_max_particles < self.min_particles:
-            raise ConfigError(f"AmclConfig: field 'global_max_particles' must be ≥ min_particles, got "
-                              f"{self.global_max_particles}")
+            raise ConfigError(
+                f"AmclConfig: field 'global_max_particles' must be ≥ min_particles, got "
+                f"{self.global_max_particles}"
+            )
         if self.global_init not in ("uniform", "scan_match"):
-            raise ConfigError(f"AmclConfig: field 'global_init' = {self.global_init!r} is not one of "
-                              f"['uniform', 'scan_match']")
+            raise ConfigError(
+                f"AmclConfig: field 'global_init' = {self.global_init!r} is not one of "
+                f"['uniform', 'scan_match']"
+            )
         if not 0.0 < self.non_free_weight <= 1.0:
-            raise ConfigError(f"AmclConfig: field 'non_free_weight' must be in (0, 1], got {self.non_free_weight!r}")
+            raise ConfigError(
+                f"AmclConfig: field 'non_free_weight' must be in (0, 1], got {self.non_free_weight!r}"
+            )
         for name in ("kld_err", "kld_z", "bin_xy_m", "bin_yaw_rad"):
             v = getattr(self, name)
             if not math.isfinite(v) or v <= 0:
@@ -153,7 +171,9 @@ class AmclConfig:
             if not math.isfinite(v) or v < 0:
                 raise ConfigError(f"AmclConfig: field '{name}' must be finite and ≥ 0, got {v!r}")
         if self.resample_interval < 1:
-            raise ConfigError(f"AmclConfig: field 'resample_interval' must be ≥ 1, got {self.resample_interval}")
+            raise ConfigError(
+                f"AmclConfig: field 'resample_interval' must be ≥ 1, got {self.resample_interval}"
+            )
 
 
 @dataclass(frozen=True)
@@ -176,8 +196,16 @@ class PoseEstimate:
 
 
 # (26, 3) offsets (dx, dy, dyaw) of a histogram bin's neighbours (faces, edges and corners)
-_NEIGHBOUR_OFFSETS = np.array([(dx, dy, dt) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dt in (-1, 0, 1)
-                               if (dx, dy, dt) != (0, 0, 0)], dtype=np.int64)
+_NEIGHBOUR_OFFSETS = np.array(
+    [
+        (dx, dy, dt)
+        for dx in (-1, 0, 1)
+        for dy in (-1, 0, 1)
+        for dt in (-1, 0, 1)
+        if (dx, dy, dt) != (0, 0, 0)
+    ],
+    dtype=np.int64,
+)
 
 
 class ParticleFilter(MixturePhase):
@@ -211,13 +239,16 @@ class ParticleFilter(MixturePhase):
         self.see_through_fraction = float("nan")  # share of checked beams through walls at the last estimate
         self.n_relocalisations = 0  # global re-seedings (lost, no local candidate)
         self.n_skipped = 0  # updates without a measurement (fewer than min_scored_beams left)
-        self.n_coasted = 0  # updates without a measurement (not OK and the map hidden: RecoveryConfig.coast_score)
+        self.n_coasted = (
+            0  # updates without a measurement (not OK and the map hidden: RecoveryConfig.coast_score)
+        )
         self.beams_on_people = 0  # beams not scored: on a detected person (total)
         self.beams_on_unknown = 0  # beams not scored: on an unknown cell (total)
         self.beams_unmapped = 0  # beams not scored: far from the map at a trusted predicted pose (total)
         self.monitor = HealthMonitor(self.config.health)
-        self.recovery = DivergenceRecovery(self.config.recovery, self.config.health, self.config.global_loc,
-                                           self.config.sensor_offset_xy_yaw)
+        self.recovery = DivergenceRecovery(
+            self.config.recovery, self.config.health, self.config.global_loc, self.config.sensor_offset_xy_yaw
+        )
         self._track_label: int | None = None  # mixture phase: label of the odometry-track hypothesis
         self._reseed_extra = False
 
@@ -282,7 +313,9 @@ class ParticleFilter(MixturePhase):
         cov = 0.5 * (cov + cov.T)
         vals, vecs = np.linalg.eigh(cov)
         if vals.min() < -1e-9 or not np.all(np.isfinite(vals)):
-            raise ConfigError(f"initial pose covariance must be positive semi-definite, got eigenvalues {vals}")
+            raise ConfigError(
+                f"initial pose covariance must be positive semi-definite, got eigenvalues {vals}"
+            )
         z = self.rng.standard_normal((self.config.max_particles, 3))
         p = np.asarray(pose_xy_yaw, dtype=np.float64) + (z * np.sqrt(np.maximum(vals, 0.0))) @ vecs.T
         p[:, 2] = wrap(p[:, 2])
@@ -335,18 +368,30 @@ class ParticleFilter(MixturePhase):
         hc = self.config.health
         # health is judged on the beams left after people and unknown cells; the update also drops the
         # unmapped beams while the track is trusted (not LOST, not relocalising globally)
-        checked, n_people, n_unknown, _ = reject_beams(self.grid, self.field.distance_m, scan, predicted, off,
-                                                       people, hc)
-        trusted = (self._estimate is not None and self._mixture is None and not self._global_phase
-                   and self.monitor.state != Health.LOST)
-        scan, _, _, n_far = reject_beams(self.grid, self.field.distance_m, checked, predicted, off, None, hc,
-                                         unmapped=trusted) if trusted else (checked, 0, 0, 0)
+        checked, n_people, n_unknown, _ = reject_beams(
+            self.grid, self.field.distance_m, scan, predicted, off, people, hc
+        )
+        trusted = (
+            self._estimate is not None
+            and self._mixture is None
+            and not self._global_phase
+            and self.monitor.state != Health.LOST
+        )
+        scan, _, _, n_far = (
+            reject_beams(
+                self.grid, self.field.distance_m, checked, predicted, off, None, hc, unmapped=trusted
+            )
+            if trusted
+            else (checked, 0, 0, 0)
+        )
         self.beams_on_people += n_people
         self.beams_on_unknown += n_unknown
         self.beams_unmapped += n_far
         r = np.asarray(scan.ranges)
         with np.errstate(invalid="ignore"):
-            n_valid = int(np.count_nonzero(np.isfinite(r) & (r >= scan.range_min_m) & (r <= scan.range_max_m)))
+            n_valid = int(
+                np.count_nonzero(np.isfinite(r) & (r >= scan.range_min_m) & (r <= scan.range_max_m))
+            )
         if n_people + n_unknown + n_far and n_valid < hc.min_scored_beams:
             self.n_skipped += 1  # too few beams left to trust: odometry only
             self._estimate = self._compute_estimate(odom)
@@ -375,14 +420,28 @@ class ParticleFilter(MixturePhase):
         """While not OK, with a track and no re-seeding pending: the scan (people and unknown cells
         rejected) explains less than ``RecoveryConfig.coast_score`` of its beams at the predicted pose."""
         rc = self.config.recovery
-        if (rc.coast_score <= 0 or self.monitor.state == Health.OK or self._estimate is None
-                or self._mixture is not None or self._global_phase or self._seed_pending or self.recovery.good is None):
+        if (
+            rc.coast_score <= 0
+            or self.monitor.state == Health.OK
+            or self._estimate is None
+            or self._mixture is not None
+            or self._global_phase
+            or self._seed_pending
+            or self.recovery.good is None
+        ):
             return False
-        score, n = hit_score(self.field.distance_at, checked, predicted, np.asarray(self.config.sensor_offset_xy_yaw),
-                             self.config.health.hit_m)
+        score, n = hit_score(
+            self.field.distance_at,
+            checked,
+            predicted,
+            np.asarray(self.config.sensor_offset_xy_yaw),
+            self.config.health.hit_m,
+        )
         return n > 0 and score < rc.coast_score
 
-    def _idle_check(self, odom: np.ndarray, scan: ScanData, people: np.ndarray | None, d: float, a: float) -> bool:
+    def _idle_check(
+        self, odom: np.ndarray, scan: ScanData, people: np.ndarray | None, d: float, a: float
+    ) -> bool:
         """A robot standing still gets no filter update (gating); every ``idle_check_scans``-th such
         scan still runs the health check (and, when it is bad, the local relocalisation) on it, without
         particle weighting, so a robot pushed while waiting is noticed and found again without motion.
@@ -392,8 +451,15 @@ class ParticleFilter(MixturePhase):
             return False
         if not self.recovery.idle_due(d, a):
             return False
-        checked, _, _, _ = reject_beams(self.grid, self.field.distance_m, scan, self.pose_at(odom),
-                                        np.asarray(self.config.sensor_offset_xy_yaw), people, self.config.health)
+        checked, _, _, _ = reject_beams(
+            self.grid,
+            self.field.distance_m,
+            scan,
+            self.pose_at(odom),
+            np.asarray(self.config.sensor_offset_xy_yaw),
+            people,
+            self.config.health,
+        )
         before = self.n_local_relocalisations
         self._check_health(checked, self._odom_last)
         return self.n_local_relocalisations > before
@@ -426,10 +492,20 @@ class ParticleFilter(MixturePhase):
         state = self.monitor.update(sample_)
 
         def search() -> np.ndarray | None:
-            return self.recovery.local_search(self.field, self._dfield, self.coarse_table, self.in_free_space, scan,
-                                              est, odom, self.monitor.last)
+            return self.recovery.local_search(
+                self.field,
+                self._dfield,
+                self.coarse_table,
+                self.in_free_space,
+                scan,
+                est,
+                odom,
+                self.monitor.last,
+            )
 
-        verdict = self.recovery.after_sample(sample_, self.monitor, state == Health.OK, est, odom, search, coasted)
+        verdict = self.recovery.after_sample(
+            sample_, self.monitor, state == Health.OK, est, odom, search, coasted
+        )
         if verdict.relocalise_to is not None:
             self._redraw_around(verdict.relocalise_to, odom)
         if verdict.go_global and self.config.global_init == "scan_match":
@@ -460,8 +536,13 @@ class ParticleFilter(MixturePhase):
             sc = self.field.score(self.particles, scan, self.config.sensor_offset_xy_yaw, allow_skip)
         else:  # score the refined hypothesis poses with the particles: same beams kept for both
             hyp_pose, hyp_label = self._refined_hypotheses(scan)
-            full = self.field.score(np.vstack([self.particles, hyp_pose]), scan, self.config.sensor_offset_xy_yaw,
-                                    allow_skip, np.concatenate([self._mixture.labels, hyp_label]))
+            full = self.field.score(
+                np.vstack([self.particles, hyp_pose]),
+                scan,
+                self.config.sensor_offset_xy_yaw,
+                allow_skip,
+                np.concatenate([self._mixture.labels, hyp_label]),
+            )
             sc = BeamScore(full.loglik[:n], full.n_used, full.loglik_all[:n], full.n_all)
             hyp_ll = np.full(int(self._mixture.labels.max()) + 1, -np.inf)
             hyp_ll[hyp_label] = full.loglik[n:]
@@ -478,7 +559,11 @@ class ParticleFilter(MixturePhase):
         self.weights = w / w.sum()
         all_beams = self.config.recovery_on_all_beams
         lcfg = self.config.laser
-        kept = sc.loglik / lcfg.beam_exponent if lcfg.combine == "product" and lcfg.beam_exponent > 0 else sc.loglik
+        kept = (
+            sc.loglik / lcfg.beam_exponent
+            if lcfg.combine == "product" and lcfg.beam_exponent > 0
+            else sc.loglik
+        )
         raw = logprior + (sc.loglik_all if all_beams else kept)
         n_beams = sc.n_all if all_beams else sc.n_used
         m = raw.max()
@@ -559,8 +644,11 @@ class ParticleFilter(MixturePhase):
         ub = bins[first]
         # the 26 neighbour bins of every occupied bin, all at once: (26, U) keys looked up in one call
         d = _NEIGHBOUR_OFFSETS
-        nk = self._encode(ub[None, :, 0] + d[:, 0, None], ub[None, :, 1] + d[:, 1, None],
-                          (ub[None, :, 2] + d[:, 2, None]) % n_yaw)
+        nk = self._encode(
+            ub[None, :, 0] + d[:, 0, None],
+            ub[None, :, 1] + d[:, 1, None],
+            (ub[None, :, 2] + d[:, 2, None]) % n_yaw,
+        )
         j = np.minimum(np.searchsorted(ukeys, nk), len(ukeys) - 1)
         hit = ukeys[j] == nk
         r = np.broadcast_to(np.arange(len(ukeys)), nk.shape)[hit]
@@ -570,7 +658,9 @@ class ParticleFilter(MixturePhase):
         return label[inv.ravel()], int(n_comp)
 
     def _compute_estimate(self, odom: np.ndarray) -> PoseEstimate:
-        if self._mixture is not None:  # mixture phase: the heaviest hypothesis (the track unless clearly beaten)
+        if (
+            self._mixture is not None
+        ):  # mixture phase: the heaviest hypothesis (the track unless clearly beaten)
             label = self._mixture.labels
             wsum = np.bincount(label, weights=self.weights)
             n_comp = int(np.count_nonzero(wsum))
@@ -586,8 +676,13 @@ class ParticleFilter(MixturePhase):
         yaw = math.atan2(float(w @ np.sin(p[:, 2])), float(w @ np.cos(p[:, 2])))
         dev = np.column_stack([p[:, :2] - mean_xy, wrap(p[:, 2] - yaw)])
         cov = (dev * w[:, None]).T @ dev
-        return PoseEstimate(pose_xy_yaw=np.array([mean_xy[0], mean_xy[1], yaw]), covariance=cov,
-                            n_particles=len(self.particles), n_clusters=n_comp, odom_xy_yaw=odom.copy())
+        return PoseEstimate(
+            pose_xy_yaw=np.array([mean_xy[0], mean_xy[1], yaw]),
+            covariance=cov,
+            n_particles=len(self.particles),
+            n_clusters=n_comp,
+            odom_xy_yaw=odom.copy(),
+        )
 
     def mixture_choice(self, mass: np.ndarray) -> int:
         """Hypothesis the estimate follows: the heaviest, but the odometry track's (if alive) unless

@@ -80,16 +80,24 @@ class BehaviorConfig:
     backup_dist_m: float = 0.30  # Nav2 BackUp backup_dist (default tree: 0.30 m) [m]
     backup_speed_mps: float = 0.05  # Nav2 BackUp backup_speed (default tree: 0.05 m/s) [m/s]
     backup_time_allowance_s: float = 10.0  # Nav2 BackUp time_allowance [s]
-    backup_clearance_m: float = 0.125  # half-width of the swept rectangle behind (burger rear corners 0.124 m) [m]
+    backup_clearance_m: float = (
+        0.125  # half-width of the swept rectangle behind (burger rear corners 0.124 m) [m]
+    )
     spin_dist_rad: float = math.pi / 2  # Nav2 Spin spin_dist (default tree: 1.57 rad) [rad]
     spin_speed_radps: float = 1.0  # Nav2 behavior_server max_rotational_vel [rad/s]
     spin_time_allowance_s: float = 10.0  # Nav2 Spin time_allowance [s]
-    replan_wait_s: float = 0.6  # REPLAN stands still this long: the planner replans 0.5 s after the request [s]
+    replan_wait_s: float = (
+        0.6  # REPLAN stands still this long: the planner replans 0.5 s after the request [s]
+    )
     max_recoveries: int = 6  # Nav2 RecoveryNode number_of_retries (default tree: 6) [-]
-    loc_lost_s: float = 20.0  # localisation LOST this long in a row → GIVE_UP (its own recovery needs ~10 s) [s]
+    loc_lost_s: float = (
+        20.0  # localisation LOST this long in a row → GIVE_UP (its own recovery needs ~10 s) [s]
+    )
     plan_error_s: float = 5.0  # the planner failing this long → GIVE_UP with its reason [s]
     narrow_width_m: float = 1.2  # free width across the robot below this = a door or narrow passage [m]
-    idle_radius_m: float = 0.2  # a robot this close to its sub-goal is at the goal (or told to stay): idle [m]
+    idle_radius_m: float = (
+        0.2  # a robot this close to its sub-goal is at the goal (or told to stay): idle [m]
+    )
 
     def __post_init__(self) -> None:
         for name, v in self.__dict__.items():
@@ -289,14 +297,20 @@ class BehaviorMachine:
         n = f"recovery {self._recoveries}/{cfg.max_recoveries}"
         if blocked.any():
             self._clear_since = None
-            return self._out(self._go(inp, Mode.WAIT, f"{why}; {int(blocked.sum())} people block the way ({n})"))
+            return self._out(
+                self._go(inp, Mode.WAIT, f"{why}; {int(blocked.sum())} people block the way ({n})")
+            )
         for _ in range(3):
             choice = (Mode.BACK_UP, Mode.SPIN, Mode.REPLAN)[self._static_round % 3]
             self._static_round += 1
-            if choice is Mode.BACK_UP and not backup_clear(inp.scan_xy, cfg.backup_dist_m, cfg.backup_clearance_m):
+            if choice is Mode.BACK_UP and not backup_clear(
+                inp.scan_xy, cfg.backup_dist_m, cfg.backup_clearance_m
+            ):
                 continue
             if choice is Mode.SPIN:
-                g = np.asarray(inp.subgoal_xy, dtype=np.float64) - np.asarray(inp.pose_xy_yaw[:2], dtype=np.float64)
+                g = np.asarray(inp.subgoal_xy, dtype=np.float64) - np.asarray(
+                    inp.pose_xy_yaw[:2], dtype=np.float64
+                )
                 rel = wrap(math.atan2(g[1], g[0]) - float(inp.pose_xy_yaw[2]))
                 self._spin_dir = 1.0 if rel >= 0 else -1.0
                 self._spin_turned = 0.0
@@ -319,7 +333,9 @@ class BehaviorMachine:
         if inp.localization_ok is False:
             self._loc_bad_since = t if self._loc_bad_since is None else self._loc_bad_since
             if t - self._loc_bad_since >= cfg.loc_lost_s:
-                return self._give_up_now(inp, f"localisation lost (unhealthy for {t - self._loc_bad_since:.0f} s)")
+                return self._give_up_now(
+                    inp, f"localisation lost (unhealthy for {t - self._loc_bad_since:.0f} s)"
+                )
         else:
             self._loc_bad_since = None
         if inp.plan_error:
@@ -378,7 +394,9 @@ class BehaviorMachine:
             if elapsed >= cfg.backup_time_allowance_s:
                 return self._out(self._go(inp, Mode.FOLLOW, f"back-up timed out after {moved:.2f} m"))
             if not backup_clear(inp.scan_xy, cfg.backup_dist_m - moved, cfg.backup_clearance_m):
-                return self._out(self._go(inp, Mode.FOLLOW, f"back-up stopped after {moved:.2f} m: obstacle behind"))
+                return self._out(
+                    self._go(inp, Mode.FOLLOW, f"back-up stopped after {moved:.2f} m: obstacle behind")
+                )
             return self._out(None)
         # SPIN
         self._spin_turned += abs(wrap(float(pose[2] - self._mode_pose[2])))

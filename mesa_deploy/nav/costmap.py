@@ -144,5 +144,6 @@ def with_obstacles(grid: OccupancyMap, obstacles_xy: np.ndarray) -> OccupancyMap
         rc = grid.world_to_cell(pts)
         ok = grid.in_bounds(rc)
         data[rc[ok, 0], rc[ok, 1]] = 100
-    return OccupancyMap(data=data, resolution_m=grid.resolution_m, origin_xy_yaw=grid.origin_xy_yaw,
-                        source=grid.source)
+    return OccupancyMap(
+        data=data, resolution_m=grid.resolution_m, origin_xy_yaw=grid.origin_xy_yaw, source=grid.source
+    )

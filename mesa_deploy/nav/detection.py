@@ -81,14 +81,25 @@ class DetectorConfig:
     def __post_init__(self) -> None:
         if self.max_beam_gap < 0:
             raise ConfigError(f"DetectorConfig: field 'max_beam_gap' must be ≥ 0, got {self.max_beam_gap}")
-        for name in ("max_range_m", "static_tolerance_m", "group_distance_m", "group_beam_factor",
-                     "split_depth_m", "min_radius_m", "max_radius_m", "pose_std_gain", "max_pose_margin_m",
-                     "centre_clearance_m"):
+        for name in (
+            "max_range_m",
+            "static_tolerance_m",
+            "group_distance_m",
+            "group_beam_factor",
+            "split_depth_m",
+            "min_radius_m",
+            "max_radius_m",
+            "pose_std_gain",
+            "max_pose_margin_m",
+            "centre_clearance_m",
+        ):
             v = getattr(self, name)
             if not math.isfinite(v) or v < 0:
                 raise ConfigError(f"DetectorConfig: field '{name}' must be finite and ≥ 0, got {v!r}")
         if self.min_radius_m > self.max_radius_m:
-            raise ConfigError(f"DetectorConfig: min_radius_m {self.min_radius_m} > max_radius_m {self.max_radius_m}")
+            raise ConfigError(
+                f"DetectorConfig: min_radius_m {self.min_radius_m} > max_radius_m {self.max_radius_m}"
+            )
         if self.min_points < 2:
             raise ConfigError(f"DetectorConfig: field 'min_points' must be ≥ 2, got {self.min_points}")
 
@@ -117,8 +128,9 @@ class Detections:
     pose_refined: bool = False
 
 
-def fit_circle(points: np.ndarray, sensor_xy: np.ndarray, min_radius_m: float,
-               max_radius_m: float) -> tuple[np.ndarray, float, bool]:
+def fit_circle(
+    points: np.ndarray, sensor_xy: np.ndarray, min_radius_m: float, max_radius_m: float
+) -> tuple[np.ndarray, float, bool]:
     """Fit a circle to (n, 2) arc points seen from ``sensor_xy`` (:func:`fit_circles` of one group).
 
     Returns:
@@ -128,8 +140,13 @@ def fit_circle(points: np.ndarray, sensor_xy: np.ndarray, min_radius_m: float,
     return c[0], float(r[0]), bool(algebraic[0])
 
 
-def fit_circles(points: np.ndarray, groups: list[np.ndarray], sensor_xy: np.ndarray, min_radius_m: float,
-                max_radius_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def fit_circles(
+    points: np.ndarray,
+    groups: list[np.ndarray],
+    sensor_xy: np.ndarray,
+    min_radius_m: float,
+    max_radius_m: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Circles through every group of row indices into ``points`` (M, 2) at once (one set of sums).
 
     Kåsa's least squares in coordinates centred on each group's mean: there Σu = Σv = 0, so the normal
@@ -222,8 +239,11 @@ class HumanDetector:
         self._field: DistanceField | None = None
         if grid is not None:
             occ = grid.solid(self.config.occupied_threshold, unknown_solid=self.config.unknown_is_static)
-            self._dist = (ndimage.distance_transform_edt(~occ) * grid.resolution_m if occ.any()
-                          else np.full(grid.shape, np.inf))
+            self._dist = (
+                ndimage.distance_transform_edt(~occ) * grid.resolution_m
+                if occ.any()
+                else np.full(grid.shape, np.inf)
+            )
             self._field = DistanceField(grid, self._dist) if occ.any() else None
 
     def static_distance(self, xy: np.ndarray) -> np.ndarray:
@@ -236,8 +256,13 @@ class HumanDetector:
         out[ok] = self._dist[rc[ok, 0], rc[ok, 1]]
         return out
 
-    def detect(self, scan: ScanData, robot_pose_xy_yaw: np.ndarray,
-               sensor_offset: np.ndarray = (0.0, 0.0, 0.0), pose_std_m: float = 0.0) -> Detections:
+    def detect(
+        self,
+        scan: ScanData,
+        robot_pose_xy_yaw: np.ndarray,
+        sensor_offset: np.ndarray = (0.0, 0.0, 0.0),
+        pose_std_m: float = 0.0,
+    ) -> Detections:
         """Detect humans in ``scan`` taken at ``robot_pose_xy_yaw`` (3,) (map frame); ``pose_std_m``: the
         position standard deviation of that pose (widens the static tolerance, module doc step 2)."""
         cfg = self.config
@@ -257,8 +282,9 @@ class HumanDetector:
                 pose, refined = m.pose_xy_yaw, True
         dyn = self.static_distance(xy) > tolerance
         xy, rng_m, beam = xy[dyn], rng_m[dyn], beam[dyn]
-        empty = Detections(np.zeros((0, 2)), np.zeros(0), np.zeros(0, np.int64), scan.stamp_ns, len(xy),
-                           pose, refined)
+        empty = Detections(
+            np.zeros((0, 2)), np.zeros(0), np.zeros(0, np.int64), scan.stamp_ns, len(xy), pose, refined
+        )
         if len(xy) == 0:
             return empty
         inc = abs(scan.angle_increment_rad)
@@ -275,8 +301,9 @@ class HumanDetector:
         if full_circle and len(groups) > 1:
             d = np.linalg.norm(xy[-1] - xy[0])
             wrap_gap = int(beam[0]) + n_beams - int(beam[-1])
-            if (d <= cfg.group_distance_m + cfg.group_beam_factor * inc * max(rng_m[0], rng_m[-1])
-                    and (not cfg.max_beam_gap or wrap_gap <= cfg.max_beam_gap)):
+            if d <= cfg.group_distance_m + cfg.group_beam_factor * inc * max(rng_m[0], rng_m[-1]) and (
+                not cfg.max_beam_gap or wrap_gap <= cfg.max_beam_gap
+            ):
                 groups[0] = np.r_[groups[-1], groups[0]]
                 groups.pop()
         # split
@@ -306,6 +333,12 @@ class HumanDetector:
             out = [o for o, ok in zip(out, clear) if ok]
         if not out:
             return empty
-        return Detections(centers_xy=np.array([o[0] for o in out]), radii_m=np.array([o[1] for o in out]),
-                          n_points=np.array([o[2] for o in out], dtype=np.int64), stamp_ns=scan.stamp_ns,
-                          n_dynamic_points=len(xy), pose_xy_yaw=pose, pose_refined=refined)
+        return Detections(
+            centers_xy=np.array([o[0] for o in out]),
+            radii_m=np.array([o[1] for o in out]),
+            n_points=np.array([o[2] for o in out], dtype=np.int64),
+            stamp_ns=scan.stamp_ns,
+            n_dynamic_points=len(xy),
+            pose_xy_yaw=pose,
+            pose_refined=refined,
+        )

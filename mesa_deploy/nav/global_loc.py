@@ -51,15 +51,25 @@ class GlobalLocConfig:
     min_clearance_m: float = 0.1  # candidates at least this far from an obstacle [m]
     coarse_beams: int = 36  # beams used for the coarse score [-]
     coarse_sigma_m: float = 0.25  # σ of the smoothed coarse likelihood [m]
-    coarse_unknown_m: float = 0.1  # coarse: an endpoint in unknown space this far from walls is unexplained (0 off) [m]
+    coarse_unknown_m: float = (
+        0.1  # coarse: an endpoint in unknown space this far from walls is unexplained (0 off) [m]
+    )
     coarse_floor: float = 0.05  # ε added to the coarse per-beam likelihood (robust to people) [-]
     n_refine: int = 150  # candidates polished by Gauss–Newton [-]
     nms_xy_m: float = 0.4  # non-maximum suppression radius (position) [m]
     nms_yaw_rad: float = math.radians(20.0)  # non-maximum suppression radius (yaw) [rad]
     max_hypotheses: int = 24  # hypotheses kept [-]
     keep_loglik_per_beam: float = 0.5  # keep hypotheses within this · B nats of the best [nat/beam]
-    match: ScanMatchConfig = field(default_factory=lambda: ScanMatchConfig(
-        iterations=8, inlier_m=0.5, huber_m=0.1, prior_xy_m=0.3, prior_yaw_rad=math.radians(8.0), max_points=120))
+    match: ScanMatchConfig = field(
+        default_factory=lambda: ScanMatchConfig(
+            iterations=8,
+            inlier_m=0.5,
+            huber_m=0.1,
+            prior_xy_m=0.3,
+            prior_yaw_rad=math.radians(8.0),
+            max_points=120,
+        )
+    )
     particles_per_hypothesis: int = 250  # seeding: particles around each hypothesis [-]
     spread_xy_m: float = 0.1  # seeding: std of those particles (position) [m]
     spread_yaw_rad: float = 0.05  # seeding: std of those particles (yaw) [rad]
@@ -74,23 +84,45 @@ class GlobalLocConfig:
     min_checked_beams: int = 20  # fewer checkable beams: no verdict for that update [-]
 
     def __post_init__(self) -> None:
-        for name in ("candidate_xy_m", "coarse_sigma_m", "coarse_floor", "nms_xy_m", "nms_yaw_rad",
-                     "keep_loglik_per_beam", "see_through_margin_m", "spread_xy_m", "spread_yaw_rad", "kill_nats",
-                     "mass_tempering"):
+        for name in (
+            "candidate_xy_m",
+            "coarse_sigma_m",
+            "coarse_floor",
+            "nms_xy_m",
+            "nms_yaw_rad",
+            "keep_loglik_per_beam",
+            "see_through_margin_m",
+            "spread_xy_m",
+            "spread_yaw_rad",
+            "kill_nats",
+            "mass_tempering",
+        ):
             v = getattr(self, name)
             if not math.isfinite(v) or v <= 0:
                 raise ConfigError(f"GlobalLocConfig: field '{name}' must be finite and > 0, got {v!r}")
         if self.mixture_budget < 0:
-            raise ConfigError(f"GlobalLocConfig: field 'mixture_budget' must be ≥ 0, got {self.mixture_budget!r}")
+            raise ConfigError(
+                f"GlobalLocConfig: field 'mixture_budget' must be ≥ 0, got {self.mixture_budget!r}"
+            )
         for name in ("min_clearance_m", "coarse_unknown_m", "min_checked_beams"):
             v = getattr(self, name)
             if not math.isfinite(v) or v < 0:
                 raise ConfigError(f"GlobalLocConfig: field '{name}' must be finite and ≥ 0, got {v!r}")
         if not math.isfinite(self.see_through_loglik) or self.see_through_loglik > 0:
-            raise ConfigError(f"GlobalLocConfig: field 'see_through_loglik' must be finite and ≤ 0, got "
-                              f"{self.see_through_loglik!r}")
-        for name in ("candidate_yaw_n", "coarse_beams", "n_refine", "max_hypotheses", "see_through_beams",
-                     "particles_per_hypothesis", "min_particles_per_hypothesis", "max_mixture_updates"):
+            raise ConfigError(
+                f"GlobalLocConfig: field 'see_through_loglik' must be finite and ≤ 0, got "
+                f"{self.see_through_loglik!r}"
+            )
+        for name in (
+            "candidate_yaw_n",
+            "coarse_beams",
+            "n_refine",
+            "max_hypotheses",
+            "see_through_beams",
+            "particles_per_hypothesis",
+            "min_particles_per_hypothesis",
+            "max_mixture_updates",
+        ):
             if getattr(self, name) < 1:
                 raise ConfigError(f"GlobalLocConfig: field '{name}' must be ≥ 1, got {getattr(self, name)!r}")
 
@@ -119,7 +151,7 @@ def candidate_poses(grid: OccupancyMap, distance_m: np.ndarray, config: GlobalLo
     stride = max(1, round(config.candidate_xy_m / grid.resolution_m))
     ok = (grid.data == 0) & (distance_m >= config.min_clearance_m)
     sub = np.zeros_like(ok)
-    sub[stride // 2::stride, stride // 2::stride] = True
+    sub[stride // 2 :: stride, stride // 2 :: stride] = True
     rc = np.argwhere(ok & sub).astype(np.float64)
     if len(rc) == 0:
         rc = np.argwhere(grid.data == 0).astype(np.float64)
@@ -136,7 +168,8 @@ def suppress(poses: np.ndarray, order: np.ndarray, n_max: int, xy_m: float, yaw_
         if taken:
             t = poses[taken]
             close = (np.hypot(t[:, 0] - poses[i, 0], t[:, 1] - poses[i, 1]) < xy_m) & (
-                np.abs(wrap(t[:, 2] - poses[i, 2])) < yaw_rad)
+                np.abs(wrap(t[:, 2] - poses[i, 2])) < yaw_rad
+            )
             if close.any():
                 continue
         taken.append(int(i))
@@ -160,8 +193,13 @@ def coarse_table(field_: LikelihoodField, config: GlobalLocConfig) -> np.ndarray
     return np.append(cell.ravel(), off).astype(np.float32)
 
 
-def coarse_scores(field_: LikelihoodField, points_robot_xy: np.ndarray, candidates: np.ndarray,
-                  config: GlobalLocConfig, table: np.ndarray | None = None) -> np.ndarray:
+def coarse_scores(
+    field_: LikelihoodField,
+    points_robot_xy: np.ndarray,
+    candidates: np.ndarray,
+    config: GlobalLocConfig,
+    table: np.ndarray | None = None,
+) -> np.ndarray:
     """(K,) coarse score ``Σ_i table[cell(p_i)]`` of (P, 2) robot-frame endpoints at (K, 3) poses,
     in chunks of 20 000 poses (memory). ``table``: :func:`coarse_table` (computed when None)."""
     if table is None:
@@ -173,20 +211,25 @@ def coarse_scores(field_: LikelihoodField, points_robot_xy: np.ndarray, candidat
     q = np.asarray(points_robot_xy, dtype=np.float64)
     out = np.empty(len(candidates))
     for a in range(0, len(candidates), 20000):
-        c = candidates[a:a + 20000]
+        c = candidates[a : a + 20000]
         cs, sn = np.cos(c[:, 2:3]), np.sin(c[:, 2:3])
         ex = c[:, 0:1] + cs * q[None, :, 0] - sn * q[None, :, 1] - ox
         ey = c[:, 1:2] + sn * q[None, :, 0] + cs * q[None, :, 1] - oy
         col = np.floor((c0 * ex + s0 * ey) * inv).astype(np.int64)
         row = np.floor((-s0 * ex + c0 * ey) * inv).astype(np.int64)
         inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
-        out[a:a + 20000] = table[np.where(inside, row * w + col, h * w)].sum(axis=1, dtype=np.float64)
+        out[a : a + 20000] = table[np.where(inside, row * w + col, h * w)].sum(axis=1, dtype=np.float64)
     return out
 
 
-def scan_hypotheses(field_: LikelihoodField, scan: ScanData, sensor_offset: np.ndarray,
-                    config: GlobalLocConfig | None = None, candidates: np.ndarray | None = None,
-                    table: np.ndarray | None = None) -> Hypotheses:
+def scan_hypotheses(
+    field_: LikelihoodField,
+    scan: ScanData,
+    sensor_offset: np.ndarray,
+    config: GlobalLocConfig | None = None,
+    candidates: np.ndarray | None = None,
+    table: np.ndarray | None = None,
+) -> Hypotheses:
     """Pose hypotheses for ``scan`` anywhere on the map (see module doc).
 
     Args:
@@ -224,8 +267,18 @@ def scan_hypotheses(field_: LikelihoodField, scan: ScanData, sensor_offset: np.n
 
 
 @numba.njit(cache=True)
-def _march(occ: np.ndarray, ox: float, oy: float, c: float, s: float, inv_res: float, sensors: np.ndarray,
-           angles: np.ndarray, range_max: float, step: float) -> np.ndarray:  # pragma: no cover (numba)
+def _march(
+    occ: np.ndarray,
+    ox: float,
+    oy: float,
+    c: float,
+    s: float,
+    inv_res: float,
+    sensors: np.ndarray,
+    angles: np.ndarray,
+    range_max: float,
+    step: float,
+) -> np.ndarray:  # pragma: no cover (numba)
     # int(...) around math.floor/ceil on purpose: numba's nopython typing of them is not relied on
     h, w = occ.shape
     out = np.full((sensors.shape[0], angles.shape[0]), np.inf)
@@ -247,8 +300,9 @@ def _march(occ: np.ndarray, ox: float, oy: float, c: float, s: float, inv_res: f
     return out
 
 
-def cast_rays(field_: LikelihoodField, sensor_xy_yaw: np.ndarray, angles_rad: np.ndarray,
-              range_max_m: float) -> np.ndarray:
+def cast_rays(
+    field_: LikelihoodField, sensor_xy_yaw: np.ndarray, angles_rad: np.ndarray, range_max_m: float
+) -> np.ndarray:
     """(P, B) ranges [m] to the first occupied cell along beams at ``angles_rad`` (B,) from each of
     (P, 3) sensor poses (``inf``: nothing within ``range_max_m``).
 
@@ -259,13 +313,27 @@ def cast_rays(field_: LikelihoodField, sensor_xy_yaw: np.ndarray, angles_rad: np
     grid = field_.grid
     ox, oy, yaw = grid.origin_xy_yaw
     sensors = np.ascontiguousarray(np.asarray(sensor_xy_yaw, dtype=np.float64).reshape(-1, 3))
-    return _march(field_.occupied, float(ox), float(oy), math.cos(yaw), math.sin(yaw), 1.0 / grid.resolution_m,
-                  sensors, np.ascontiguousarray(np.asarray(angles_rad, dtype=np.float64)), float(range_max_m),
-                  grid.resolution_m / 4.0)
+    return _march(
+        field_.occupied,
+        float(ox),
+        float(oy),
+        math.cos(yaw),
+        math.sin(yaw),
+        1.0 / grid.resolution_m,
+        sensors,
+        np.ascontiguousarray(np.asarray(angles_rad, dtype=np.float64)),
+        float(range_max_m),
+        grid.resolution_m / 4.0,
+    )
 
 
-def see_through(field_: LikelihoodField, poses_xy_yaw: np.ndarray, scan: ScanData, sensor_offset: np.ndarray,
-                config: GlobalLocConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
+def see_through(
+    field_: LikelihoodField,
+    poses_xy_yaw: np.ndarray,
+    scan: ScanData,
+    sensor_offset: np.ndarray,
+    config: GlobalLocConfig | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Beams that pass through a mapped wall at each of (P, 3) robot poses (module doc).
 
     Beams used: ``see_through_beams`` evenly over the scan, ray-cast with :func:`cast_rays`. A beam
@@ -292,14 +360,23 @@ def see_through(field_: LikelihoodField, poses_xy_yaw: np.ndarray, scan: ScanDat
     sensor = compose(poses, np.asarray(sensor_offset, dtype=np.float64))
     expect = cast_rays(field_, sensor, angles, scan.range_max_m)
     with np.errstate(invalid="ignore"):
-        hit = usable[None] & np.isfinite(expect) & (expect >= scan.range_min_m) \
+        hit = (
+            usable[None]
+            & np.isfinite(expect)
+            & (expect >= scan.range_min_m)
             & (expect < scan.range_max_m - cfg.see_through_margin_m)
+        )
         through = hit & (no_return[None] | (meas[None] > expect + cfg.see_through_margin_m))
     return through.sum(axis=1).astype(np.int64), hit.sum(axis=1).astype(np.int64)
 
 
-def see_through_fraction(field_: LikelihoodField, poses_xy_yaw: np.ndarray, scan: ScanData,
-                         sensor_offset: np.ndarray, config: GlobalLocConfig | None = None) -> np.ndarray:
+def see_through_fraction(
+    field_: LikelihoodField,
+    poses_xy_yaw: np.ndarray,
+    scan: ScanData,
+    sensor_offset: np.ndarray,
+    config: GlobalLocConfig | None = None,
+) -> np.ndarray:
     """(P,) share of the checkable beams that went through a wall (:func:`see_through`; 0 when none)."""
     through, checked = see_through(field_, poses_xy_yaw, scan, sensor_offset, config)
     return np.where(checked > 0, through / np.maximum(checked, 1), 0.0)

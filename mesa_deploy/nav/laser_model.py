@@ -58,17 +58,29 @@ class LaserModelConfig:
     combine: Literal["amcl", "product"] = "product"  # per-particle combination (see module doc)
     beam_exponent: float = 1.0  # "product" only: p = (Π p_z)^beam_exponent (< 1 for correlated beams) [-]
     beam_skip: bool = True  # skip beams most particles cannot explain (dynamic obstacles); Nav2 default off
-    beam_skip_distance_m: float = 0.5  # a particle "explains" a beam when its endpoint is this close to the map [m]
+    beam_skip_distance_m: float = (
+        0.5  # a particle "explains" a beam when its endpoint is this close to the map [m]
+    )
     beam_skip_threshold: float = 0.3  # skip a beam explained by fewer than this fraction of particles [-]
-    beam_skip_error_threshold: float = 0.9  # if more than this fraction of beams would be skipped, use all [-]
+    beam_skip_error_threshold: float = (
+        0.9  # if more than this fraction of beams would be skipped, use all [-]
+    )
     occupied_threshold: int = OCCUPIED_MIN  # map values ≥ this are obstacles
 
     def __post_init__(self) -> None:
         for name in ("beam_skip_threshold", "beam_skip_error_threshold"):
             if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ConfigError(f"LaserModelConfig: field '{name}' must be in [0, 1], got {getattr(self, name)!r}")
-        for name in ("z_hit", "z_rand", "sigma_hit_m", "likelihood_max_dist_m", "beam_exponent",
-                     "beam_skip_distance_m"):
+                raise ConfigError(
+                    f"LaserModelConfig: field '{name}' must be in [0, 1], got {getattr(self, name)!r}"
+                )
+        for name in (
+            "z_hit",
+            "z_rand",
+            "sigma_hit_m",
+            "likelihood_max_dist_m",
+            "beam_exponent",
+            "beam_skip_distance_m",
+        ):
             v = getattr(self, name)
             if not math.isfinite(v) or v < 0:
                 raise ConfigError(f"LaserModelConfig: field '{name}' must be finite and ≥ 0, got {v!r}")
@@ -79,7 +91,9 @@ class LaserModelConfig:
         if self.max_beams < 1:
             raise ConfigError(f"LaserModelConfig: field 'max_beams' must be ≥ 1, got {self.max_beams!r}")
         if self.combine not in ("amcl", "product"):
-            raise ConfigError(f"LaserModelConfig: field 'combine' = {self.combine!r} is not one of ['amcl', 'product']")
+            raise ConfigError(
+                f"LaserModelConfig: field 'combine' = {self.combine!r} is not one of ['amcl', 'product']"
+            )
 
 
 class LikelihoodField:
@@ -123,7 +137,9 @@ class LikelihoodField:
         c, s = self._cs
         dx = x - self._origin[0]
         dy = y - self._origin[1]
-        return self._cell_dist[self._flat_index((c * dx + s * dy) * self._inv_res, (-s * dx + c * dy) * self._inv_res)]
+        return self._cell_dist[
+            self._flat_index((c * dx + s * dy) * self._inv_res, (-s * dx + c * dy) * self._inv_res)
+        ]
 
     def _flat_index(self, gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
         """Flat cell index of continuous grid coordinates (column ``gx``, row ``gy``); off the map: ``H·W``."""
@@ -133,8 +149,9 @@ class LikelihoodField:
         inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
         return np.where(inside, row * w + col, h * w)
 
-    def _endpoint_cells(self, particles: np.ndarray, angles: np.ndarray, ranges: np.ndarray,
-                        sensor_offset: np.ndarray) -> np.ndarray:
+    def _endpoint_cells(
+        self, particles: np.ndarray, angles: np.ndarray, ranges: np.ndarray, sensor_offset: np.ndarray
+    ) -> np.ndarray:
         """(N, B) flat cell index of every beam endpoint for every particle; off the map: ``H·W``.
 
         The endpoint of beam j from particle i, ``t_i + R(θ_i) (o + r_j u(β_j + o_yaw))``, is affine
@@ -180,14 +197,20 @@ class LikelihoodField:
         ranges = np.asarray(scan.ranges, dtype=np.float64)[idx]
         return scan.angle_min_rad + scan.angle_increment_rad * idx, ranges
 
-    def log_likelihood(self, particles: np.ndarray, scan: ScanData,
-                       sensor_offset: np.ndarray = (0.0, 0.0, 0.0)) -> np.ndarray:
+    def log_likelihood(
+        self, particles: np.ndarray, scan: ScanData, sensor_offset: np.ndarray = (0.0, 0.0, 0.0)
+    ) -> np.ndarray:
         """(N,) log measurement likelihood used for the weights (see :meth:`score`)."""
         return self.score(particles, scan, sensor_offset).loglik
 
-    def score(self, particles: np.ndarray, scan: ScanData,
-              sensor_offset: np.ndarray = (0.0, 0.0, 0.0), allow_skip: bool = True,
-              groups: np.ndarray | None = None) -> BeamScore:
+    def score(
+        self,
+        particles: np.ndarray,
+        scan: ScanData,
+        sensor_offset: np.ndarray = (0.0, 0.0, 0.0),
+        allow_skip: bool = True,
+        groups: np.ndarray | None = None,
+    ) -> BeamScore:
         """Score ``scan`` for (N, 3) particle poses (map frame).
 
         Args:
@@ -225,11 +248,13 @@ class LikelihoodField:
         if cfg.combine == "amcl":
             pz = pz_cell[idx]
             cube = pz * pz * pz
-            return BeamScore(np.log1p(cube[:, keep].sum(axis=1)), int(keep.sum()), np.log1p(cube.sum(axis=1)),
-                             len(ranges))
+            return BeamScore(
+                np.log1p(cube[:, keep].sum(axis=1)), int(keep.sum()), np.log1p(cube.sum(axis=1)), len(ranges)
+            )
         logpz = logpz_cell[idx]
-        return BeamScore(cfg.beam_exponent * logpz[:, keep].sum(axis=1), int(keep.sum()), logpz.sum(axis=1),
-                         len(ranges))
+        return BeamScore(
+            cfg.beam_exponent * logpz[:, keep].sum(axis=1), int(keep.sum()), logpz.sum(axis=1), len(ranges)
+        )
 
 
 @dataclass(frozen=True)
@@ -251,8 +276,18 @@ class BeamScore:
 
 
 @numba.njit(cache=True)
-def _grid_cells(x0: np.ndarray, xa: np.ndarray, xb: np.ndarray, y0: np.ndarray, ya: np.ndarray, yb: np.ndarray,
-                bx: np.ndarray, by: np.ndarray, h: int, w: int) -> np.ndarray:  # pragma: no cover - numba
+def _grid_cells(
+    x0: np.ndarray,
+    xa: np.ndarray,
+    xb: np.ndarray,
+    y0: np.ndarray,
+    ya: np.ndarray,
+    yb: np.ndarray,
+    bx: np.ndarray,
+    by: np.ndarray,
+    h: int,
+    w: int,
+) -> np.ndarray:  # pragma: no cover - numba
     """(N, B) flat cell index of the grid point ``(x0_i + xa_i bx_j + xb_i by_j, y0_i + ya_i bx_j + yb_i by_j)``
     (column, row) for particle i and beam j; off the map (or NaN): ``h * w``.
 

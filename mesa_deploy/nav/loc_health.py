@@ -57,7 +57,9 @@ class Health(str, Enum):
 class HealthConfig:
     """Health thresholds and beam rejection parameters."""
 
-    hit_m: float = 0.2  # a scored beam "hits" the map when its endpoint is this close to it at the estimate [m]
+    hit_m: float = (
+        0.2  # a scored beam "hits" the map when its endpoint is this close to it at the estimate [m]
+    )
     degraded_score: float = 0.5  # bad update below this hit share [-]
     degraded_through: float = 0.08  # ... or above this see-through share [-]
     degraded_std_m: float = 0.5  # ... or above this position std [m]
@@ -69,13 +71,31 @@ class HealthConfig:
     person_margin_m: float = 0.15  # beams ending within a person's radius + this are not scored [m]
     person_radius_m: float = 0.3  # radius used for a track without one [m]
     max_track_age_s: float = 1.0  # tracks older than this (at the scan time) are ignored [s]
-    unknown_margin_m: float = 0.1  # an endpoint on an unknown cell farther than this from a wall is not scored [m]
+    unknown_margin_m: float = (
+        0.1  # an endpoint on an unknown cell farther than this from a wall is not scored [m]
+    )
     min_scored_beams: int = 40  # fewer valid beams left after rejection: odometry-only update [-]
-    unmapped_m: float = 0.3  # unless LOST: an endpoint this far from the map at the predicted pose is not scored (0 off) [m]
-    unmapped_max_fraction: float = 0.7  # ... unless more than this share of the beams would go (then none go) [-]
+    unmapped_m: float = (
+        0.3  # unless LOST: an endpoint this far from the map at the predicted pose is not scored (0 off) [m]
+    )
+    unmapped_max_fraction: float = (
+        0.7  # ... unless more than this share of the beams would go (then none go) [-]
+    )
+
     def __post_init__(self) -> None:
-        for name in ("hit_m", "degraded_score", "degraded_through", "degraded_std_m", "lost_score", "lost_through",
-                     "person_margin_m", "person_radius_m", "max_track_age_s", "unknown_margin_m", "unmapped_m"):
+        for name in (
+            "hit_m",
+            "degraded_score",
+            "degraded_through",
+            "degraded_std_m",
+            "lost_score",
+            "lost_through",
+            "person_margin_m",
+            "person_radius_m",
+            "max_track_age_s",
+            "unknown_margin_m",
+            "unmapped_m",
+        ):
             v = getattr(self, name)
             if not math.isfinite(v) or v < 0:
                 raise ConfigError(f"HealthConfig: field '{name}' must be finite and ≥ 0, got {v!r}")
@@ -83,10 +103,14 @@ class HealthConfig:
             if getattr(self, name) < 1:
                 raise ConfigError(f"HealthConfig: field '{name}' must be ≥ 1, got {getattr(self, name)!r}")
         if not 0.0 <= self.unmapped_max_fraction <= 1.0:
-            raise ConfigError(f"HealthConfig: field 'unmapped_max_fraction' must be in [0, 1], got "
-                              f"{self.unmapped_max_fraction!r}")
+            raise ConfigError(
+                f"HealthConfig: field 'unmapped_max_fraction' must be in [0, 1], got "
+                f"{self.unmapped_max_fraction!r}"
+            )
         if self.min_scored_beams < 0:
-            raise ConfigError(f"HealthConfig: field 'min_scored_beams' must be ≥ 0, got {self.min_scored_beams!r}")
+            raise ConfigError(
+                f"HealthConfig: field 'min_scored_beams' must be ≥ 0, got {self.min_scored_beams!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -112,7 +136,9 @@ class HealthMonitor:
 
     def bad(self, s: HealthSample) -> bool:
         c = self.config
-        return bool(s.score < c.degraded_score or s.through > c.degraded_through or s.std_xy_m > c.degraded_std_m)
+        return bool(
+            s.score < c.degraded_score or s.through > c.degraded_through or s.std_xy_m > c.degraded_std_m
+        )
 
     def lost_evidence(self, s: HealthSample) -> bool:
         c = self.config
@@ -136,8 +162,13 @@ class HealthMonitor:
         return self.state
 
 
-def people_xy_r(tracks_xy: np.ndarray, tracks_v: np.ndarray | None, radii: np.ndarray | None, dt_s: float,
-                config: HealthConfig) -> np.ndarray:
+def people_xy_r(
+    tracks_xy: np.ndarray,
+    tracks_v: np.ndarray | None,
+    radii: np.ndarray | None,
+    dt_s: float,
+    config: HealthConfig,
+) -> np.ndarray:
     """(K, 3) people (x, y, radius) at the scan time: positions + velocity · ``dt_s`` (constant velocity).
 
     Empty when the tracks are older than ``max_track_age_s`` or ``dt_s`` is negative beyond it.
@@ -147,14 +178,25 @@ def people_xy_r(tracks_xy: np.ndarray, tracks_v: np.ndarray | None, radii: np.nd
         return np.zeros((0, 3))
     if tracks_v is not None:
         xy = xy + np.asarray(tracks_v, dtype=np.float64).reshape(-1, 2) * dt_s
-    r = np.full(len(xy), config.person_radius_m) if radii is None else np.asarray(radii, dtype=np.float64).reshape(-1)
+    r = (
+        np.full(len(xy), config.person_radius_m)
+        if radii is None
+        else np.asarray(radii, dtype=np.float64).reshape(-1)
+    )
     r = np.where(np.isfinite(r) & (r > 0), r, config.person_radius_m)
     return np.column_stack([xy, r])
 
 
-def reject_beams(grid: OccupancyMap, distance_m: np.ndarray, scan: ScanData, pose_xy_yaw: np.ndarray,
-                 sensor_offset: np.ndarray, people: np.ndarray | None, config: HealthConfig,
-                 unmapped: bool = False) -> tuple[ScanData, int, int, int]:
+def reject_beams(
+    grid: OccupancyMap,
+    distance_m: np.ndarray,
+    scan: ScanData,
+    pose_xy_yaw: np.ndarray,
+    sensor_offset: np.ndarray,
+    people: np.ndarray | None,
+    config: HealthConfig,
+    unmapped: bool = False,
+) -> tuple[ScanData, int, int, int]:
     """Scan with the beams on people or unknown cells set to NaN (module doc).
 
     Args:
@@ -206,8 +248,14 @@ def reject_beams(grid: OccupancyMap, distance_m: np.ndarray, scan: ScanData, pos
     return replace(scan, ranges=out), int(on_person.sum()), int(on_unknown.sum()), int(far.sum())
 
 
-def hit_score(distance_at, scan: ScanData, pose_xy_yaw: np.ndarray, sensor_offset: np.ndarray, hit_m: float,
-              max_beams: int = 90) -> tuple[float, int]:
+def hit_score(
+    distance_at,
+    scan: ScanData,
+    pose_xy_yaw: np.ndarray,
+    sensor_offset: np.ndarray,
+    hit_m: float,
+    max_beams: int = 90,
+) -> tuple[float, int]:
     """(share of valid beams ending within ``hit_m`` of the map at the pose, beams used); NaN without beams.
 
     ``distance_at``: callable (M, 2) map points → (M,) distance to the nearest obstacle [m].

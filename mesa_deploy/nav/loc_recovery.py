@@ -61,41 +61,75 @@ class RecoveryConfig:
     local_yaw_rad: float = math.radians(20.0)  # yaw half-window [rad]
     local_yaw_growth: float = math.radians(5.0)  # ... plus this per metre driven [rad/m]
     local_yaw_turn_growth: float = 0.05  # ... plus this per radian turned (spinning in place) [rad/rad]
-    coast_score: float = 0.5  # while not OK: hit share at the predicted pose below this → not scored (0 off) [-]
+    coast_score: float = (
+        0.5  # while not OK: hit share at the predicted pose below this → not scored (0 off) [-]
+    )
     hold_window: bool = True  # while not OK the estimate may not leave the window: redrawn at the track [-]
     local_step_m: float = 0.1  # candidate grid spacing [m]
     local_yaw_n: int = 9  # candidate headings over the yaw window [-]
     local_refine: int = 8  # candidates polished by Gauss–Newton [-]
     local_margin_nats: float = 0.1  # candidate must beat the estimate by this per scored beam [nat]
     confirm_updates: int = 2  # ... on this many consecutive updates [-]
-    local_clearance_m: float = 0.1  # ... and lie at least this far from an occupied cell (the robot's body) [m]
+    local_clearance_m: float = (
+        0.1  # ... and lie at least this far from an occupied cell (the robot's body) [m]
+    )
     confirm_xy_m: float = 0.2  # consecutive candidates agree within this (odometry carried) [m]
-    idle_check_scans: int = 5  # standing still: health check (+ local search if bad) every this many scans [-]
+    idle_check_scans: int = (
+        5  # standing still: health check (+ local search if bad) every this many scans [-]
+    )
     idle_max_d_m: float = 0.05  # ... "still": odometry within this of the last update [m]
     idle_max_a_rad: float = 0.05  # ... and within this rotation [rad]
     global_after_updates: int = 4  # suspect this many updates in a row with no local candidate ... [-]
     global_after_m: float = 1.0  # ... and over this much driving → global relocalisation [m]
     global_max_updates: int = 30  # ... or suspect this many updates whatever the driving [-]
-    switch_nats: float = 10.0  # global relocalisation: another hypothesis must out-weigh the track by this [nat]
+    switch_nats: float = (
+        10.0  # global relocalisation: another hypothesis must out-weigh the track by this [nat]
+    )
     track_prior_nats: float = 15.0  # global relocalisation: prior log-mass bonus of the odometry track [nat]
 
     def __post_init__(self) -> None:
-        for name in ("local_radius_m", "local_growth", "local_max_m", "local_yaw_rad", "local_yaw_growth",
-                     "local_yaw_turn_growth", "coast_score", "local_step_m", "local_margin_nats", "confirm_xy_m", "track_prior_nats", "global_after_m",
-                     "switch_nats", "idle_max_d_m", "idle_max_a_rad", "local_clearance_m"):
+        for name in (
+            "local_radius_m",
+            "local_growth",
+            "local_max_m",
+            "local_yaw_rad",
+            "local_yaw_growth",
+            "local_yaw_turn_growth",
+            "coast_score",
+            "local_step_m",
+            "local_margin_nats",
+            "confirm_xy_m",
+            "track_prior_nats",
+            "global_after_m",
+            "switch_nats",
+            "idle_max_d_m",
+            "idle_max_a_rad",
+            "local_clearance_m",
+        ):
             v = getattr(self, name)
             if not math.isfinite(v) or v < 0:
                 raise ConfigError(f"RecoveryConfig: field '{name}' must be finite and ≥ 0, got {v!r}")
         if self.local_step_m <= 0:
             raise ConfigError(f"RecoveryConfig: field 'local_step_m' must be > 0, got {self.local_step_m!r}")
-        for name in ("local_yaw_n", "local_refine", "confirm_updates", "global_after_updates", "global_max_updates",
-                     "idle_check_scans"):
+        for name in (
+            "local_yaw_n",
+            "local_refine",
+            "confirm_updates",
+            "global_after_updates",
+            "global_max_updates",
+            "idle_check_scans",
+        ):
             if getattr(self, name) < 1:
                 raise ConfigError(f"RecoveryConfig: field '{name}' must be ≥ 1, got {getattr(self, name)!r}")
 
 
-def local_candidates(center_xy_yaw: np.ndarray, radius_m: float, yaw_half_rad: float, config: RecoveryConfig,
-                     free: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
+def local_candidates(
+    center_xy_yaw: np.ndarray,
+    radius_m: float,
+    yaw_half_rad: float,
+    config: RecoveryConfig,
+    free: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> np.ndarray:
     """(K, 3) poses on a grid (``local_step_m``) within ``radius_m`` of the centre × ``local_yaw_n``
     headings within ± ``yaw_half_rad``; ``free``: optional callable (K, 3) → (K,) bool filter."""
     c = np.asarray(center_xy_yaw, dtype=np.float64).reshape(3)
@@ -135,8 +169,13 @@ class DivergenceRecovery:
         sensor_offset_xy_yaw: ``base_scan`` in ``base_footprint``.
     """
 
-    def __init__(self, config: RecoveryConfig, health: HealthConfig, global_loc: GlobalLocConfig,
-                 sensor_offset_xy_yaw: tuple[float, float, float]) -> None:
+    def __init__(
+        self,
+        config: RecoveryConfig,
+        health: HealthConfig,
+        global_loc: GlobalLocConfig,
+        sensor_offset_xy_yaw: tuple[float, float, float],
+    ) -> None:
         self.config = config
         self.health = health
         self.global_loc = global_loc
@@ -185,21 +224,35 @@ class DivergenceRecovery:
     def window(self) -> tuple[float, float]:
         """(radius [m], yaw half-width [rad]) of the window around the track pose."""
         c = self.config
-        return min(c.local_max_m, c.local_radius_m + c.local_growth * self.driven_m), \
-            c.local_yaw_rad + c.local_yaw_growth * self.driven_m + c.local_yaw_turn_growth * self.turned_rad
+        return min(
+            c.local_max_m, c.local_radius_m + c.local_growth * self.driven_m
+        ), c.local_yaw_rad + c.local_yaw_growth * self.driven_m + c.local_yaw_turn_growth * self.turned_rad
 
     def random_poses(self, n: int, rng: np.random.Generator, track: np.ndarray) -> np.ndarray:
         """(n, 3) augmented MCL random particles, uniform in the window around ``track``."""
         radius, yaw_half = self.window()
         rho = radius * np.sqrt(rng.random(n))
         phi = rng.uniform(-math.pi, math.pi, n)
-        out = np.column_stack([track[0] + rho * np.cos(phi), track[1] + rho * np.sin(phi),
-                               track[2] + rng.uniform(-yaw_half, yaw_half, n)])
+        out = np.column_stack(
+            [
+                track[0] + rho * np.cos(phi),
+                track[1] + rho * np.sin(phi),
+                track[2] + rng.uniform(-yaw_half, yaw_half, n),
+            ]
+        )
         out[:, 2] = wrap(out[:, 2])
         return out
 
-    def after_sample(self, sample: HealthSample, monitor: HealthMonitor, ok: bool, estimate_pose: np.ndarray,
-                     odom: np.ndarray, search: Callable[[], np.ndarray | None], coasted: bool = False) -> Verdict:
+    def after_sample(
+        self,
+        sample: HealthSample,
+        monitor: HealthMonitor,
+        ok: bool,
+        estimate_pose: np.ndarray,
+        odom: np.ndarray,
+        search: Callable[[], np.ndarray | None],
+        coasted: bool = False,
+    ) -> Verdict:
         """One health sample at the estimate: keep the track when OK (and the sample good), else run
         the local ``search`` (returns a confirmed pose or None) and count toward the global trigger.
         ``coasted``: the update scored no scan (the map hidden); then only beams through walls make the
@@ -212,15 +265,18 @@ class DivergenceRecovery:
             self.n_suspect = 0
             return Verdict()
         found = search()
-        suspect = sample.through > self.health.degraded_through or (not coasted and monitor.lost_evidence(sample))
+        suspect = sample.through > self.health.degraded_through or (
+            not coasted and monitor.lost_evidence(sample)
+        )
         if found is not None or not suspect:
             self.n_suspect, self.suspect_m = 0, 0.0
         else:
             self.n_suspect += 1
             self.suspect_m += self.step_m
         c = self.config
-        go = (self.n_suspect >= c.global_after_updates and self.suspect_m >= c.global_after_m) or \
-            self.n_suspect >= c.global_max_updates
+        go = (
+            self.n_suspect >= c.global_after_updates and self.suspect_m >= c.global_after_m
+        ) or self.n_suspect >= c.global_max_updates
         if go:
             self.n_suspect, self.suspect_m = 0, 0.0
         if found is None and c.hold_window and self.good is not None:
@@ -232,9 +288,17 @@ class DivergenceRecovery:
                 found = track
         return Verdict(relocalise_to=found, go_global=go)
 
-    def local_search(self, field: LikelihoodField, dfield: DistanceField, coarse_table: np.ndarray,
-                     free: Callable[[np.ndarray], np.ndarray], scan: ScanData, estimate_pose: np.ndarray,
-                     odom: np.ndarray, last: HealthSample) -> np.ndarray | None:
+    def local_search(
+        self,
+        field: LikelihoodField,
+        dfield: DistanceField,
+        coarse_table: np.ndarray,
+        free: Callable[[np.ndarray], np.ndarray],
+        scan: ScanData,
+        estimate_pose: np.ndarray,
+        odom: np.ndarray,
+        last: HealthSample,
+    ) -> np.ndarray | None:
         """Scan matching around the track pose (module doc). Returns the candidate once it is confirmed
         on ``confirm_updates`` consecutive updates (then counted in ``n_local_relocalisations``), else None.
 
@@ -252,7 +316,7 @@ class DivergenceRecovery:
         q = pts[np.unique(np.linspace(0, len(pts) - 1, g.coarse_beams).round().astype(np.int64))]
         if len(cand):
             coarse = coarse_scores(field, q, cand, g, coarse_table)
-            order = np.argsort(-coarse, kind="stable")[:20 * c.local_refine]
+            order = np.argsort(-coarse, kind="stable")[: 20 * c.local_refine]
             top = cand[suppress(cand, order, c.local_refine, 0.5 * g.nms_xy_m, 0.5 * g.nms_yaw_rad)]
         else:
             top = np.zeros((0, 3))
@@ -267,7 +331,10 @@ class DivergenceRecovery:
         ll = np.where(inside, ll, -np.inf)
         best = int(np.argmax(ll))
         margin = c.local_margin_nats * max(sc.n_all, 1)
-        moved = math.hypot(*(poses[best, :2] - est[:2])) > 0.05 or abs(float(wrap(poses[best, 2] - est[2]))) > 0.02
+        moved = (
+            math.hypot(*(poses[best, :2] - est[:2])) > 0.05
+            or abs(float(wrap(poses[best, 2] - est[2]))) > 0.02
+        )
         if best == 0 or ll[best] < ll[0] + margin or not moved:
             self.cand = None
             return None

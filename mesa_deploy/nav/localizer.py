@@ -73,7 +73,9 @@ class Localizer:
         self.predictions = 0  # scans answered before the filter update (Localizer.predicted)
         self.scan_guard = ScanGuard()
         self.odom_guard = OdomGuard()
-        self.previous_stamp_ns: int | None = None  # last scan the filter processed (its tracks go to the next)
+        self.previous_stamp_ns: int | None = (
+            None  # last scan the filter processed (its tracks go to the next)
+        )
         self.humans_missing = 0  # lockstep updates run without the previous scan's tracks
         self._init: tuple[int, np.ndarray, np.ndarray] | None = None  # last initialpose (stamp, pose, cov)
         self._seeds: dict[int, int] = {}  # episode seed by the stamp of its start
@@ -159,7 +161,9 @@ class Localizer:
         return people_xy_r(positions_m, velocities_mps, radii_m, (stamp_ns - tracks_stamp_ns) * 1e-9,
                            self.pf.config.health)  # fmt: skip
 
-    def finish(self, pending: Pending, people: np.ndarray | None = None) -> tuple[LocEstimate | None, np.ndarray | None]:
+    def finish(
+        self, pending: Pending, people: np.ndarray | None = None
+    ) -> tuple[LocEstimate | None, np.ndarray | None]:
         """Run the (gated) filter update (``people``: (K, 3), their beams not scored). Returns the estimate
         unless :meth:`predicted` already answered, and the (N, 3) particles after an update (else None)."""
         updated = self.pf.update(pending.odom_xy_yaw, pending.data, people) if pending.good_scan else False

@@ -96,7 +96,9 @@ class OccupancyMap:
         if len(origin) != 3 or not all(
             not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) for v in origin
         ):
-            raise MapError(f"{self.source}: field 'origin' must be 3 finite numbers [x, y, yaw], got {origin!r}")
+            raise MapError(
+                f"{self.source}: field 'origin' must be 3 finite numbers [x, y, yaw], got {origin!r}"
+            )
         object.__setattr__(self, "origin_xy_yaw", tuple(float(v) for v in origin))
 
     # ------------------------------------------------------------------ geometry helpers
@@ -285,8 +287,9 @@ def load_map(yaml_path: str | Path) -> OccupancyMap:
     except OSError as exc:
         raise MapError(f"{src}: cannot read map YAML ({exc.strerror or exc})") from exc
     except UnicodeDecodeError as exc:
-        raise MapError(f"{src}: map YAML is not UTF-8 text (byte 0x{exc.object[exc.start]:02x} "
-                       f"at offset {exc.start})") from exc
+        raise MapError(
+            f"{src}: map YAML is not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start})"
+        ) from exc
     try:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -330,7 +333,10 @@ def load_map(yaml_path: str | Path) -> OccupancyMap:
     grey = _read_netpbm(image_path)
     data = grey_to_occupancy(grey, negate=bool(negate), occupied_thresh=occ, free_thresh=free, mode=mode)
     return OccupancyMap(
-        data=data[::-1].copy(), resolution_m=resolution, origin_xy_yaw=origin_t, source=src  # type: ignore[arg-type]
+        data=data[::-1].copy(),
+        resolution_m=resolution,
+        origin_xy_yaw=origin_t,
+        source=src,  # type: ignore[arg-type]
     )
 
 

@@ -47,8 +47,9 @@ def group_logsumexp(values: np.ndarray, labels: np.ndarray, n_groups: int) -> np
         return safe + np.log(np.bincount(labels, weights=np.exp(values - safe[labels]), minlength=n_groups))
 
 
-def mixture_allocation(weights: np.ndarray, labels: np.ndarray, config: GlobalLocConfig) -> tuple[np.ndarray,
-                                                                                                   np.ndarray]:
+def mixture_allocation(
+    weights: np.ndarray, labels: np.ndarray, config: GlobalLocConfig
+) -> tuple[np.ndarray, np.ndarray]:
     """Particle counts per hypothesis for the mixture-phase resampling.
 
     The mass of hypothesis h is ``m_h = Σ_{i∈h} w_i`` (the floor below is on particle *counts*,
@@ -72,8 +73,12 @@ def mixture_allocation(weights: np.ndarray, labels: np.ndarray, config: GlobalLo
         logm = np.log(mass)
     alive = logm >= logm.max() - config.kill_nats
     share = np.where(alive, mass, 0.0)
-    counts = np.where(alive, config.min_particles_per_hypothesis
-                      + np.round(config.mixture_budget * share / share.sum()).astype(np.int64), 0)
+    counts = np.where(
+        alive,
+        config.min_particles_per_hypothesis
+        + np.round(config.mixture_budget * share / share.sum()).astype(np.int64),
+        0,
+    )
     return mass, counts.astype(np.int64)
 
 
@@ -86,10 +91,18 @@ class MixturePhase:
         g = self.config.global_loc
         if self._candidates is None:
             self._candidates = candidate_poses(self.grid, self.field.distance_m, g)
-        h = scan_hypotheses(self.field, scan, np.asarray(self.config.sensor_offset_xy_yaw), g, self._candidates,
-                            self.coarse_table)
+        h = scan_hypotheses(
+            self.field,
+            scan,
+            np.asarray(self.config.sensor_offset_xy_yaw),
+            g,
+            self._candidates,
+            self.coarse_table,
+        )
         self.hypotheses = h
-        poses = h.poses_xy_yaw if extra is None else np.vstack([h.poses_xy_yaw, np.asarray(extra).reshape(1, 3)])
+        poses = (
+            h.poses_xy_yaw if extra is None else np.vstack([h.poses_xy_yaw, np.asarray(extra).reshape(1, 3)])
+        )
         if len(poses) == 0:
             return
         k = g.particles_per_hypothesis
@@ -119,8 +132,9 @@ class MixturePhase:
             return poses[live], live
         return refine_poses(self._dfield, pts, poses[live], self.config.global_loc.match).poses_xy_yaw, live
 
-    def _mixture_weights(self, logprior: np.ndarray, logw: np.ndarray, hyp_ll: np.ndarray, hyp_pose: np.ndarray,
-                         scan: ScanData) -> np.ndarray:
+    def _mixture_weights(
+        self, logprior: np.ndarray, logw: np.ndarray, hyp_ll: np.ndarray, hyp_pose: np.ndarray, scan: ScanData
+    ) -> np.ndarray:
         """(N,) log weights in the mixture phase. Within a hypothesis: the full likelihood, as in
         MCL. Between hypotheses: the mass moves by ``mass_tempering`` × the *profile* likelihood
         ``hyp_ll`` (the scan's log-likelihood at the hypothesis' scan-matched mean pose, relative to
@@ -147,10 +161,13 @@ class MixturePhase:
         n_h = int(lab.max()) + 1
         mass = np.bincount(lab, weights=self.weights, minlength=n_h)
         m = np.maximum(mass, 1e-300)
-        xy = np.column_stack([np.bincount(lab, weights=self.weights * self.particles[:, k], minlength=n_h) / m
-                              for k in (0, 1)])
-        yaw = np.arctan2(np.bincount(lab, weights=self.weights * np.sin(self.particles[:, 2]), minlength=n_h),
-                         np.bincount(lab, weights=self.weights * np.cos(self.particles[:, 2]), minlength=n_h))
+        xy = np.column_stack(
+            [np.bincount(lab, weights=self.weights * self.particles[:, k], minlength=n_h) / m for k in (0, 1)]
+        )
+        yaw = np.arctan2(
+            np.bincount(lab, weights=self.weights * np.sin(self.particles[:, 2]), minlength=n_h),
+            np.bincount(lab, weights=self.weights * np.cos(self.particles[:, 2]), minlength=n_h),
+        )
         return np.column_stack([xy, yaw]), mass
 
     def _see_through_loglik(self, scan: ScanData, hyp_pose: np.ndarray) -> np.ndarray:
@@ -160,7 +177,9 @@ class MixturePhase:
         lab = self._mixture.labels
         live = np.flatnonzero(np.bincount(lab, minlength=len(hyp_pose)) > 0)
         out = np.zeros(len(hyp_pose))
-        through, _ = see_through(self.field, hyp_pose[live], scan, np.asarray(self.config.sensor_offset_xy_yaw), g)
+        through, _ = see_through(
+            self.field, hyp_pose[live], scan, np.asarray(self.config.sensor_offset_xy_yaw), g
+        )
         out[live] = g.see_through_loglik * through
         return out
 

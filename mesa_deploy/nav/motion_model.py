@@ -43,7 +43,9 @@ class MotionModelConfig:
                 raise ConfigError(f"MotionModelConfig: field '{name}' must be finite and ≥ 0, got {v!r}")
 
 
-def decompose(odom_prev: np.ndarray, odom_now: np.ndarray, min_trans_m: float = 0.01) -> tuple[float, float, float]:
+def decompose(
+    odom_prev: np.ndarray, odom_now: np.ndarray, min_trans_m: float = 0.01
+) -> tuple[float, float, float]:
     """(δrot1 [rad], δtrans [m], δrot2 [rad]) between two (3,) odometry poses."""
     dx = float(odom_now[0] - odom_prev[0])
     dy = float(odom_now[1] - odom_prev[1])
@@ -53,8 +55,13 @@ def decompose(odom_prev: np.ndarray, odom_now: np.ndarray, min_trans_m: float = 
     return rot1, trans, rot2
 
 
-def sample(particles: np.ndarray, odom_prev: np.ndarray, odom_now: np.ndarray, config: MotionModelConfig,
-           rng: np.random.Generator) -> np.ndarray:
+def sample(
+    particles: np.ndarray,
+    odom_prev: np.ndarray,
+    odom_now: np.ndarray,
+    config: MotionModelConfig,
+    rng: np.random.Generator,
+) -> np.ndarray:
     """Propagate (N, 3) particle poses (map frame) by the noisy odometry increment.
 
     Args:

@@ -64,7 +64,9 @@ class PlannerConfig:
 
     def __post_init__(self) -> None:
         if not math.isfinite(self.cost_weight) or self.cost_weight < 0:
-            raise ConfigError(f"PlannerConfig: field 'cost_weight' must be finite and ≥ 0, got {self.cost_weight!r}")
+            raise ConfigError(
+                f"PlannerConfig: field 'cost_weight' must be finite and ≥ 0, got {self.cost_weight!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -146,7 +148,9 @@ def _cell_of(costmap: Costmap, xy: np.ndarray, what: str, outside: type[Planning
     return int(rc[0]), int(rc[1])
 
 
-def plan(costmap: Costmap, start_xy: np.ndarray, goal_xy: np.ndarray, config: PlannerConfig | None = None) -> Plan:
+def plan(
+    costmap: Costmap, start_xy: np.ndarray, goal_xy: np.ndarray, config: PlannerConfig | None = None
+) -> Plan:
     """Shortest weighted path from ``start_xy`` to ``goal_xy`` (both (2,) map frame [m]).
 
     Raises:
@@ -159,11 +163,16 @@ def plan(costmap: Costmap, start_xy: np.ndarray, goal_xy: np.ndarray, config: Pl
     src = costmap.grid.source
     start_rc = _cell_of(costmap, start_xy, "start", StartOutsideMap)
     goal_rc = _cell_of(costmap, goal_xy, "goal", GoalOutsideMap)
-    names = {LETHAL_COST: "an obstacle", INSCRIBED_COST: "within the inscribed radius of an obstacle",
-             NO_INFO_COST: "unknown space"}
+    names = {
+        LETHAL_COST: "an obstacle",
+        INSCRIBED_COST: "within the inscribed radius of an obstacle",
+        NO_INFO_COST: "unknown space",
+    }
     sc = int(costmap.cost[start_rc])
     if sc == LETHAL_COST or (sc == NO_INFO_COST and not config.allow_unknown):
-        raise StartOccupied(f"{src}: start {np.round(start_xy, 3).tolist()} m (cell {start_rc}) is {names[sc]}")
+        raise StartOccupied(
+            f"{src}: start {np.round(start_xy, 3).tolist()} m (cell {start_rc}) is {names[sc]}"
+        )
     gc = int(costmap.cost[goal_rc])
     if gc in (LETHAL_COST, INSCRIBED_COST) or (gc == NO_INFO_COST and not config.allow_unknown):
         raise GoalOccupied(

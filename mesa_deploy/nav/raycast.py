@@ -14,8 +14,14 @@ from .map_file import OCCUPIED_MIN, OccupancyMap
 from .scan import ScanData
 
 
-def raycast(grid: OccupancyMap | None, sensor_xy_yaw: np.ndarray, angles_rad: np.ndarray, range_max_m: float,
-            circles_xyr: np.ndarray | None = None, occupied_threshold: int = OCCUPIED_MIN) -> np.ndarray:
+def raycast(
+    grid: OccupancyMap | None,
+    sensor_xy_yaw: np.ndarray,
+    angles_rad: np.ndarray,
+    range_max_m: float,
+    circles_xyr: np.ndarray | None = None,
+    occupied_threshold: int = OCCUPIED_MIN,
+) -> np.ndarray:
     """(B,) ranges [m] (``inf`` = nothing within ``range_max_m``) for beams at ``angles_rad`` (sensor frame).
 
     Args:
@@ -56,11 +62,19 @@ def raycast(grid: OccupancyMap | None, sensor_xy_yaw: np.ndarray, angles_rad: np
     return np.where(best <= range_max_m, best, np.inf)
 
 
-def synthetic_scan(grid: OccupancyMap | None, robot_xy_yaw: np.ndarray, *, n_beams: int = 360,
-                   range_min_m: float = 0.12, range_max_m: float = 3.5,
-                   sensor_offset: np.ndarray = (0.0, 0.0, 0.0), circles_xyr: np.ndarray | None = None,
-                   noise_std_m: float = 0.0, rng: np.random.Generator | None = None,
-                   stamp_ns: int = 0) -> ScanData:
+def synthetic_scan(
+    grid: OccupancyMap | None,
+    robot_xy_yaw: np.ndarray,
+    *,
+    n_beams: int = 360,
+    range_min_m: float = 0.12,
+    range_max_m: float = 3.5,
+    sensor_offset: np.ndarray = (0.0, 0.0, 0.0),
+    circles_xyr: np.ndarray | None = None,
+    noise_std_m: float = 0.0,
+    rng: np.random.Generator | None = None,
+    stamp_ns: int = 0,
+) -> ScanData:
     """A 360° :class:`ScanData` seen from ``robot_xy_yaw`` (TurtleBot3 LDS-01-like defaults).
 
     ``noise_std_m`` adds Gaussian range noise (needs ``rng``).
@@ -73,8 +87,14 @@ def synthetic_scan(grid: OccupancyMap | None, robot_xy_yaw: np.ndarray, *, n_bea
         assert rng is not None, "noise needs an rng"
         fin = np.isfinite(r)
         r[fin] += rng.normal(0.0, noise_std_m, fin.sum())
-    return ScanData(angle_min_rad=0.0, angle_increment_rad=inc, range_min_m=range_min_m, range_max_m=range_max_m,
-                    ranges=r.astype(np.float32), stamp_ns=stamp_ns)
+    return ScanData(
+        angle_min_rad=0.0,
+        angle_increment_rad=inc,
+        range_min_m=range_min_m,
+        range_max_m=range_max_m,
+        ranges=r.astype(np.float32),
+        stamp_ns=stamp_ns,
+    )
 
 
 def synthetic_room(source: str = "synthetic-room") -> OccupancyMap:

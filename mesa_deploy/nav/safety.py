@@ -48,7 +48,9 @@ class SafetyConfig:
     min_linear_mps: float = -0.22  # reverse speed limit (≤ 0) [m/s]
     max_angular_radps: float = 2.84  # yaw rate limit [rad/s]
     footprint_radius_m: float = 0.105  # Nav2 TurtleBot3 burger robot_radius [m]
-    stop_margin_m: float = 0.02  # added to the footprint in the swept check (burger rear corners: 0.124 m) [m]
+    stop_margin_m: float = (
+        0.02  # added to the footprint in the swept check (burger rear corners: 0.124 m) [m]
+    )
     time_before_collision_s: float = 1.0  # collision_monitor APPROACH time_before_collision [s]
     simulation_time_step_s: float = 0.05  # collision_monitor simulation_time_step [s]
     min_approach_m: float = 0.02  # free arc length below which the robot stops instead of slowing [m]
@@ -57,10 +59,21 @@ class SafetyConfig:
     sensor_offset_xy_yaw: tuple[float, float, float] = BURGER.scan_xy_yaw  # base_scan in base_footprint
 
     def __post_init__(self) -> None:
-        vals = {k: getattr(self, k) for k in ("max_linear_mps", "min_linear_mps", "max_angular_radps",
-                                              "footprint_radius_m", "stop_margin_m", "time_before_collision_s",
-                                              "simulation_time_step_s", "min_approach_m", "input_timeout_s",
-                                              "scan_timeout_s")}
+        vals = {
+            k: getattr(self, k)
+            for k in (
+                "max_linear_mps",
+                "min_linear_mps",
+                "max_angular_radps",
+                "footprint_radius_m",
+                "stop_margin_m",
+                "time_before_collision_s",
+                "simulation_time_step_s",
+                "min_approach_m",
+                "input_timeout_s",
+                "scan_timeout_s",
+            )
+        }
         for k, v in vals.items():
             if not math.isfinite(v):
                 raise ConfigError(f"SafetyConfig: field '{k}' must be finite, got {v!r}")
@@ -69,7 +82,13 @@ class SafetyConfig:
                 f"SafetyConfig: need max_linear_mps ≥ 0 ≥ min_linear_mps and max_angular_radps ≥ 0, got "
                 f"{self.max_linear_mps}, {self.min_linear_mps}, {self.max_angular_radps}"
             )
-        for k in ("footprint_radius_m", "stop_margin_m", "min_approach_m", "input_timeout_s", "scan_timeout_s"):
+        for k in (
+            "footprint_radius_m",
+            "stop_margin_m",
+            "min_approach_m",
+            "input_timeout_s",
+            "scan_timeout_s",
+        ):
             if vals[k] < 0:
                 raise ConfigError(f"SafetyConfig: field '{k}' must be ≥ 0, got {vals[k]!r}")
         for k in ("time_before_collision_s", "simulation_time_step_s"):
@@ -106,8 +125,9 @@ class SafetyFilter:
             return math.inf
         return abs(v) * (int(np.argmax(hit)) * cfg.simulation_time_step_s)  # the last free sample
 
-    def filter(self, cmd_v: float, cmd_w: float, scan: ScanData | None, now_ns: int,
-               last_input_ns: int) -> tuple[float, float, str]:
+    def filter(
+        self, cmd_v: float, cmd_w: float, scan: ScanData | None, now_ns: int, last_input_ns: int
+    ) -> tuple[float, float, str]:
         """Filter one command.
 
         Args:

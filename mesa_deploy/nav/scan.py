@@ -108,19 +108,30 @@ def classify_beams(scan: ScanData, expected_beams: int | None = None) -> tuple[n
     r = np.asarray(scan.ranges, dtype=np.float64).reshape(-1)
     n = len(r)
     if expected_beams is not None and n != expected_beams:
-        return np.zeros(n, bool), ScanStats(n_beams=n, rejected=f"beam count {n} != expected {expected_beams}")
-    if not (math.isfinite(scan.angle_min_rad) and math.isfinite(scan.angle_increment_rad)
-            and math.isfinite(scan.range_max_m) and scan.range_max_m > 0
-            and not math.isnan(scan.range_min_m) and (n <= 1 or scan.angle_increment_rad != 0.0)):
         return np.zeros(n, bool), ScanStats(
-            n_beams=n, rejected=f"bad scan header angle_min={scan.angle_min_rad} "
-            f"angle_increment={scan.angle_increment_rad} range_min={scan.range_min_m} range_max={scan.range_max_m}")
+            n_beams=n, rejected=f"beam count {n} != expected {expected_beams}"
+        )
+    if not (
+        math.isfinite(scan.angle_min_rad)
+        and math.isfinite(scan.angle_increment_rad)
+        and math.isfinite(scan.range_max_m)
+        and scan.range_max_m > 0
+        and not math.isnan(scan.range_min_m)
+        and (n <= 1 or scan.angle_increment_rad != 0.0)
+    ):
+        return np.zeros(n, bool), ScanStats(
+            n_beams=n,
+            rejected=f"bad scan header angle_min={scan.angle_min_rad} "
+            f"angle_increment={scan.angle_increment_rad} range_min={scan.range_min_m} range_max={scan.range_max_m}",
+        )
     bounds = beam_count_bounds(scan)
     if bounds is not None and not bounds[0] <= n <= bounds[1]:
         return np.zeros(n, bool), ScanStats(
-            n_beams=n, rejected=f"beam count {n} != {implied_beams(scan)} implied by angle_min={scan.angle_min_rad} "
+            n_beams=n,
+            rejected=f"beam count {n} != {implied_beams(scan)} implied by angle_min={scan.angle_min_rad} "
             f"angle_max={scan.angle_max_rad} angle_increment={scan.angle_increment_rad} "
-            f"(accepted: {bounds[0]}..{bounds[1]} beams)")
+            f"(accepted: {bounds[0]}..{bounds[1]} beams)",
+        )
     nan = np.isnan(r)
     with np.errstate(invalid="ignore"):
         neg = ~nan & (r < 0) & np.isfinite(r)
@@ -128,8 +139,14 @@ def classify_beams(scan: ScanData, expected_beams: int | None = None) -> tuple[n
         below = ~nan & ~neg & ((r < scan.range_min_m) | (r == 0.0))
         no_ret = ~nan & (r > scan.range_max_m)  # includes +inf
     valid = ~(nan | neg | below | no_ret)
-    stats = ScanStats(n_beams=n, n_valid=int(valid.sum()), n_no_return=int(no_ret.sum()), n_nan=int(nan.sum()),
-                      n_negative=int(neg.sum()), n_below_min=int(below.sum()))
+    stats = ScanStats(
+        n_beams=n,
+        n_valid=int(valid.sum()),
+        n_no_return=int(no_ret.sum()),
+        n_nan=int(nan.sum()),
+        n_negative=int(neg.sum()),
+        n_below_min=int(below.sum()),
+    )
     return valid, stats
 
 
@@ -166,8 +183,12 @@ def beam_count_bounds(scan: ScanData) -> tuple[int, int] | None:
     return max(math.ceil(k - 1 - COUNT_EPS_BEAMS), 0), math.floor(k + 2 + COUNT_EPS_BEAMS)
 
 
-def scan_to_points(scan: ScanData, pose_xy_yaw: np.ndarray = (0.0, 0.0, 0.0),
-                   sensor_offset: np.ndarray = (0.0, 0.0, 0.0), expected_beams: int | None = None) -> ScanPoints:
+def scan_to_points(
+    scan: ScanData,
+    pose_xy_yaw: np.ndarray = (0.0, 0.0, 0.0),
+    sensor_offset: np.ndarray = (0.0, 0.0, 0.0),
+    expected_beams: int | None = None,
+) -> ScanPoints:
     """Valid scan returns → (M, 2) points in the frame in which ``pose_xy_yaw`` is the robot pose.
 
     Args:
@@ -223,8 +244,10 @@ class ScanGuard:
             kind = st.rejected.split(" ", 2)[1]  # "count" / "scan" (header) / ...
             if kind not in self._logged:
                 self._logged.add(kind)
-                log.warning("scan rejected: %s (further rejections are counted in diagnostics, not logged)",
-                            st.rejected)
+                log.warning(
+                    "scan rejected: %s (further rejections are counted in diagnostics, not logged)",
+                    st.rejected,
+                )
             return "rejected"
         c = self.counts
         c["accepted"] += 1

@@ -135,8 +135,12 @@ def _subsample(n: int, m: int) -> np.ndarray:
     return sel
 
 
-def refine_pose(field: DistanceField, points_xy: np.ndarray, pose_xy_yaw: np.ndarray,
-                config: ScanMatchConfig | None = None) -> MatchResult:
+def refine_pose(
+    field: DistanceField,
+    points_xy: np.ndarray,
+    pose_xy_yaw: np.ndarray,
+    config: ScanMatchConfig | None = None,
+) -> MatchResult:
     """Align scan points to the map around ``pose_xy_yaw`` (see module doc).
 
     Args:
@@ -191,8 +195,9 @@ def refine_pose(field: DistanceField, points_xy: np.ndarray, pose_xy_yaw: np.nda
     return MatchResult(np.array([x, y, wrap(th)]), n_in, rms, True)
 
 
-def _solve_sym3(h00: float, h01: float, h02: float, h11: float, h12: float, h22: float,
-                b0: float, b1: float, b2: float) -> tuple[float, float, float]:
+def _solve_sym3(
+    h00: float, h01: float, h02: float, h11: float, h12: float, h22: float, b0: float, b1: float, b2: float
+) -> tuple[float, float, float]:
     """Solve the symmetric 3 x 3 system ``H s = b`` by its adjugate (H is positive definite: the prior)."""
     c00, c01, c02 = h11 * h22 - h12 * h12, h02 * h12 - h01 * h22, h01 * h12 - h02 * h11
     c11, c12, c22 = h00 * h22 - h02 * h02, h01 * h02 - h00 * h12, h00 * h11 - h01 * h01
@@ -224,8 +229,12 @@ class BatchMatch:
     rms_m: np.ndarray
 
 
-def refine_poses(field: DistanceField, points_robot_xy: np.ndarray, poses_xy_yaw: np.ndarray,
-                 config: ScanMatchConfig | None = None) -> BatchMatch:
+def refine_poses(
+    field: DistanceField,
+    points_robot_xy: np.ndarray,
+    poses_xy_yaw: np.ndarray,
+    config: ScanMatchConfig | None = None,
+) -> BatchMatch:
     """:func:`refine_pose` for many candidate poses at once (same scan), vectorised over the poses.
 
     The same objective and Gauss–Newton step as :func:`refine_pose`, each pose with its own prior
@@ -251,14 +260,19 @@ def refine_poses(field: DistanceField, points_robot_xy: np.ndarray, poses_xy_yaw
 
     def residuals(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         c, s = np.cos(x[:, 2])[:, None], np.sin(x[:, 2])[:, None]
-        rel = np.stack([c * q[None, :, 0] - s * q[None, :, 1], s * q[None, :, 0] + c * q[None, :, 1]], axis=-1)
+        rel = np.stack(
+            [c * q[None, :, 0] - s * q[None, :, 1], s * q[None, :, 0] + c * q[None, :, 1]], axis=-1
+        )
         d, g = field.value_and_gradient((rel + x[:, None, :2]).reshape(-1, 2), outside_m=cfg.inlier_m + 1.0)
         return d.reshape(m_poses, n_pts), g.reshape(m_poses, n_pts, 2), rel
 
     for _ in range(cfg.iterations):
         d, g, rel = residuals(x)
         inl = d < cfg.inlier_m
-        w = np.where(inl, np.minimum(1.0, cfg.huber_m / np.maximum(np.abs(d), 1e-12)), 0.0) / cfg.point_std_m**2
+        w = (
+            np.where(inl, np.minimum(1.0, cfg.huber_m / np.maximum(np.abs(d), 1e-12)), 0.0)
+            / cfg.point_std_m**2
+        )
         jac = np.concatenate([g, (-g[..., 0] * rel[..., 1] + g[..., 1] * rel[..., 0])[..., None]], axis=-1)
         hess = np.einsum("mpi,mp,mpj->mij", jac, w, jac) + np.diag(prior_inv)[None]
         dx = x - x0

@@ -54,21 +54,32 @@ class SubgoalConfig:
 
     lookahead_m: float = 1.5  # longest arclength from the robot's projection to the sub-goal [m]
     min_lookahead_m: float = 0.3  # shortest sub-goal arclength when nothing farther is in sight [m]
-    los_clearance_m: float = 0.25  # clearance the robot → sub-goal line keeps where robot and path have it [m]
+    los_clearance_m: float = (
+        0.25  # clearance the robot → sub-goal line keeps where robot and path have it [m]
+    )
     replan_deviation_m: float = 0.5  # replan when the robot is farther than this from the path [m]
     goal_tolerance_m: float = 0.2  # the goal counts as reached within this distance [m]
     block_horizon_m: float = 3.0  # arclength ahead checked for blocking [m]
     search_window_m: float = 2.0  # arclength ahead of the last progress point searched for the projection [m]
 
     def __post_init__(self) -> None:
-        for name in ("lookahead_m", "min_lookahead_m", "los_clearance_m", "replan_deviation_m", "goal_tolerance_m",
-                     "block_horizon_m", "search_window_m"):
+        for name in (
+            "lookahead_m",
+            "min_lookahead_m",
+            "los_clearance_m",
+            "replan_deviation_m",
+            "goal_tolerance_m",
+            "block_horizon_m",
+            "search_window_m",
+        ):
             v = getattr(self, name)
             if not math.isfinite(v) or v <= 0:
                 raise ConfigError(f"SubgoalConfig: field '{name}' must be finite and > 0, got {v!r}")
         if self.min_lookahead_m > self.lookahead_m:
-            raise ConfigError(f"SubgoalConfig: field 'min_lookahead_m' = {self.min_lookahead_m} must be ≤ "
-                              f"lookahead_m = {self.lookahead_m}")
+            raise ConfigError(
+                f"SubgoalConfig: field 'min_lookahead_m' = {self.min_lookahead_m} must be ≤ "
+                f"lookahead_m = {self.lookahead_m}"
+            )
 
 
 @dataclass(frozen=True)
@@ -92,16 +103,24 @@ def arclength(path_xy: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(seg)])
 
 
-def project(path_xy: np.ndarray, xy: np.ndarray, s_min_m: float = 0.0, s_max_m: float = math.inf,
-            cum: np.ndarray | None = None) -> Projection:
+def project(
+    path_xy: np.ndarray,
+    xy: np.ndarray,
+    s_min_m: float = 0.0,
+    s_max_m: float = math.inf,
+    cum: np.ndarray | None = None,
+) -> Projection:
     """Closest point to ``xy`` (2,) on the segments of ``path_xy`` (K ≥ 2, 2) overlapping [s_min, s_max].
 
     All segments are vectorised; ties go to the earliest segment.
     """
     cum = arclength(path_xy) if cum is None else cum
     if len(path_xy) < 2:  # a one-point plan (start and goal in one cell)
-        return Projection(s_m=0.0, point_xy=np.asarray(path_xy[0], dtype=np.float64).copy(),
-                          distance_m=float(np.linalg.norm(np.asarray(xy) - path_xy[0])))
+        return Projection(
+            s_m=0.0,
+            point_xy=np.asarray(path_xy[0], dtype=np.float64).copy(),
+            distance_m=float(np.linalg.norm(np.asarray(xy) - path_xy[0])),
+        )
     # the window's first segment must exist even when s_min is at (or past) the path's end
     lo = min(len(path_xy) - 2, max(0, int(np.searchsorted(cum, s_min_m, side="right")) - 1))
     hi = min(len(path_xy) - 1, max(lo + 1, int(np.searchsorted(cum, s_max_m, side="left"))))
@@ -115,7 +134,9 @@ def project(path_xy: np.ndarray, xy: np.ndarray, s_min_m: float = 0.0, s_max_m: 
     seg_len = np.sqrt(len2)
     s = cum[lo:hi] + t * seg_len
     s_clip = np.clip(s, s_min_m, s_max_m)
-    t = np.clip(np.where(seg_len > 0, (s_clip - cum[lo:hi]) / np.where(seg_len > 0, seg_len, 1.0), 0.0), 0.0, 1.0)
+    t = np.clip(
+        np.where(seg_len > 0, (s_clip - cum[lo:hi]) / np.where(seg_len > 0, seg_len, 1.0), 0.0), 0.0, 1.0
+    )
     pts = a + t[:, None] * ab
     d = np.linalg.norm(pts - np.asarray(xy), axis=1)
     i = int(np.argmin(d))
@@ -163,8 +184,12 @@ class Navigator:
         config / planner_config: parameters.
     """
 
-    def __init__(self, costmap: Costmap, config: SubgoalConfig | None = None,
-                 planner_config: PlannerConfig | None = None) -> None:
+    def __init__(
+        self,
+        costmap: Costmap,
+        config: SubgoalConfig | None = None,
+        planner_config: PlannerConfig | None = None,
+    ) -> None:
         self.config = config or SubgoalConfig()
         self.planner_config = planner_config or PlannerConfig()
         self._static = costmap
@@ -251,8 +276,13 @@ class Navigator:
         obs = None if obstacles_xy is None else np.asarray(obstacles_xy, dtype=np.float64).reshape(-1, 2)
         reason = self._pending
         if not reason and self._plan is not None:
-            proj = project(self._plan.points_xy, robot_xy, self._progress,
-                           self._progress + self.config.search_window_m, self._cum)
+            proj = project(
+                self._plan.points_xy,
+                robot_xy,
+                self._progress,
+                self._progress + self.config.search_window_m,
+                self._cum,
+            )
             if proj.distance_m > self.config.replan_deviation_m:
                 reason = "deviation"
             else:
@@ -276,16 +306,27 @@ class Navigator:
                 self._replan(robot_xy, costmap)
             self._costmap = costmap
         assert self._plan is not None and self._cum is not None
-        proj = project(self._plan.points_xy, robot_xy, self._progress,
-                       self._progress + self.config.search_window_m, self._cum)
+        proj = project(
+            self._plan.points_xy,
+            robot_xy,
+            self._progress,
+            self._progress + self.config.search_window_m,
+            self._cum,
+        )
         self._progress = max(self._progress, proj.s_m)
         total = float(self._cum[-1])
         remaining = max(0.0, total - self._progress)
         sub = self._subgoal(robot_xy, total)
         reached = bool(np.linalg.norm(robot_xy - self._goal) <= self.config.goal_tolerance_m)
-        return NavStep(subgoal_xy=sub, plan=self._plan, progress_m=self._progress, deviation_m=proj.distance_m,
-                       remaining_m=remaining, reached=reached, replanned=reason)
-
+        return NavStep(
+            subgoal_xy=sub,
+            plan=self._plan,
+            progress_m=self._progress,
+            deviation_m=proj.distance_m,
+            remaining_m=remaining,
+            reached=reached,
+            replanned=reason,
+        )
 
     def _subgoal(self, robot_xy: np.ndarray, total_m: float) -> np.ndarray:
         """The farthest path point within the look-ahead in clear line of sight (see module doc)."""
@@ -297,7 +338,9 @@ class Navigator:
         n = max(1, math.ceil((s_hi - s_lo) / res) + 1)
         s_cand = np.linspace(s_hi, s_lo, n)
         path = self._plan.points_xy
-        cand = np.stack([np.interp(s_cand, self._cum, path[:, 0]), np.interp(s_cand, self._cum, path[:, 1])], axis=1)
+        cand = np.stack(
+            [np.interp(s_cand, self._cum, path[:, 0]), np.interp(s_cand, self._cum, path[:, 1])], axis=1
+        )
         if s_hi >= total_m:
             cand[0] = self._goal
         dist = cm.distance_m

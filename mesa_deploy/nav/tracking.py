@@ -65,15 +65,27 @@ class TrackerConfig:
     static_forget_s: float = 10.0  # a remembered disc no detection confirmed for this long is forgotten [s]
 
     def __post_init__(self) -> None:
-        for name in ("accel_std_mps2", "meas_std_m", "init_speed_std_mps", "gate_chi2", "gate_max_m", "max_coast_s",
-                     "static_after_s", "static_max_displacement_m", "static_margin_m", "static_forget_s"):
+        for name in (
+            "accel_std_mps2",
+            "meas_std_m",
+            "init_speed_std_mps",
+            "gate_chi2",
+            "gate_max_m",
+            "max_coast_s",
+            "static_after_s",
+            "static_max_displacement_m",
+            "static_margin_m",
+            "static_forget_s",
+        ):
             v = getattr(self, name)
             if not math.isfinite(v) or v <= 0:
                 raise ConfigError(f"TrackerConfig: field '{name}' must be finite and > 0, got {v!r}")
         if self.confirm_hits < 1 or self.tentative_max_misses < 1:
             raise ConfigError("TrackerConfig: fields 'confirm_hits' and 'tentative_max_misses' must be ≥ 1")
         if not 0 < self.radius_smoothing <= 1:
-            raise ConfigError(f"TrackerConfig: field 'radius_smoothing' must be in (0, 1], got {self.radius_smoothing}")
+            raise ConfigError(
+                f"TrackerConfig: field 'radius_smoothing' must be in (0, 1], got {self.radius_smoothing}"
+            )
 
 
 @dataclass(frozen=True)
@@ -141,8 +153,22 @@ class MultiTracker:
         self.P = f @ self.P @ f.T + q * qm
 
     def _keep(self, mask: np.ndarray) -> None:
-        for name in ("x", "P", "ids", "hits", "misses", "last_seen_ns", "confirmed", "radius", "anchor",
-                     "max_disp", "first_seen_ns", "meas_sum", "meas_n", "max_radius"):
+        for name in (
+            "x",
+            "P",
+            "ids",
+            "hits",
+            "misses",
+            "last_seen_ns",
+            "confirmed",
+            "radius",
+            "anchor",
+            "max_disp",
+            "first_seen_ns",
+            "meas_sum",
+            "meas_n",
+            "max_radius",
+        ):
             setattr(self, name, getattr(self, name)[mask])
 
     def update(self, detections: Detections) -> list[TrackedHuman]:
@@ -182,7 +208,9 @@ class MultiTracker:
                 self.radius[rows] = (1 - a) * self.radius[rows] + a * radii[cols]
                 self.hits[rows] += 1
                 self.misses[rows] = 0
-                self.max_disp[rows] = np.maximum(self.max_disp[rows], np.hypot(*(z[cols] - self.anchor[rows]).T))
+                self.max_disp[rows] = np.maximum(
+                    self.max_disp[rows], np.hypot(*(z[cols] - self.anchor[rows]).T)
+                )
                 self.meas_sum[rows] += z[cols]
                 self.meas_n[rows] += 1
                 self.max_radius[rows] = np.maximum(self.max_radius[rows], radii[cols])
@@ -193,8 +221,11 @@ class MultiTracker:
         self.confirmed |= self.hits >= cfg.confirm_hits
         stale = (now - self.last_seen_ns) * 1e-9 > cfg.max_coast_s
         dead = np.where(self.confirmed, stale, self.misses >= cfg.tentative_max_misses)
-        static = ~dead & ((now - self.first_seen_ns) * 1e-9 >= cfg.static_after_s) & (
-            self.max_disp <= cfg.static_max_displacement_m)
+        static = (
+            ~dead
+            & ((now - self.first_seen_ns) * 1e-9 >= cfg.static_after_s)
+            & (self.max_disp <= cfg.static_max_displacement_m)
+        )
         if static.any():
             centre = self.meas_sum[static] / self.meas_n[static, None]
             self.static_xyr = np.vstack([self.static_xyr, np.column_stack([centre, self.max_radius[static]])])
@@ -272,6 +303,12 @@ class MultiTracker:
         """Confirmed tracks as :class:`TrackedHuman` (sorted by id)."""
         out = []
         for i in np.flatnonzero(self.confirmed):
-            out.append(TrackedHuman(id=int(self.ids[i]), position_xy=self.x[i, :2].copy(),
-                                    velocity_xy=self.x[i, 2:].copy(), radius_m=float(self.radius[i])))
+            out.append(
+                TrackedHuman(
+                    id=int(self.ids[i]),
+                    position_xy=self.x[i, :2].copy(),
+                    velocity_xy=self.x[i, 2:].copy(),
+                    radius_m=float(self.radius[i]),
+                )
+            )
         return sorted(out, key=lambda h: h.id)

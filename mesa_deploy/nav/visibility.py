@@ -39,7 +39,9 @@ class VisibilityConfig:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.max_range_m) and self.max_range_m > 0):
-            raise ConfigError(f"VisibilityConfig: field 'max_range_m' must be finite and > 0, got {self.max_range_m!r}")
+            raise ConfigError(
+                f"VisibilityConfig: field 'max_range_m' must be finite and > 0, got {self.max_range_m!r}"
+            )
         if self.min_beams < 1:
             raise ConfigError(f"VisibilityConfig: field 'min_beams' must be ≥ 1, got {self.min_beams!r}")
         if not 0 <= self.min_visible_fraction <= 1:
@@ -47,13 +49,16 @@ class VisibilityConfig:
                               f"got {self.min_visible_fraction!r}")  # fmt: skip
 
 
-def solid_cells(grid: OccupancyMap, occupied_threshold: int = OCCUPIED_MIN, unknown_blocks: bool = True) -> np.ndarray:
+def solid_cells(
+    grid: OccupancyMap, occupied_threshold: int = OCCUPIED_MIN, unknown_blocks: bool = True
+) -> np.ndarray:
     """(H, W) bool: cells a LiDAR beam stops at (occupied ≥ threshold, and unknown when ``unknown_blocks``)."""
     return grid.solid(occupied_threshold, unknown_solid=unknown_blocks)
 
 
-def _wall_blocks(grid: OccupancyMap, solid: np.ndarray, sx: float, sy: float, dirs: np.ndarray,
-                 t_stop: np.ndarray) -> np.ndarray:
+def _wall_blocks(
+    grid: OccupancyMap, solid: np.ndarray, sx: float, sy: float, dirs: np.ndarray, t_stop: np.ndarray
+) -> np.ndarray:
     """(K,) bool: a solid cell lies on the ray from (sx, sy) along ``dirs`` (K, 2) before ``t_stop`` (K,)."""
     if len(dirs) == 0:
         return np.zeros(0, bool)
@@ -69,10 +74,17 @@ def _wall_blocks(grid: OccupancyMap, solid: np.ndarray, sx: float, sy: float, di
     return hit.any(axis=1)
 
 
-def human_beam_counts(grid: OccupancyMap | None, sensor_xy_yaw: np.ndarray, angles_rad: np.ndarray,
-                      range_max_m: float, humans_xy: np.ndarray, radii_m: np.ndarray,
-                      occupied_threshold: int = OCCUPIED_MIN, unknown_blocks: bool = True,
-                      solid: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def human_beam_counts(
+    grid: OccupancyMap | None,
+    sensor_xy_yaw: np.ndarray,
+    angles_rad: np.ndarray,
+    range_max_m: float,
+    humans_xy: np.ndarray,
+    radii_m: np.ndarray,
+    occupied_threshold: int = OCCUPIED_MIN,
+    unknown_blocks: bool = True,
+    solid: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Beams on each human: (H,) first hits (the beam's first return is this body) and (H,) free hits (beams
     that would hit it alone in an empty world), both within ``range_max_m``.
 
@@ -109,9 +121,16 @@ def human_beam_counts(grid: OccupancyMap | None, sensor_xy_yaw: np.ndarray, angl
     return hits, free.astype(np.int64)
 
 
-def visible_humans(grid: OccupancyMap | None, sensor_xy_yaw: np.ndarray, angles_rad: np.ndarray,
-                   range_max_m: float, humans_xy: np.ndarray, radii_m: np.ndarray,
-                   config: VisibilityConfig | None = None, solid: np.ndarray | None = None) -> np.ndarray:
+def visible_humans(
+    grid: OccupancyMap | None,
+    sensor_xy_yaw: np.ndarray,
+    angles_rad: np.ndarray,
+    range_max_m: float,
+    humans_xy: np.ndarray,
+    radii_m: np.ndarray,
+    config: VisibilityConfig | None = None,
+    solid: np.ndarray | None = None,
+) -> np.ndarray:
     """(H,) bool: the humans the rule of the module doc calls visible from ``sensor_xy_yaw``."""
     cfg = config or VisibilityConfig()
     hp = np.asarray(humans_xy, dtype=np.float64).reshape(-1, 2)

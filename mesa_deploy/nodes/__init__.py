@@ -8,7 +8,23 @@ restart them, and :mod:`.cli_sim` / :mod:`.cli_robot` are ``mesa-deploy sim`` / 
 """
 
 __all__ = [
-    "behavior_node", "cli_robot", "cli_sim", "convert", "detector", "live_view", "localization", "lockstep",
-    "map", "planner", "policy", "recorder", "robot_watch", "runtime", "scoring", "sim", "stack",
-    "supervisor", "sync",
+    "behavior_node",
+    "cli_robot",
+    "cli_sim",
+    "convert",
+    "detector",
+    "live_view",
+    "localization",
+    "lockstep",
+    "map",
+    "planner",
+    "policy",
+    "recorder",
+    "robot_watch",
+    "runtime",
+    "scoring",
+    "sim",
+    "stack",
+    "supervisor",
+    "sync",
 ]

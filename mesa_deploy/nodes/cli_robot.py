@@ -36,16 +36,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cmd-topic", default="mesa/cmd_vel",
                    help="topic the command goes on: the robot-side watchdog's input (default mesa/cmd_vel; "
                    "'cmd_vel' drives the robot directly, without the watchdog's stop on link loss)")  # fmt: skip
-    p.add_argument("--robot", choices=ROBOT_NAMES, default="burger",
-                   help="TurtleBot3 model: LiDAR pose and firmware speed limits from its URDF (default burger)")
+    p.add_argument(
+        "--robot",
+        choices=ROBOT_NAMES,
+        default="burger",
+        help="TurtleBot3 model: LiDAR pose and firmware speed limits from its URDF (default burger)",
+    )
     p.add_argument(
         "--ros-distro",
         choices=("humble", "jazzy"),
         default="humble",
         help="the robot's ROS 2 distro (jazzy: cmd_vel is TwistStamped)",
     )
-    p.add_argument("--rmw", choices=("bridge", "zenoh"), default="bridge",
-                   help="how the robot's ROS 2 speaks zenoh: zenoh-bridge-ros2dds (default) or rmw_zenoh_cpp")
+    p.add_argument(
+        "--rmw",
+        choices=("bridge", "zenoh"),
+        default="bridge",
+        help="how the robot's ROS 2 speaks zenoh: zenoh-bridge-ros2dds (default) or rmw_zenoh_cpp",
+    )
     p.add_argument("--domain", type=int, default=0, help="the robot's ROS_DOMAIN_ID (with --rmw zenoh)")
     p.add_argument(
         "--zenoh-config", default=None, help="zenoh JSON5 config (TLS, user/password, access control)"

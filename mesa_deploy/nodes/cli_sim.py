@@ -54,7 +54,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "be the scenario's map (default: the scenario's map, else corridor)",
     )
     p.add_argument(
-        "--scenario", default=None, help="sim scenario file or name; it names its map (default sim/<map>.yaml)"
+        "--scenario",
+        default=None,
+        help="sim scenario file or name; it names its map (default sim/<map>.yaml)",
     )
     p.add_argument(
         "--results-json",
@@ -179,7 +181,11 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
         raise ConfigError(f"--realtime-factor must be > 0, got {args.realtime_factor}")
     map_value, scenario = resolve_map_and_scenario(args.map, args.scenario)
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    record = None if args.no_record else Path(args.record or RUNS / f"sim-{resolve_map_arg(map_value).stem}-{stamp}.mcap")
+    record = (
+        None
+        if args.no_record
+        else Path(args.record or RUNS / f"sim-{resolve_map_arg(map_value).stem}-{stamp}.mcap")
+    )
     if record is not None:
         writable_file(record, "--record")  # error: before any node starts
     run_dir = writable_dir(Path(args.run_dir or RUNS / f"stack-{stamp}"), "--run-dir")
@@ -215,7 +221,9 @@ class TrajectoryMeter(EpisodeMeter):
         super().truth_pose(stamp_ns, xy_yaw)
         self._xy[int(stamp_ns)] = (float(xy_yaw[0]), float(xy_yaw[1]))
 
-    def finish(self, episode: int, *args: Any, window: tuple[int, int] | None = None, **kw: Any) -> EpisodeResult:
+    def finish(
+        self, episode: int, *args: Any, window: tuple[int, int] | None = None, **kw: Any
+    ) -> EpisodeResult:
         lo, hi = window if window is not None else (-math.inf, math.inf)
         stamps = sorted(s for s in self._xy if lo <= s <= hi)
         self.trajectories[episode] = [[round(self._xy[s][0], 3), round(self._xy[s][1], 3)] for s in stamps]
@@ -247,7 +255,9 @@ def run(args: argparse.Namespace) -> int:
             results_path.open("a").close()
         except OSError as exc:
             raise ConfigError(f"--results-json {results_path}: cannot write ({exc.strerror or exc})") from exc
-    meter = TrajectoryMeter(MetricsConfig(), scene_for_scenario(cfg.scenario) if cfg.scenario is not None else None)
+    meter = TrajectoryMeter(
+        MetricsConfig(), scene_for_scenario(cfg.scenario) if cfg.scenario is not None else None
+    )
     written = 0
     stack: StackRun | None = None
 
@@ -263,7 +273,9 @@ def run(args: argparse.Namespace) -> int:
             while written < len(stack.results):
                 r = stack.results[written]
                 common = {"map": cfg.map, "scenario": str(cfg.scenario)}
-                fh.write(json.dumps({**common, **result_record(r, meter.trajectories.pop(r.episode, None))}) + "\n")
+                fh.write(
+                    json.dumps({**common, **result_record(r, meter.trajectories.pop(r.episode, None))}) + "\n"
+                )
                 written += 1
 
     stack = StackRun(cfg, log=log, meter=meter)

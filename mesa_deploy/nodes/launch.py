@@ -47,7 +47,9 @@ class StackConfig:
     max_restarts: int = 3
     ready_timeout_s: float = 180.0
     settle_s: float = 1.0
-    score_wait_s: float = 2.0  # longest wait for an ended episode's last estimates before it is scored [s wall]
+    score_wait_s: float = (
+        2.0  # longest wait for an ended episode's last estimates before it is scored [s wall]
+    )
     extra_args: dict[str, list[str]] = field(default_factory=dict)  # per-node extra flags (tests, tuning)
     foxglove_port: int | None = None  # live view: Foxglove WebSocket server on 127.0.0.1:PORT (None: off)
     robot: str = "burger"  # TurtleBot3 model, every node's --robot (mesa_deploy.robot_description); sim: the scenario's
@@ -88,8 +90,11 @@ class Launcher:
     # ------------------------------------------------------------------ node command lines
     def specs(self) -> list[NodeSpec]:
         cfg = self.cfg
+
         def bus_argv_of(name: str) -> list[str]:  # a client of the hub with its role's credential
-            node = node_settings(self.port, self._zenoh_base(name))  # (robot mode: the bridge endpoint is a fallback)
+            node = node_settings(
+                self.port, self._zenoh_base(name)
+            )  # (robot mode: the bridge endpoint is a fallback)
             return settings_to_argv(
                 node.replace(connect=node.connect + cfg.zenoh.connect, allow_non_loopback=True)
             ) + ["--robot", cfg.robot]
@@ -113,7 +118,9 @@ class Launcher:
             stage = {"policy": 1, "recorder": 2, "recorder_standby": 2, "live_view": 2}.get(name, 0)
             # the recorders restart at once: the restarted one is the next standby (docs/reliability.md)
             delay = 0.0 if name.startswith("recorder") else None
-            return NodeSpec(name, argv_fn, self.ready_dir / name, final=final, stop_stage=stage, restart_delay_s=delay)
+            return NodeSpec(
+                name, argv_fn, self.ready_dir / name, final=final, stop_stage=stage, restart_delay_s=delay
+            )
 
         if cfg.record is not None:
             names = list(PIPELINE) + (["sim"] if cfg.scenario is not None else [])
@@ -165,4 +172,3 @@ class Launcher:
         )
         self.recordings.append(path)
         return path
-

@@ -150,7 +150,9 @@ class Localizer:
     def people(self, tracks: TrackedHumans | None, stamp_ns: int) -> np.ndarray | None:
         if tracks is None:
             return None
-        return self.core.people(tracks.positions_m, tracks.velocities_mps, tracks.radii_m, tracks.stamp_ns, stamp_ns)
+        return self.core.people(
+            tracks.positions_m, tracks.velocities_mps, tracks.radii_m, tracks.stamp_ns, stamp_ns
+        )
 
     def finish(self, pending: Pending, tracks: TrackedHumans | None = None) -> list[tuple[str, Any]]:
         est, particles = self.core.finish(pending, self.people(tracks, pending.stamp_ns))
@@ -169,7 +171,11 @@ def pose_records(est: LocEstimate) -> list[tuple[str, Any]]:
     return [("amcl_pose", pose_cov_record(est.stamp_ns, est.pose_xy_yaw, est.cov3)), ("tf", tf)]
 
 
-LEVELS = {Health.OK: DiagnosticStatus.OK, Health.DEGRADED: DiagnosticStatus.WARN, Health.LOST: DiagnosticStatus.ERROR}
+LEVELS = {
+    Health.OK: DiagnosticStatus.OK,
+    Health.DEGRADED: DiagnosticStatus.WARN,
+    Health.LOST: DiagnosticStatus.ERROR,
+}
 
 
 class LocalizationNode(StampedNode):
@@ -198,7 +204,9 @@ class LocalizationNode(StampedNode):
         self.newest_ns: int | None = None  # newest scan stamp handled (initialpose plausibility)
         self.odoms: deque[Odometry] = deque(maxlen=64)
         self.humans: dict[int, TrackedHumans] = {}  # the detector's tracks by stamp (newest few)
-        self.waiting: list[Pending] = []  # lockstep: a predicted scan whose update waits for the previous tracks
+        self.waiting: list[
+            Pending
+        ] = []  # lockstep: a predicted scan whose update waits for the previous tracks
         self.subscribe("initialpose", self.on_initialpose)
         self.subscribe("diagnostics", self.on_diagnostics)
         self.subscribe("humans", self.on_humans, stamped=True)
@@ -286,7 +294,9 @@ class LocalizationNode(StampedNode):
         why = check_pose_input("initialpose", p.stamp_ns, p.frame_id, *pose_to_xy_yaw(p.pose), self.newest_ns,
                                self.grid)  # fmt: skip
         if why:  # refused (mesa_deploy.nav.pose_input): counted, said, not applied
-            self.ctx.health.values["refused/initialpose"] = self.ctx.health.values.get("refused/initialpose", 0) + 1
+            self.ctx.health.values["refused/initialpose"] = (
+                self.ctx.health.values.get("refused/initialpose", 0) + 1
+            )
             self.ctx.log(f"refused {why}")
             return
         self.waiting.clear()

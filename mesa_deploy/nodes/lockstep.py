@@ -86,7 +86,9 @@ class AnswerBook:
     def latencies(self, stamps: list[int], pub_times: list[float]) -> list[float]:
         """Scan published → its answer received [s], for the answered ones of ``stamps``."""
         with self._cond:
-            return [self._arrival[s] - t for s, t in zip(stamps, pub_times, strict=True) if s in self._arrival]
+            return [
+                self._arrival[s] - t for s, t in zip(stamps, pub_times, strict=True) if s in self._arrival
+            ]
 
     def counters(self) -> dict[str, int]:
         with self._cond:

@@ -88,7 +88,9 @@ class PlannerNode(StampedNode):
         self.counts = {"replans": 0, "failures": 0}
         self.last_subgoal: np.ndarray | None = None
         self.plan_error, self.request_ns = "", 0
-        self.requests: list[tuple[int, np.ndarray, np.ndarray, str]] = []  # (apply at stamp, people, radii, why)
+        self.requests: list[
+            tuple[int, np.ndarray, np.ndarray, str]
+        ] = []  # (apply at stamp, people, radii, why)
         ctx.health.values["plan_error"] = ""
         self.subscribe("goal_pose", self.on_goal)
         self.subscribe("diagnostics", self.on_diag)
@@ -99,8 +101,12 @@ class PlannerNode(StampedNode):
         if reason != self.plan_error:
             self.plan_error = reason
             self.ctx.health.values["plan_error"] = reason
-            self.ctx.log(f"planning failed at stamp {stamp_ns}: {detail}" if reason else "planning works again")
-            self.ctx.publish_diagnostics(stamp_ns)  # at once: the behaviour layer gives up on a persistent error
+            self.ctx.log(
+                f"planning failed at stamp {stamp_ns}: {detail}" if reason else "planning works again"
+            )
+            self.ctx.publish_diagnostics(
+                stamp_ns
+            )  # at once: the behaviour layer gives up on a persistent error
 
     def on_inputs(self, got: dict, stamp_ns: int) -> list | None:
         if self.nav.goal_xy is None:
@@ -129,7 +135,9 @@ class PlannerNode(StampedNode):
                 self.counts["replans"] += 1
                 ctx.log(f"replanned ({step.replanned}) at stamp {stamp_ns} from ({xy[0]:.2f}, {xy[1]:.2f}): "
                         f"{step.plan.length_m:.2f} m")  # fmt: skip
-                answers.append(self.send(self.pub["plan"].publish, path_record(stamp_ns, step.plan.points_xy)))
+                answers.append(
+                    self.send(self.pub["plan"].publish, path_record(stamp_ns, step.plan.points_xy))
+                )
             ctx.health.values.update(progress_m=round(step.progress_m, 3), remaining_m=round(step.remaining_m, 3),
                                      reached=step.reached, last_replan=step.replanned or "-")  # fmt: skip
             ctx.health.ok("goal reached" if step.reached else "following path")
@@ -147,7 +155,9 @@ class PlannerNode(StampedNode):
         why = check_pose_input("goal_pose", g.stamp_ns, g.frame_id, g.pose.position_m.x, g.pose.position_m.y,
                                g.pose.yaw_rad, self.newest_ns, self.grid)  # fmt: skip
         if why:  # refused (mesa_deploy.nav.pose_input): counted, said, not applied
-            self.ctx.health.values["refused/goal_pose"] = self.ctx.health.values.get("refused/goal_pose", 0) + 1
+            self.ctx.health.values["refused/goal_pose"] = (
+                self.ctx.health.values.get("refused/goal_pose", 0) + 1
+            )
             self.ctx.log(f"refused {why}")
             return
         self.nav.set_goal(np.array([g.pose.position_m.x, g.pose.position_m.y]))
@@ -167,7 +177,9 @@ class PlannerNode(StampedNode):
                 self.request_ns = stamp
                 people, radius = parse_people(v.get("people", ""))
                 self.requests.append((stamp + round(REPLAN_DELAY_S * 1e9), people, radius, v["replan"]))
-                self.ctx.log(f"replan '{v['replan']}' requested at stamp {stamp} with {len(people)} people as cost")
+                self.ctx.log(
+                    f"replan '{v['replan']}' requested at stamp {stamp} with {len(people)} people as cost"
+                )
 
 
 setup, main = PlannerNode.start, PlannerNode.main  # the node-module contract (nodes/runtime.py)

@@ -118,11 +118,18 @@ class PolicyNode(StampedNode):
         self.reasons: dict[str, int] = {}
         self.mode, self.transitions = "-", 0
         ctx.health.values["policy"] = desc
-        bcfg = BehaviorConfig(movement_time_allowance_s=a.movement_time_allowance,
-                              required_movement_radius_m=a.required_movement_radius, max_recoveries=a.max_recoveries)
-        self.behavior = BehaviorWiring(ctx.publish_diag, ctx.log, self.core.safety.config.sensor_offset_xy_yaw, bcfg)
+        bcfg = BehaviorConfig(
+            movement_time_allowance_s=a.movement_time_allowance,
+            required_movement_radius_m=a.required_movement_radius,
+            max_recoveries=a.max_recoveries,
+        )
+        self.behavior = BehaviorWiring(
+            ctx.publish_diag, ctx.log, self.core.safety.config.sensor_offset_xy_yaw, bcfg
+        )
         ctx.log(f"policy {desc}; behaviour layer on (nav.behavior)")
-        ctx.at_exit.append(lambda: self.cmd.publish(CmdVel(0.0, 0.0, time.time_ns())))  # leave the robot stopped
+        ctx.at_exit.append(
+            lambda: self.cmd.publish(CmdVel(0.0, 0.0, time.time_ns()))
+        )  # leave the robot stopped
         self.subscribe("odom", self.on_odom, stamped=True)
         self.subscribe("goal_pose", self.on_goal)
         self.subscribe("diagnostics", self.behavior.on_diagnostics)
@@ -130,11 +137,13 @@ class PolicyNode(StampedNode):
             # checked once per period: stopping at age > timeout − period puts the first stop at most
             # `input_timeout` after the newest decision's data (else it could be up to one period later)
             self.stale_after_s = max(0.0, a.input_timeout - a.watchdog_period)
-            self.resend_s = 0.9 * a.watchdog_period  # a decision older than one period is re-sent at the next check
+            self.resend_s = (
+                0.9 * a.watchdog_period
+            )  # a decision older than one period is re-sent at the next check
             self.every(a.watchdog_period, self.watchdog, "watchdog")
 
     def now_ns(self, stamp_ns: int) -> int:
-        """"Now" for the safety filter's stale-input rule: the newest stamp this node has (odometry comes
+        """ "Now" for the safety filter's stale-input rule: the newest stamp this node has (odometry comes
         straight from the robot; the joined set went through the pipeline) and, outside lockstep, the stamp
         clock (:class:`~.sync.StampClock`), so a set delayed past the input timeout stops the robot."""
         now = max(stamp_ns, self.odom_ns)

@@ -86,7 +86,13 @@ class LatchedOnceRecorder(BusRecorder):
             self._hear(payload)
         with self._guard:
             if self._held is not None:
-                entry = (time.time_ns() if log_time_ns is None else log_time_ns, key, payload, encoding, attachment)
+                entry = (
+                    time.time_ns() if log_time_ns is None else log_time_ns,
+                    key,
+                    payload,
+                    encoding,
+                    attachment,
+                )
                 if name in self._latched:
                     self._held_latched[name] = entry
                     self.seen.add(name)
@@ -202,11 +208,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--flush-period", type=float, default=RecorderConfig.flush_period_s,
                    help="seconds between forced flushes (what a SIGKILL can lose) [s]")  # fmt: skip
-    p.add_argument("--standby", action="store_true",
-                   help="start as the warm standby: hold the last --standby-window seconds, write nothing "
-                        "until the active recorder's heartbeat stops, then take over")
-    p.add_argument("--standby-window", type=float, default=STANDBY_WINDOW_S,
-                   help="seconds of samples a standby holds (covers the active's unflushed tail) [s]")
+    p.add_argument(
+        "--standby",
+        action="store_true",
+        help="start as the warm standby: hold the last --standby-window seconds, write nothing "
+        "until the active recorder's heartbeat stops, then take over",
+    )
+    p.add_argument(
+        "--standby-window",
+        type=float,
+        default=STANDBY_WINDOW_S,
+        help="seconds of samples a standby holds (covers the active's unflushed tail) [s]",
+    )
     p.add_argument("--nice", type=int, default=DEFAULT_NICE,
                    help="raise the process's niceness by this much (0: leave it): the recorder is not on "
                         "the control path and yields the CPU to the nodes that are")  # fmt: skip
@@ -223,7 +236,9 @@ def setup(ctx: NodeContext) -> Any:
     sink = LatchedOnceRecorder(ctx.bus, rec, hold_s=ctx.args.standby_window)
     if rec is not None:
         watch.declare()
-    if ctx.args.nice:  # only once recording: a restart at nice 10 on a busy machine starts (and records) later
+    if (
+        ctx.args.nice
+    ):  # only once recording: a restart at nice 10 on a busy machine starts (and records) later
         ctx.health.values["nice"] = os.nice(ctx.args.nice)
     ctx.health.values.update(file=str(out), role="standby" if standby else "active")
     latched = [t for t in ctx.bus.topics.values() if t.qos.latched]
@@ -242,7 +257,10 @@ def setup(ctx: NodeContext) -> Any:
         new = McapRecorder(out, ctx.bus.codec, config)
         n = sink.take_over(new)
         ctx.health.values["role"] = "active"
-        print(f"recorder: the active recorder is gone: took over, {n} held samples written to {out}", file=sys.stderr)
+        print(
+            f"recorder: the active recorder is gone: took over, {n} held samples written to {out}",
+            file=sys.stderr,
+        )
         return new
 
     def spin(ctx: NodeContext) -> None:
@@ -253,13 +271,18 @@ def setup(ctx: NodeContext) -> Any:
                     quiet = watch.silent_s()
                     orphan = quiet == float("inf") and time.monotonic() - t_ready > 10.0  # none ever came
                     bus_alive = sink.rx_age_s() < min(quiet, 1e9) - HEARTBEAT_TIMEOUT_S / 2
-                    if (HEARTBEAT_TIMEOUT_S <= quiet < float("inf") and bus_alive or orphan) and not ctx.stop.is_set():
+                    if (
+                        HEARTBEAT_TIMEOUT_S <= quiet < float("inf") and bus_alive or orphan
+                    ) and not ctx.stop.is_set():
                         rec = take_over()
                     continue
                 fetch_latched(ctx.bus, [t for t in latched if t.name not in sink.seen], sink)
-                ctx.health.values.update(messages=rec.count, skipped=sum(sink.skipped.values()),
-                                         undecodable=sum(sink.undecodable.values()),
-                                         duplicates=sum(sink.duplicates.values()))
+                ctx.health.values.update(
+                    messages=rec.count,
+                    skipped=sum(sink.skipped.values()),
+                    undecodable=sum(sink.undecodable.values()),
+                    duplicates=sum(sink.duplicates.values()),
+                )
         finally:
             sink.subscription.undeclare()
             watch.close()

@@ -26,7 +26,9 @@ RESTORED = ("localization", "planner")  # the nodes a restart gives their state 
 class RestartRestore:
     """Remembers the pose and goal (bus callbacks) and restores them into a restarted node (module doc)."""
 
-    def __init__(self, ready_dir: Path, ready_timeout_s: float, settle_s: float, stop: threading.Event) -> None:
+    def __init__(
+        self, ready_dir: Path, ready_timeout_s: float, settle_s: float, stop: threading.Event
+    ) -> None:
         self.ready_dir = ready_dir
         self.ready_timeout_s = ready_timeout_s
         self.settle_s = settle_s
@@ -61,6 +63,8 @@ class RestartRestore:
         time.sleep(self.settle_s)
         if name == "localization" and self.last_pose is not None:
             p = self.last_pose
-            self.pub_initialpose.publish(pose_cov_record(p.stamp_ns, pose_to_xy_yaw(p.pose), np.diag([0.05**2] * 3)))
+            self.pub_initialpose.publish(
+                pose_cov_record(p.stamp_ns, pose_to_xy_yaw(p.pose), np.diag([0.05**2] * 3))
+            )
         if name == "planner" and self.last_goal is not None:
             self.pub_goal.publish(self.last_goal)

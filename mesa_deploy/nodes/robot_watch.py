@@ -63,7 +63,9 @@ def command_type_error(topic: str, robot_type: str, distro: str, our_type: str) 
     """The message that stops the stack when the robot's command subscriber has another type ('' if none)."""
     if robot_type == our_type:
         return ""
-    fix = "jazzy" if robot_type.endswith("TwistStamped") else "humble" if robot_type.endswith("/Twist") else ""
+    fix = (
+        "jazzy" if robot_type.endswith("TwistStamped") else "humble" if robot_type.endswith("/Twist") else ""
+    )
     hint = f"; start with --ros-distro {fix}" if fix and fix != distro else ""
     return (f"the robot's /{topic} subscriber takes {robot_type}, but --ros-distro {distro} sends {our_type}: "
             f"the robot would drop every command{hint}")  # fmt: skip
@@ -138,7 +140,7 @@ class RobotWatch:
             if self.ns:
                 if not topic.startswith(self.ns + "/"):
                     return
-                topic = topic[len(self.ns) + 1:]
+                topic = topic[len(self.ns) + 1 :]
         else:
             parsed = parse_bridge_token(key)
             if parsed is None:
@@ -147,7 +149,7 @@ class RobotWatch:
             prefix = self.ns + "/" if self.ns else ""
             if prefix and not ke.startswith(prefix):
                 return
-            topic = ke[len(prefix):]
+            topic = ke[len(prefix) :]
         with self._lock:
             if (kind, topic) not in self._seen:
                 self._seen[(kind, topic)] = typ
@@ -191,7 +193,12 @@ class RobotWatch:
             self.log(f"robot: router connected (zenoh id {routers[0]})")
         with self._lock:
             new, self._new_seen = self._new_seen, []
-            first_scan, last_t, pose, tf_off = self._first_scan, self._last_scan_t, self._pose, self._tf_offset
+            first_scan, last_t, pose, tf_off = (
+                self._first_scan,
+                self._last_scan_t,
+                self._pose,
+                self._tf_offset,
+            )
         if new:
             self.log("robot: topics seen: " + ", ".join(
                 f"{t} ({'publisher' if k == 'MP' else 'subscriber'}, {typ})" for k, t, typ in new))  # fmt: skip
@@ -215,7 +222,9 @@ class RobotWatch:
             gap = now - last_t
             if gap >= SCAN_GAP_S and not self._scan_gap:
                 self._scan_gap = True
-                self.log(f"robot: warning: no scan for {SCAN_GAP_S:.1f} s (the robot is stopped by the safety filter)")
+                self.log(
+                    f"robot: warning: no scan for {SCAN_GAP_S:.1f} s (the robot is stopped by the safety filter)"
+                )
             elif gap < SCAN_GAP_S and self._scan_gap:
                 self._scan_gap = False
                 self.log("robot: scans back")

@@ -51,8 +51,12 @@ from ..errors import MesaError
 from ..robot_description import ROBOT_NAMES
 from .sync import STAMP_CLOCKS
 
-_LEVEL_NAMES = {DiagnosticStatus.OK: "OK", DiagnosticStatus.WARN: "WARN", DiagnosticStatus.ERROR: "ERROR",
-                DiagnosticStatus.STALE: "STALE"}
+_LEVEL_NAMES = {
+    DiagnosticStatus.OK: "OK",
+    DiagnosticStatus.WARN: "WARN",
+    DiagnosticStatus.ERROR: "ERROR",
+    DiagnosticStatus.STALE: "STALE",
+}
 SUPERVISOR_ENV = "MESA_DEPLOY_SUPERVISOR_PID"  # set by the supervisor; a node whose parent changes stops
 Spin = Callable[["NodeContext"], None]
 Setup = Callable[["NodeContext"], "Spin | None"]
@@ -187,8 +191,12 @@ def base_parser(prog: str, description: str) -> argparse.ArgumentParser:
                    help="how a sample's age is judged from its stamp: 'wall' (stamps are this computer's wall "
                         "clock: the real-time sim, a robot with a synchronised clock) or 'data' (against the "
                         "least-delayed recent input; mesa_deploy.nodes.sync.StampClock)")  # fmt: skip
-    p.add_argument("--robot", choices=ROBOT_NAMES, default="burger",
-                   help="TurtleBot3 model: LiDAR pose and firmware limits from its URDF (mesa_deploy.robot_description)")
+    p.add_argument(
+        "--robot",
+        choices=ROBOT_NAMES,
+        default="burger",
+        help="TurtleBot3 model: LiDAR pose and firmware limits from its URDF (mesa_deploy.robot_description)",
+    )
     add_fault_arguments(p)
     add_zenoh_arguments(p)
     return p
@@ -197,12 +205,26 @@ def base_parser(prog: str, description: str) -> argparse.ArgumentParser:
 def add_fault_arguments(p: argparse.ArgumentParser) -> None:
     """``--fault-*`` flags (shared with ``mesa-deploy sim``, which passes them on to every node)."""
     g = p.add_argument_group("fault injection (tests; see docs/reliability.md)")
-    g.add_argument("--fault-drop", type=float, default=0.0, metavar="P",
-                   help="drop each subscribed sample of --fault-topics with probability P")
-    g.add_argument("--fault-delay-ms", type=float, default=0.0, metavar="MS", help="deliver samples MS later [ms]")
-    g.add_argument("--fault-jitter-ms", type=float, default=0.0, metavar="MS",
-                   help="± uniform jitter on the delay (reorders samples) [ms]")
-    g.add_argument("--fault-seed", type=int, default=0, help="seed of the fault streams (mixed with the node name)")
+    g.add_argument(
+        "--fault-drop",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="drop each subscribed sample of --fault-topics with probability P",
+    )
+    g.add_argument(
+        "--fault-delay-ms", type=float, default=0.0, metavar="MS", help="deliver samples MS later [ms]"
+    )
+    g.add_argument(
+        "--fault-jitter-ms",
+        type=float,
+        default=0.0,
+        metavar="MS",
+        help="± uniform jitter on the delay (reorders samples) [ms]",
+    )
+    g.add_argument(
+        "--fault-seed", type=int, default=0, help="seed of the fault streams (mixed with the node name)"
+    )
     g.add_argument("--fault-topics", default=",".join(DEFAULT_FAULT_TOPICS), metavar="LIST",
                    help="comma-separated topic patterns the faults apply to (default: the periodic streams)")  # fmt: skip
 
@@ -231,7 +253,9 @@ def run_node(name: str, argv: list[str] | None, add_arguments: Callable[[argpars
     add_arguments(parser)
     args = parser.parse_args(argv)
     malloc_tuning.tune()
-    logging.basicConfig(level=logging.WARNING, format=f"{name}: %(levelname)s: %(name)s: %(message)s")  # node log
+    logging.basicConfig(
+        level=logging.WARNING, format=f"{name}: %(levelname)s: %(name)s: %(message)s"
+    )  # node log
     try:
         settings = settings_from_args(args)
         faults = fault_config_from_args(args)
@@ -251,7 +275,9 @@ def run_node(name: str, argv: list[str] | None, add_arguments: Callable[[argpars
                         return
                     try:
                         ctx.publish_diagnostics()
-                    except RuntimeError:  # set-up changed the health values while they were copied: next period
+                    except (
+                        RuntimeError
+                    ):  # set-up changed the health values while they were copied: next period
                         continue
                     ctx.log_status_change()
                     if time.monotonic() >= next_summary:

@@ -48,7 +48,9 @@ class EpisodeScorer:
         self.episodes_done = 0
         self.last_stamp = 0  # newest ground-truth stamp [ns]
         self._episode_start_ns: int | None = None
-        self._pending: list[tuple[dict[str, str], int, int, float]] = []  # (end status, first, last ns, deadline)
+        self._pending: list[
+            tuple[dict[str, str], int, int, float]
+        ] = []  # (end status, first, last ns, deadline)
         self._behavior: list[tuple[int, str]] = []  # (stamp, message) of the behaviour's transitions
         self._time_offset_ns = 0
 
@@ -118,7 +120,9 @@ class EpisodeScorer:
             return ""
         if v.get("reason"):
             return f"gave up: {v['reason']}"
-        doing = f"last behaviour transition {seen[-1]}" if seen else "following the path, no recovery triggered"
+        doing = (
+            f"last behaviour transition {seen[-1]}" if seen else "following the path, no recovery triggered"
+        )
         if outcome == "timeout":
             return f"timeout after {float(v['time_s']):.0f} s; {doing}"
         if outcome == "collision":

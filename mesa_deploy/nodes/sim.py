@@ -148,11 +148,15 @@ class EpisodeStats:
         self.outcome = "running"
         self.latency_s: list[float] = []  # scan published → its cmd_vel received [s wall]
         self.unanswered_scans = 0  # realtime: scans with no cmd_vel before the next scan
-        self.cmd_timeout_steps = 0  # realtime: steps run with (0, 0) because cmd_vel was older than the timeout
+        self.cmd_timeout_steps = (
+            0  # realtime: steps run with (0, 0) because cmd_vel was older than the timeout
+        )
         self.cmd_age_max_s = 0.0  # realtime: oldest moving command applied, at the end of its step [s sim]
         self.last_scan_ns = 0  # stamp of the episode's last scan: the last stamp the pipeline answers
         self.mismatch: dict[str, int] = {}  # lockstep: commands dropped (AnswerBook.counters, this episode)
-        self.reason = ""  # why the episode ended early: the behaviour layer's give-up (nodes/behavior_node.py)
+        self.reason = (
+            ""  # why the episode ended early: the behaviour layer's give-up (nodes/behavior_node.py)
+        )
 
     def add(self, res: StepResult) -> None:
         self.steps += 1
@@ -352,7 +356,9 @@ def setup(ctx: NodeContext) -> Any:
     def on_cmd(c: Any, attachment: bytes | None) -> None:  # not under ctx.lock
         cmds.add(float(c.v_mps), float(c.w_radps))
         stamp = attachment_stamp(attachment)
-        book.add(c.v_mps, c.w_radps, stamp if stamp is not None else (c.stamp_ns or None))  # Jazzy: the header
+        book.add(
+            c.v_mps, c.w_radps, stamp if stamp is not None else (c.stamp_ns or None)
+        )  # Jazzy: the header
 
     ctx.bus.subscribe("cmd_vel", on_cmd, with_attachment=True)
     gave_up: dict[int, str] = {}  # scan stamp -> the behaviour layer's give-up reason
@@ -444,7 +450,9 @@ def setup(ctx: NodeContext) -> Any:
                 stats.latency_s = book.latencies(scan_stamps[first_scan:], pub_times[first_scan:])
                 stats.mismatch = {k: v - seen[k] for k, v in book.counters().items()}
                 if any(stats.mismatch.values()):
-                    dropped = ", ".join(f"{v} {k.removeprefix('cmd_')}" for k, v in stats.mismatch.items() if v)
+                    dropped = ", ".join(
+                        f"{v} {k.removeprefix('cmd_')}" for k, v in stats.mismatch.items() if v
+                    )
                     print(f"sim: episode {e}: cmd_vel not paired with a scan and dropped: {dropped}"
                           + (f" (last: {book.last_mismatch})" if book.last_mismatch else ""),
                           file=sys.stderr, flush=True)  # fmt: skip

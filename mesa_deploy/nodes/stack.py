@@ -150,9 +150,16 @@ class StackRun:
                 self.restore.attach(bus)
                 bus.subscribe("diagnostics", self._on_diag)
                 bus.subscribe("amcl_pose", self._on_amcl)
-                if cfg.scenario is None:  # robot mode: console progress and set-up checks (nodes/robot_watch.py)
-                    self.watch = RobotWatch(bus, endpoints=cfg.zenoh.connect, robot=cfg.robot, log=self.log,
-                                            cmd_topic=cmd_topic_of(cfg.extra_args.get("policy", []))).start()
+                if (
+                    cfg.scenario is None
+                ):  # robot mode: console progress and set-up checks (nodes/robot_watch.py)
+                    self.watch = RobotWatch(
+                        bus,
+                        endpoints=cfg.zenoh.connect,
+                        robot=cfg.robot,
+                        log=self.log,
+                        cmd_topic=cmd_topic_of(cfg.extra_args.get("policy", [])),
+                    ).start()
                 if cfg.scenario is not None:
                     bus.subscribe("ground_truth/pose", self.scoring.on_truth_pose)
                     bus.subscribe("ground_truth/humans", self.scoring.on_truth_humans)

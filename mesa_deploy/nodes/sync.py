@@ -116,7 +116,9 @@ class StampedInputs:
     :meth:`reset` (a new episode, a re-localised robot) forgets the join and the answer, not the freshness.
     """
 
-    def __init__(self, topics: tuple[str, ...], replay_on: tuple[str, ...] | None = None, depth: int = 32) -> None:
+    def __init__(
+        self, topics: tuple[str, ...], replay_on: tuple[str, ...] | None = None, depth: int = 32
+    ) -> None:
         self.topics = tuple(topics)
         self.join = StampJoin(self.topics, depth)
         self.cache = AnswerCache()

@@ -7,5 +7,14 @@ and moves ORCA human flows (:mod:`.humans`). Only :mod:`.bullet` imports pybulle
 """
 
 __all__ = [
-    "bullet", "humans", "lidar", "odometry", "placement", "robot", "scenario", "types", "walls", "world",
+    "bullet",
+    "humans",
+    "lidar",
+    "odometry",
+    "placement",
+    "robot",
+    "scenario",
+    "types",
+    "walls",
+    "world",
 ]

@@ -79,7 +79,9 @@ def lidar_profile(name: str, source: str = "<config>") -> LidarProfile:
     try:
         return LIDAR_PROFILES[name]
     except KeyError:
-        raise ConfigError(f"{source}: field 'lidar' = {name!r} is not one of {sorted(LIDAR_PROFILES)}") from None
+        raise ConfigError(
+            f"{source}: field 'lidar' = {name!r} is not one of {sorted(LIDAR_PROFILES)}"
+        ) from None
 
 
 def ranges_from_hits(
@@ -212,7 +214,9 @@ class Lidar:
         self.wall_rays = wall_rays
         self.walls = walls
         # what Bullet's ray batch has to hit (0: no Bullet cast at all)
-        self._mask = (WORLD_GROUP if wall_rays == "bullet" else 0) | (HUMAN_GROUP if human_rays == "bullet" else 0)
+        self._mask = (WORLD_GROUP if wall_rays == "bullet" else 0) | (
+            HUMAN_GROUP if human_rays == "bullet" else 0
+        )
         a = profile.angles()
         self._unit = np.stack([np.cos(a), np.sin(a)], axis=-1)  # (n, 2) beam directions in base_scan
         self._dirs = self._unit * profile.range_max_m
@@ -251,10 +255,16 @@ class Lidar:
             to = frm.copy()
             to[:, :2] += unit * prof.range_max_m
             res = p.rayTestBatch(
-                frm.tolist(), to.tolist(), numThreads=1, collisionFilterMask=self._mask, physicsClientId=self.client
+                frm.tolist(),
+                to.tolist(),
+                numThreads=1,
+                collisionFilterMask=self._mask,
+                physicsClientId=self.client,
             )
             cols = list(zip(*res))
-            bt = np.where(np.array(cols[0]) >= 0, np.array(cols[2], dtype=np.float64) * prof.range_max_m, np.inf)
+            bt = np.where(
+                np.array(cols[0]) >= 0, np.array(cols[2], dtype=np.float64) * prof.range_max_m, np.inf
+            )
             t = np.minimum(t, bt)
         if self.human_rays == "analytic" and humans is not None and humans[0].shape[0]:
             t = np.minimum(t, ray_circle_distances(origin, unit, humans[0], humans[1]))

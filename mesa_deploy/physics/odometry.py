@@ -41,7 +41,9 @@ class OdometryErrorConfig:
     def __post_init__(self) -> None:
         for name in ("radius_error_left", "radius_error_right", "separation_error"):
             if not -0.5 < getattr(self, name) < 0.5:
-                raise ConfigError(f"odometry: field '{name}' must be in (-0.5, 0.5), got {getattr(self, name)!r}")
+                raise ConfigError(
+                    f"odometry: field '{name}' must be in (-0.5, 0.5), got {getattr(self, name)!r}"
+                )
         for name in ("noise_k_sqrt_m", "min_pose_var", "twist_var"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"odometry: field '{name}' must be >= 0, got {getattr(self, name)!r}")

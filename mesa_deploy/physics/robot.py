@@ -66,7 +66,9 @@ def robot_model(name: str, source: str = "<config>") -> RobotModel:
     try:
         return ROBOT_MODELS[name]
     except KeyError:
-        raise ConfigError(f"{source}: field 'robot.model' = {name!r} is not one of {sorted(ROBOT_MODELS)}") from None
+        raise ConfigError(
+            f"{source}: field 'robot.model' = {name!r} is not one of {sorted(ROBOT_MODELS)}"
+        ) from None
 
 
 @dataclass(frozen=True)
@@ -186,7 +188,9 @@ class RobotBody:
             self.links[info[12].decode()] = j
         for required in ("wheel_left_joint", "wheel_right_joint"):
             if required not in self.joints:
-                raise ConfigError(f"{model.urdf_path}: joint {required!r} missing; joints: {sorted(self.joints)}")
+                raise ConfigError(
+                    f"{model.urdf_path}: joint {required!r} missing; joints: {sorted(self.joints)}"
+                )
         self.left = self.joints["wheel_left_joint"]
         self.right = self.joints["wheel_right_joint"]
         for link in self.links.values():
@@ -200,7 +204,12 @@ class RobotBody:
             )  # fmt: skip
         # the merged base carries the ball casters: frictionless
         p.changeDynamics(
-            self.body, -1, lateralFriction=0.0, rollingFriction=0.0, spinningFriction=0.0, physicsClientId=client
+            self.body,
+            -1,
+            lateralFriction=0.0,
+            rollingFriction=0.0,
+            spinningFriction=0.0,
+            physicsClientId=client,
         )
         # fixed offset of base_scan in base_footprint (the URDF's fixed joints)
         self.scan_offset = fixed_offset(model.urdf_path, base_name, "base_scan")

@@ -69,12 +69,16 @@ class FlowConfig:
         _check_rect(self.name, "spawn", self.spawn)
         _check_rect(self.name, "goal", self.goal)
         if not (math.isfinite(self.groups_per_min) and self.groups_per_min >= 0):
-            raise ValueError(f"flow {self.name!r}: field 'groups_per_min' must be >= 0, got {self.groups_per_min!r}")
+            raise ValueError(
+                f"flow {self.name!r}: field 'groups_per_min' must be >= 0, got {self.groups_per_min!r}"
+            )
         _check_range(self.name, "group_size", self.group_size, 1)  # type: ignore[arg-type]
         _check_range(self.name, "speed_mps", self.speed_mps, 0.05)
         _check_range(self.name, "radius_m", self.radius_m, 0.05)
         if self.initial_groups < 0:
-            raise ValueError(f"flow {self.name!r}: field 'initial_groups' must be >= 0, got {self.initial_groups!r}")
+            raise ValueError(
+                f"flow {self.name!r}: field 'initial_groups' must be >= 0, got {self.initial_groups!r}"
+            )
 
 
 @dataclass(frozen=True)
@@ -100,7 +104,9 @@ class HumansConfig:
             if not getattr(self, name) > 0:
                 raise ValueError(f"field 'humans.{name}' must be > 0, got {getattr(self, name)!r}")
         if not 0 < self.robot_responsibility <= 1:
-            raise ValueError(f"field 'humans.robot_responsibility' must be in (0, 1], got {self.robot_responsibility!r}")
+            raise ValueError(
+                f"field 'humans.robot_responsibility' must be in (0, 1], got {self.robot_responsibility!r}"
+            )
         names = [f.name for f in self.flows]
         if len(set(names)) != len(names):
             raise ValueError(f"field 'humans.flows': flow names must be unique, got {names}")
@@ -141,7 +147,9 @@ class PhysicsConfig:
         if not 30.0 <= self.physics_hz <= 2000.0:
             raise ValueError(f"field 'physics.physics_hz' must be in [30, 2000], got {self.physics_hz!r}")
         substeps = self.control_period_s * self.physics_hz
-        if not (self.control_period_s > 0 and abs(substeps - round(substeps)) < 1e-6 and round(substeps) >= 1):
+        if not (
+            self.control_period_s > 0 and abs(substeps - round(substeps)) < 1e-6 and round(substeps) >= 1
+        ):
             raise ValueError(
                 f"field 'physics.control_period_s' = {self.control_period_s!r} must be a positive multiple "
                 f"of 1/physics_hz = {1.0 / self.physics_hz!r}"
@@ -154,7 +162,9 @@ class PhysicsConfig:
                     f"field 'physics.{name}' = {getattr(self, name)!r} is not one of ['analytic', 'bullet']"
                 )
         if self.lidar_noise_std_m is not None and self.lidar_noise_std_m < 0:
-            raise ValueError(f"field 'physics.lidar_noise_std_m' must be >= 0, got {self.lidar_noise_std_m!r}")
+            raise ValueError(
+                f"field 'physics.lidar_noise_std_m' must be >= 0, got {self.lidar_noise_std_m!r}"
+            )
         if not self.wall_height_m > 0 or self.solver_iterations < 1:
             raise ValueError(
                 f"fields 'physics.wall_height_m' / 'physics.solver_iterations' must be > 0, "

@@ -39,8 +39,9 @@ def _cell(mask: np.ndarray, used: np.ndarray, i: int, j: int, transposed: bool) 
 
 
 @numba.njit(cache=True)
-def _run_then_grow(mask: np.ndarray, used: np.ndarray, r: int, c: int,
-                   transposed: bool) -> tuple[int, int]:  # pragma: no cover - numba
+def _run_then_grow(
+    mask: np.ndarray, used: np.ndarray, r: int, c: int, transposed: bool
+) -> tuple[int, int]:  # pragma: no cover - numba
     """From (r, c): the longest run along the second axis, then as many lines of the first axis as fit.
 
     Returns the half-open ends (end along axis 0, end along axis 1) of the box in ``transposed`` axes.

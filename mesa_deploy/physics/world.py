@@ -143,13 +143,17 @@ class PhysicsWorld:
         )  # fmt: skip
         if self.gui:
             p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=c)
-        ground = p.createMultiBody(0, p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c), physicsClientId=c)
+        ground = p.createMultiBody(
+            0, p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c), physicsClientId=c
+        )
         p.setCollisionFilterGroupMask(ground, -1, WORLD_GROUP, STATIC_MASK, physicsClientId=c)
         self.ground = ground
         self.wall_bodies: set[int] = set()
         self._box_bodies: dict[int, int] = {}  # index into solid_boxes -> body id
         self._walls_at: tuple[float, float] | None = None
-        self._walls_all = self.gui or self.sim.physics.wall_rays == "bullet" or len(self.solid_boxes) <= ALL_BOXES_UP_TO
+        self._walls_all = (
+            self.gui or self.sim.physics.wall_rays == "bullet" or len(self.solid_boxes) <= ALL_BOXES_UP_TO
+        )
         if self._walls_all:
             for i in range(len(self.solid_boxes)):
                 self._add_box(i)
@@ -165,7 +169,9 @@ class PhysicsWorld:
             vis = p.createVisualShape(
                 p.GEOM_BOX, halfExtents=[hx, hy, h / 2], rgbaColor=[0.7, 0.7, 0.75, 1.0], physicsClientId=c
             )
-        body = p.createMultiBody(0, col, vis, basePosition=[x, y, h / 2], baseOrientation=self._box_orn, physicsClientId=c)
+        body = p.createMultiBody(
+            0, col, vis, basePosition=[x, y, h / 2], baseOrientation=self._box_orn, physicsClientId=c
+        )
         p.setCollisionFilterGroupMask(body, -1, WORLD_GROUP, STATIC_MASK, physicsClientId=c)
         self.wall_bodies.add(body)
         self._box_bodies[i] = body
@@ -181,7 +187,10 @@ class PhysicsWorld:
         """
         if self._walls_all:
             return
-        if self._walls_at is not None and math.hypot(x - self._walls_at[0], y - self._walls_at[1]) < REFRESH_WALLS_M:
+        if (
+            self._walls_at is not None
+            and math.hypot(x - self._walls_at[0], y - self._walls_at[1]) < REFRESH_WALLS_M
+        ):
             return
         self._walls_at = (x, y)
         g = self.map._to_grid_frame(np.array([x, y])) / self.map.resolution_m  # (col, row) in cells
@@ -207,7 +216,9 @@ class PhysicsWorld:
         c = self.client
         h = self.sim.humans.height_m
         if key not in self._shape_cache:
-            self._shape_cache[key] = p.createCollisionShape(p.GEOM_CAPSULE, radius=key / 1000, height=h, physicsClientId=c)
+            self._shape_cache[key] = p.createCollisionShape(
+                p.GEOM_CAPSULE, radius=key / 1000, height=h, physicsClientId=c
+            )
         vis = -1
         if self.gui:
             vis = p.createVisualShape(
@@ -247,7 +258,10 @@ class PhysicsWorld:
         self._near_walls(sx, sy)
         self.robot = RobotBody(self.client, self.model, self.sim.robot.drive, (sx, sy, syaw))
         p.changeDynamics(
-            self.robot.body, -1, activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=self.client
+            self.robot.body,
+            -1,
+            activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING,
+            physicsClientId=self.client,
         )
         centres, half, grid_yaw = boxes_to_world(self.map, self.solid_boxes)
         self.lidar = Lidar(
@@ -263,8 +277,13 @@ class PhysicsWorld:
             p.stepSimulation(physicsClientId=self.client)
         pl, pr, _, _ = self.robot.encoders()
         self.odom.reset(pl, pr)
-        self.crowd = HumanCrowd(self.sim.humans, self.map, self.wall_segments, np.random.default_rng(crowd_ss),
-                                wall_boxes=(centres, half, grid_yaw))
+        self.crowd = HumanCrowd(
+            self.sim.humans,
+            self.map,
+            self.wall_segments,
+            np.random.default_rng(crowd_ss),
+            wall_boxes=(centres, half, grid_yaw),
+        )
         robot_xy = np.array([sx, sy])
         for slot in self.crowd.populate([(robot_xy, self.model.radius_m + 0.5)]):
             self._add_human(slot)
@@ -326,8 +345,11 @@ class PhysicsWorld:
         """Slots of humans that may touch the robot within the next control period."""
         xy = self._humans_xy_at(self.time_s)
         x, y, _, _ = self.robot.pose()
-        reach = self.crowd.radius + self.model.radius_m + 0.3 + self.sim.physics.control_period_s * (
-            self.crowd.speed + self.model.max_speed_mps
+        reach = (
+            self.crowd.radius
+            + self.model.radius_m
+            + 0.3
+            + self.sim.physics.control_period_s * (self.crowd.speed + self.model.max_speed_mps)
         )
         close = np.hypot(xy[:, 0] - x, xy[:, 1] - y) < reach
         return [slot for slot in self._human_bodies if close[slot]]

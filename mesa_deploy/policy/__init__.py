@@ -10,6 +10,15 @@ node runs. Depends on :mod:`mesa_deploy.crowd` and :mod:`mesa_deploy.nav`. See `
 """
 
 __all__ = [
-    "actions", "baselines", "checkpoint", "cli", "gym_env", "joint_state", "lookahead", "networks",
-    "stack_policy", "traced", "value_policy",
+    "actions",
+    "baselines",
+    "checkpoint",
+    "cli",
+    "gym_env",
+    "joint_state",
+    "lookahead",
+    "networks",
+    "stack_policy",
+    "traced",
+    "value_policy",
 ]

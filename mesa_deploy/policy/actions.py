@@ -65,8 +65,13 @@ class ActionSpace:
         idx = np.broadcast_to(np.arange(self.n), (B, self.n))
         return self.to_env(idx, robot_pos[:, None], robot_goal[:, None])
 
-    def nearest(self, env_action: np.ndarray, robot_pos: np.ndarray, robot_goal: np.ndarray,
-                robot_theta: np.ndarray | None = None) -> np.ndarray:
+    def nearest(
+        self,
+        env_action: np.ndarray,
+        robot_pos: np.ndarray,
+        robot_goal: np.ndarray,
+        robot_theta: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Index (B,) of the discrete action closest to a continuous crowd-world action (demonstrations).
 
         Holonomic: nearest velocity vector. Unicycle: ``env_action`` is (v, Δθ); nearest in (v, Δθ·v_pref).

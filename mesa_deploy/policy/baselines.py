@@ -57,8 +57,18 @@ def _crowd_model_action(cfg: WorldConfig, state: CrowdState, velocities, model_c
     a = _robot_as_agent(cfg, state)
     walls = state.walls if state.walls.shape[1] else None
     v = velocities(
-        a["pos"], a["vel"], a["pref_vel"], a["radius"], a["max_speed"], a["active"], cfg.dt_s, model_cfg,
-        walls=walls, extra_pos=state.human_pos, extra_vel=state.human_vel, extra_radius=state.human_radius,
+        a["pos"],
+        a["vel"],
+        a["pref_vel"],
+        a["radius"],
+        a["max_speed"],
+        a["active"],
+        cfg.dt_s,
+        model_cfg,
+        walls=walls,
+        extra_pos=state.human_pos,
+        extra_vel=state.human_vel,
+        extra_radius=state.human_radius,
         extra_active=state.human_active,
     )[:, 0]
     return _finish(cfg, state, v)

@@ -45,7 +45,9 @@ class PolicyRequest:
 
 @dataclass(frozen=True)
 class PolicyEntry:
-    make: Callable[[PolicyRequest], RobotPolicy]  # builds the policy callable ``policy(cfg, state) -> (B, 2)``
+    make: Callable[
+        [PolicyRequest], RobotPolicy
+    ]  # builds the policy callable ``policy(cfg, state) -> (B, 2)``
     help: str  # one line for ``--help``
     needs_checkpoint: bool = False  # learned policies: ``--checkpoint FILE`` is required
 
@@ -78,8 +80,10 @@ def _learned(req: PolicyRequest) -> RobotPolicy:
     want = robot_dim(req.world.robot.kinematics)
     got = getattr(network.config, "robot_dim", want)
     if got != want:
-        raise CheckpointError(f"{req.checkpoint}: network robot_dim {got} does not fit the "
-                              f"{req.world.robot.kinematics} robot (robot_dim {want}); check --kinematics")
+        raise CheckpointError(
+            f"{req.checkpoint}: network robot_dim {got} does not fit the "
+            f"{req.world.robot.kinematics} robot (robot_dim {want}); check --kinematics"
+        )
     return ValuePolicy(network, action_space_for(req.world), traced=True)
 
 
@@ -87,8 +91,12 @@ POLICIES: dict[str, PolicyEntry] = {
     "orca": PolicyEntry(_orca, "the robot as an ORCA agent (CrowdNav's ORCA baseline)"),
     "social_force": PolicyEntry(_social_force, "the robot driven by the social force model"),
     "goal_seeker": PolicyEntry(_goal_seeker, "straight to the goal at full speed, ignoring the humans"),
-    "learned": PolicyEntry(_learned, "a trained value network (--checkpoint, e.g. mesa_deploy/models/mesa/best.pt) "
-                           "choosing by one-step lookahead (paper eq. 4)", needs_checkpoint=True),
+    "learned": PolicyEntry(
+        _learned,
+        "a trained value network (--checkpoint, e.g. mesa_deploy/models/mesa/best.pt) "
+        "choosing by one-step lookahead (paper eq. 4)",
+        needs_checkpoint=True,
+    ),
 }
 
 
@@ -147,7 +155,11 @@ def scenario_from_args(args: argparse.Namespace) -> ScenarioConfig:
 
 def world_from_args(args: argparse.Namespace) -> WorldConfig:
     """WorldConfig from ``--human-model --robot-visible --kinematics --v-pref --w-max --robot-radius``."""
-    robot_kw: dict[str, Any] = {"radius_m": args.robot_radius, "kinematics": args.kinematics, "visible": args.robot_visible}
+    robot_kw: dict[str, Any] = {
+        "radius_m": args.robot_radius,
+        "kinematics": args.kinematics,
+        "visible": args.robot_visible,
+    }
     if args.v_pref is not None:
         robot_kw["v_pref_mps"] = args.v_pref
     if args.w_max is not None:
@@ -158,35 +170,71 @@ def world_from_args(args: argparse.Namespace) -> WorldConfig:
 
 def _add_episode_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("episode")
-    g.add_argument("--scenario", default="grouped-10", help=f"one of {sorted(SCENARIOS)} (default grouped-10)")
+    g.add_argument(
+        "--scenario", default="grouped-10", help=f"one of {sorted(SCENARIOS)} (default grouped-10)"
+    )
     g.add_argument("--seed", type=int, default=0, help="scenario seed, >= 0 (default 0)")
     g.add_argument("--n-humans", type=int, default=None, help="number of humans (default: the scenario's)")
-    g.add_argument("--human-radius", type=float, nargs="+", default=None, metavar="M",
-                   help="human radius [m]: one value, or LOW HIGH of a uniform range (default: the scenario's)")
-    g.add_argument("--human-speed", type=float, nargs="+", default=None, metavar="MPS",
-                   help="human preferred speed [m/s]: one value or LOW HIGH (default: the scenario's)")
-    g.add_argument("--time-limit", type=float, default=None, help="episode time limit [s] (default: the scenario's)")
-    g.add_argument("--human-model", choices=("orca", "social_force"), default="orca", help="crowd model (default orca)")
+    g.add_argument(
+        "--human-radius",
+        type=float,
+        nargs="+",
+        default=None,
+        metavar="M",
+        help="human radius [m]: one value, or LOW HIGH of a uniform range (default: the scenario's)",
+    )
+    g.add_argument(
+        "--human-speed",
+        type=float,
+        nargs="+",
+        default=None,
+        metavar="MPS",
+        help="human preferred speed [m/s]: one value or LOW HIGH (default: the scenario's)",
+    )
+    g.add_argument(
+        "--time-limit", type=float, default=None, help="episode time limit [s] (default: the scenario's)"
+    )
+    g.add_argument(
+        "--human-model", choices=("orca", "social_force"), default="orca", help="crowd model (default orca)"
+    )
     g = p.add_argument_group("robot")
-    g.add_argument("--policy", default="orca",
-                   help="robot policy: " + "; ".join(f"{k}: {v.help}" for k, v in POLICIES.items()) + " (default orca)")
+    g.add_argument(
+        "--policy",
+        default="orca",
+        help="robot policy: " + "; ".join(f"{k}: {v.help}" for k, v in POLICIES.items()) + " (default orca)",
+    )
     g.add_argument("--checkpoint", default=None, help="checkpoint file of a learned policy")
-    g.add_argument("--kinematics", choices=("holonomic", "unicycle"), default="holonomic",
-                   help="robot kinematics (default holonomic, as in the paper's simulation)")
-    g.add_argument("--v-pref", type=float, default=None, help="robot preferred = max speed [m/s] (default 1.0)")
-    g.add_argument("--w-max", type=float, default=None, help="unicycle turn-rate limit [rad/s] (default 2.84)")
+    g.add_argument(
+        "--kinematics",
+        choices=("holonomic", "unicycle"),
+        default="holonomic",
+        help="robot kinematics (default holonomic, as in the paper's simulation)",
+    )
+    g.add_argument(
+        "--v-pref", type=float, default=None, help="robot preferred = max speed [m/s] (default 1.0)"
+    )
+    g.add_argument(
+        "--w-max", type=float, default=None, help="unicycle turn-rate limit [rad/s] (default 2.84)"
+    )
     g.add_argument("--robot-radius", type=float, default=0.3, help="robot radius [m] (default 0.3)")
-    g.add_argument("--robot-visible", action="store_true", help="humans see and avoid the robot (default: invisible)")
+    g.add_argument(
+        "--robot-visible", action="store_true", help="humans see and avoid the robot (default: invisible)"
+    )
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``crowd`` sub-subcommands (``render``) to ``parser``."""
     sub = parser.add_subparsers(dest="crowd_command", required=True, metavar="CROWD_COMMAND")
-    p = sub.add_parser("render", help="run one episode and draw it (.gif, .mp4 or .png summary)",
-                       description="Run one crowd episode with a robot policy and draw it.")
+    p = sub.add_parser(
+        "render",
+        help="run one episode and draw it (.gif, .mp4 or .png summary)",
+        description="Run one crowd episode with a robot policy and draw it.",
+    )
     _add_episode_arguments(p)
     g = p.add_argument_group("output")
-    g.add_argument("--out", default="runs/episode.gif", help="output file: .gif, .mp4 or .png (default runs/episode.gif)")
+    g.add_argument(
+        "--out", default="runs/episode.gif", help="output file: .gif, .mp4 or .png (default runs/episode.gif)"
+    )
     g.add_argument("--fps", type=float, default=None, help="frames per second (default 1/dt: real time)")
     g.add_argument("--size", type=int, default=640, help="image width = height [px] (default 640)")
     g.add_argument("--no-zones", action="store_true", help="do not draw the warning zones")
@@ -231,13 +279,23 @@ def _run_render(args: argparse.Namespace) -> int:
     episode = make_episode(scenario, args.seed)
     traj = rollout(world, [episode], policy)
     summary = episode_summary(traj)
-    label = (f"{scenario.name} seed {args.seed}, {episode.n_humans} humans ({world.human_model}"
-             f"{', robot visible' if world.robot.visible else ''}), robot: {args.policy} {world.robot.kinematics}")
+    label = (
+        f"{scenario.name} seed {args.seed}, {episode.n_humans} humans ({world.human_model}"
+        f"{', robot visible' if world.robot.visible else ''}), robot: {args.policy} {world.robot.kinematics}"
+    )
     scene, frames = scene_from_trajectory(traj, 0, world.robot.radius_m, world.warning_zone, label)
-    with tqdm(total=len(frames), desc=f"render {out.name}", unit="frame", disable=args.no_progress,
-              leave=False) as bar:
-        render_episode(scene, frames, out, fps=fps, path_length_m=summary["path_length_m"], cfg=render_cfg,
-                       progress=bar.update)
+    with tqdm(
+        total=len(frames), desc=f"render {out.name}", unit="frame", disable=args.no_progress, leave=False
+    ) as bar:
+        render_episode(
+            scene,
+            frames,
+            out,
+            fps=fps,
+            path_length_m=summary["path_length_m"],
+            cfg=render_cfg,
+            progress=bar.update,
+        )
     print(f"outcome: {summary['outcome']}")
     print(f"time: {summary['time_s']:.2f} s")
     print(f"path length: {summary['path_length_m']:.2f} m")

@@ -79,11 +79,13 @@ class CrowdNavEnv(gymnasium.Env):
         self.actions = ActionSpace(rc.kinematics, rc.v_pref_mps, rc.w_max_radps, self.world.dt_s)
         self.action_space = spaces.Discrete(self.actions.n)
         R, N = robot_dim(rc.kinematics), self.max_humans
-        self.observation_space = spaces.Dict({
-            "robot": spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(R,), dtype=np.float32),
-            "humans": spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(N, HUMAN_DIM), dtype=np.float32),
-            "mask": spaces.MultiBinary(N),
-        })
+        self.observation_space = spaces.Dict(
+            {
+                "robot": spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(R,), dtype=np.float32),
+                "humans": spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(N, HUMAN_DIM), dtype=np.float32),
+                "mask": spaces.MultiBinary(N),
+            }
+        )
         self.metadata = {**self.metadata, "render_fps": 1.0 / self.world.dt_s}
         self.state: CrowdState | None = None
         self._path: list[np.ndarray] = []
@@ -168,14 +170,25 @@ class CrowdNavEnv(gymnasium.Env):
             raise gymnasium.error.ResetNeeded("call reset() before render()")
         from ..crowd.render import arena_extent, frame_rgb, scene_from_state
 
-        scene, frame = scene_from_state(self.state, 0, self.world.robot.radius_m, self.world.warning_zone,
-                                        np.asarray(self._path), label=f"{self.scenario.name}")
+        scene, frame = scene_from_state(
+            self.state,
+            0,
+            self.world.robot.radius_m,
+            self.world.warning_zone,
+            np.asarray(self._path),
+            label=f"{self.scenario.name}",
+        )
         if self._extent is None:  # fixed for the whole episode: everyone's start and goal
             act = self.state.human_active[0]
-            self._extent = arena_extent(scene, [self.state.human_pos[0, act], self.state.human_goal[0, act]], 1.0)
+            self._extent = arena_extent(
+                scene, [self.state.human_pos[0, act], self.state.human_goal[0, act]], 1.0
+            )
         return frame_rgb(scene, frame, self._extent)
 
 
 if ENV_ID not in gymnasium.registry:
-    gymnasium.register(ENV_ID, entry_point="mesa_deploy.policy.gym_env:CrowdNavEnv",
-                       vector_entry_point="mesa_deploy.policy.vector_env:CrowdNavVectorEnv")
+    gymnasium.register(
+        ENV_ID,
+        entry_point="mesa_deploy.policy.gym_env:CrowdNavEnv",
+        vector_entry_point="mesa_deploy.policy.vector_env:CrowdNavVectorEnv",
+    )

@@ -34,8 +34,16 @@ class Lookahead(NamedTuple):
 def current_joint_state(cfg: WorldConfig, state: CrowdState) -> JointState:
     """The policy's observation of the current state (B, ...)."""
     return joint_state(
-        state.robot_pos, state.robot_vel, state.robot_theta, state.robot_goal, cfg.robot.radius_m,
-        cfg.robot.v_pref_mps, state.human_pos, state.human_vel, state.human_radius, state.human_active,
+        state.robot_pos,
+        state.robot_vel,
+        state.robot_theta,
+        state.robot_goal,
+        cfg.robot.radius_m,
+        cfg.robot.v_pref_mps,
+        state.human_pos,
+        state.human_vel,
+        state.human_radius,
+        state.human_active,
         cfg.robot.kinematics,
     )
 
@@ -81,12 +89,22 @@ def lookahead(cfg: WorldConfig, space: ActionSpace, state: CrowdState, value_fn:
     reward = terms.total
     terminal = tq.collided | tq.reached
     js = joint_state(
-        r_new, r_vel, r_theta, state.robot_goal[:, None], cfg.robot.radius_m, cfg.robot.v_pref_mps,
-        h_new[:, None], state.human_vel[:, None], state.human_radius[:, None], state.human_active[:, None],
+        r_new,
+        r_vel,
+        r_theta,
+        state.robot_goal[:, None],
+        cfg.robot.radius_m,
+        cfg.robot.v_pref_mps,
+        h_new[:, None],
+        state.human_vel[:, None],
+        state.human_radius[:, None],
+        state.human_active[:, None],
         cfg.robot.kinematics,
     )
     flat = JointState(
-        js.robot.reshape(B * A, -1), js.humans.reshape(B * A, *js.humans.shape[2:]), js.mask.reshape(B * A, -1)
+        js.robot.reshape(B * A, -1),
+        js.humans.reshape(B * A, *js.humans.shape[2:]),
+        js.mask.reshape(B * A, -1),
     )
     value = np.asarray(value_fn(flat), dtype=np.float64).reshape(B, A)
     value = np.where(terminal, 0.0, value)

@@ -53,7 +53,9 @@ class TracedCall:
         self.network = network
         self.method = method
         self._bound = getattr(network, method)
-        self._params = list(network.parameters())  # the same objects for the module's life (updates are in place)
+        self._params = list(
+            network.parameters()
+        )  # the same objects for the module's life (updates are in place)
         self._traces: dict[tuple, Any] = {}
         self._versions: tuple[tuple[int, int], ...] = ()
 
@@ -83,7 +85,11 @@ class TracedCall:
         with torch.inference_mode():
             for n in n_humans:
                 if n > 0:
-                    args = (torch.zeros(batch, robot_dim), torch.zeros(batch, n, 7), torch.ones(batch, n, dtype=torch.bool))
+                    args = (
+                        torch.zeros(batch, robot_dim),
+                        torch.zeros(batch, n, 7),
+                        torch.ones(batch, n, dtype=torch.bool),
+                    )
                     for _ in range(WARM_CALLS):  # TorchScript profiles, then optimises, on its first calls
                         self(*args)
 

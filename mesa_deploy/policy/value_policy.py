@@ -22,9 +22,11 @@ from .traced import TracedCall
 
 
 def to_tensors(js: JointState) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    return torch.from_numpy(np.ascontiguousarray(js.robot)), torch.from_numpy(
-        np.ascontiguousarray(js.humans)
-    ), torch.from_numpy(np.ascontiguousarray(js.mask))
+    return (
+        torch.from_numpy(np.ascontiguousarray(js.robot)),
+        torch.from_numpy(np.ascontiguousarray(js.humans)),
+        torch.from_numpy(np.ascontiguousarray(js.mask)),
+    )
 
 
 def action_space_for(cfg: WorldConfig) -> ActionSpace:
@@ -37,7 +39,9 @@ class ValuePolicy:
     space: ActionSpace
     mode: str = "lookahead"  # "lookahead" | "head"
     epsilon: float = 0.0  # probability of a random action (training exploration)
-    explore_top_k: int = 0  # 0: the random action is uniform over all; k > 0: uniform over the k best by R + γ̄V
+    explore_top_k: int = (
+        0  # 0: the random action is uniform over all; k > 0: uniform over the k best by R + γ̄V
+    )
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
     name: str = "value"
     traced: bool = False  # value batches through frozen traces (fixed weights: evaluation, deployment)

@@ -83,7 +83,9 @@ class CrowdNavVectorEnv(VectorEnv):
             valid = [m.value for m in AutoresetMode]
             raise ConfigError(f"autoreset_mode {autoreset_mode!r} is not known; valid: {valid}") from None
         if render_mode is not None:
-            raise ConfigError(f"render_mode {render_mode!r} is not supported by the vector env; use CrowdNavEnv")
+            raise ConfigError(
+                f"render_mode {render_mode!r} is not supported by the vector env; use CrowdNavEnv"
+            )
         single = CrowdNavEnv(scenario, world, max_humans)  # validates and defines the spaces
         self.scenario, self.world, self.max_humans = single.scenario, single.world, single.max_humans
         self.actions = single.actions
@@ -196,7 +198,9 @@ class CrowdNavVectorEnv(VectorEnv):
         if mask is not None:
             mask = np.asarray(mask)
             if mask.shape != (n,) or mask.dtype != np.bool_ or not mask.any():
-                raise ConfigError(f"reset_mask must be a bool array of shape ({n},) with a True entry, got {mask!r}")
+                raise ConfigError(
+                    f"reset_mask must be a bool array of shape ({n},) with a True entry, got {mask!r}"
+                )
         if self.state is None or mask is None:
             if seed is not None:
                 self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
@@ -216,14 +220,21 @@ class CrowdNavVectorEnv(VectorEnv):
             raise gymnasium.error.ResetNeeded("call reset() before step()")
         a = np.asarray(actions)
         n = self.num_envs
-        if a.shape != (n,) or not np.issubdtype(a.dtype, np.integer) or (a < 0).any() or (a >= self.actions.n).any():
+        if (
+            a.shape != (n,)
+            or not np.issubdtype(a.dtype, np.integer)
+            or (a < 0).any()
+            or (a >= self.actions.n).any()
+        ):
             raise ConfigError(f"actions must be {n} integers in [0, {self.actions.n}), got {actions!r}")
         if self.autoreset_mode == AutoresetMode.DISABLED and self.state.done.any():
             raise gymnasium.error.ResetNeeded(
                 f"sub-environments {np.flatnonzero(self.state.done).tolist()} have ended; reset them with "
                 "reset(options={'reset_mask': ...}) (autoreset_mode DISABLED)"
             )
-        restart = self._autoreset.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP else np.zeros(n, bool)
+        restart = (
+            self._autoreset.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP else np.zeros(n, bool)
+        )
         env_action = self.actions.to_env(a.astype(np.int64), self.state.robot_pos, self.state.robot_goal)
         self.state, out = step(self.world, self.state, env_action)  # ended episodes are frozen
         outcome = self.state.outcome
@@ -234,8 +245,11 @@ class CrowdNavVectorEnv(VectorEnv):
         ended = stepped & (terminated | truncated)
         same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         values = {
-            "outcome": _OUTCOMES[outcome], "time_s": self.state.t_s.copy(), "min_gap_m": out.min_gap.copy(),
-            "min_wz_gap_m": out.min_wz_gap.copy(), "path_increment_m": out.path_increment.copy(),
+            "outcome": _OUTCOMES[outcome],
+            "time_s": self.state.t_s.copy(),
+            "min_gap_m": out.min_gap.copy(),
+            "min_wz_gap_m": out.min_wz_gap.copy(),
+            "path_increment_m": out.path_increment.copy(),
         }
         terms = {name: np.asarray(v, dtype=np.float64) for name, v in out.terms._asdict().items()}
 

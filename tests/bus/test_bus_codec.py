@@ -41,7 +41,12 @@ marker = st.builds(
     st.tuples(f32, f32, f32, f32), stamp, text,
 )  # fmt: skip
 status = st.builds(
-    M.DiagnosticStatus, st.integers(0, 3), text, text, text, st.lists(st.tuples(text, text), max_size=3).map(tuple)
+    M.DiagnosticStatus,
+    st.integers(0, 3),
+    text,
+    text,
+    text,
+    st.lists(st.tuples(text, text), max_size=3).map(tuple),
 )
 
 
@@ -59,7 +64,9 @@ def humans(draw):
 @st.composite
 def grid(draw):
     h, w = draw(st.integers(0, 5)), draw(st.integers(0, 5))
-    data = np.array(draw(st.lists(st.integers(-128, 127), min_size=h * w, max_size=h * w)), np.int8).reshape(h, w)
+    data = np.array(draw(st.lists(st.integers(-128, 127), min_size=h * w, max_size=h * w)), np.int8).reshape(
+        h, w
+    )
     return M.OccupancyGrid(draw(stamp), draw(text), draw(f32), draw(pose), data, draw(stamp))
 
 
@@ -154,7 +161,11 @@ def test_cmd_vel_type_depends_on_distro():
     assert len(humble) == 4 + 48  # Twist: 6 float64
     assert get_codec("humble").decode("geometry_msgs/msg/Twist", humble).angular.z == -1.5
     stamped = get_codec("jazzy").decode("geometry_msgs/msg/TwistStamped", jazzy)
-    assert (stamped.header.stamp.nanosec, stamped.header.frame_id, stamped.twist.linear.x) == (7, "base_footprint", 0.2)
+    assert (stamped.header.stamp.nanosec, stamped.header.frame_id, stamped.twist.linear.x) == (
+        7,
+        "base_footprint",
+        0.2,
+    )
     assert M.decode_cmd_vel(jazzy, "jazzy") == M.CmdVel(0.2, -1.5, 7, "base_footprint")
     assert topic_table("jazzy")["cmd_vel"].msgtype == "geometry_msgs/msg/TwistStamped"
     assert topic_table("humble")["cmd_vel"].msgtype == "geometry_msgs/msg/Twist"
@@ -172,7 +183,9 @@ def test_docs_msg_files_match_the_registered_definitions():
 def test_yaw_helpers_closed_form():
     p = M.Pose.from_xy_yaw(1.0, 2.0, 0.75)
     assert p.yaw_rad == pytest.approx(0.75)
-    assert p.orientation.z == pytest.approx(math.sin(0.375)) and p.orientation.w == pytest.approx(math.cos(0.375))
+    assert p.orientation.z == pytest.approx(math.sin(0.375)) and p.orientation.w == pytest.approx(
+        math.cos(0.375)
+    )
     assert M.Quat.from_yaw(-3.0).yaw_rad == pytest.approx(-3.0)
 
 

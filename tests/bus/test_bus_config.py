@@ -109,7 +109,12 @@ def test_cli_flags_round_trip_through_argv():
     s = parse("--connect", "tcp/127.0.0.1:7001", "--listen", "tcp/127.0.0.1:7002", "--namespace", "/robot1/",
               "--distro", "jazzy", "--mode", "client")  # fmt: skip
     assert (s.connect, s.listen, s.namespace, s.distro, s.mode) == (
-        ("tcp/127.0.0.1:7001",), ("tcp/127.0.0.1:7002",), "robot1", "jazzy", "client")
+        ("tcp/127.0.0.1:7001",),
+        ("tcp/127.0.0.1:7002",),
+        "robot1",
+        "jazzy",
+        "client",
+    )
     p = argparse.ArgumentParser()
     add_zenoh_arguments(p)
     assert settings_from_args(p.parse_args(settings_to_argv(s))) == s
@@ -127,7 +132,9 @@ def test_config_file_wins_but_unset_keys_stay_safe(tmp_path):
     assert conf_json(s, "connect/endpoints") == ["tcp/127.0.0.1:7999"]
     assert conf_json(s, "listen/endpoints") == ["tcp/127.0.0.1:0"]  # not zenoh's [::]
     assert conf_json(s, "scouting/multicast/enabled") is False
-    f.write_text('{ listen: { endpoints: ["tcp/0.0.0.0:7447"] }, scouting: { multicast: { enabled: true } } }')
+    f.write_text(
+        '{ listen: { endpoints: ["tcp/0.0.0.0:7447"] }, scouting: { multicast: { enabled: true } } }'
+    )
     s = ZenohSettings(config_file=str(f))
     assert conf_json(s, "listen/endpoints") == ["tcp/0.0.0.0:7447"]  # the user's own file: as written
     assert conf_json(s, "scouting/multicast/enabled") is True
@@ -181,7 +188,12 @@ def _sockets(pid: int) -> list[tuple[str, str, str, int, str, int]]:
             next(fh)
             for line in fh:
                 cols = line.split()
-                (lip, lport), (rip, rport), state, inode = cols[1].split(":"), cols[2].split(":"), cols[3], cols[9]
+                (lip, lport), (rip, rport), state, inode = (
+                    cols[1].split(":"),
+                    cols[2].split(":"),
+                    cols[3],
+                    cols[9],
+                )
                 if inode in inodes:
                     out.append((proto, state, _ip(lip), int(lport, 16), _ip(rip), int(rport, 16)))
     return out
@@ -189,7 +201,9 @@ def _sockets(pid: int) -> list[tuple[str, str, str, int, str, int]]:
 
 def _listening_sockets(pid: int) -> list[tuple[str, str, int]]:
     """(proto, local ip, port) of every TCP socket in LISTEN and every UDP socket of ``pid``."""
-    return [(p, lip, lport) for p, st, lip, lport, _r, _rp in _sockets(pid) if p.startswith("udp") or st == "0A"]
+    return [
+        (p, lip, lport) for p, st, lip, lport, _r, _rp in _sockets(pid) if p.startswith("udp") or st == "0A"
+    ]
 
 
 def _is_loopback_ip(ip: str) -> bool:
@@ -230,7 +244,9 @@ def test_real_node_processes_listen_nowhere_and_talk_only_to_the_hub(tmp_path):
                                                stderr=subprocess.PIPE, text=True), ready))  # fmt: skip
             deadline = time.monotonic() + 60
             while not all(r.exists() for _p, r in procs) and time.monotonic() < deadline:
-                assert all(p.poll() is None for p, _r in procs), [p.stderr.read() for p, _r in procs if p.poll() is not None]
+                assert all(p.poll() is None for p, _r in procs), [
+                    p.stderr.read() for p, _r in procs if p.poll() is not None
+                ]
                 time.sleep(0.1)
             assert all(r.exists() for _p, r in procs)
             assert hub.get("map", timeout_s=5.0) is not None  # the nodes are really on the bus

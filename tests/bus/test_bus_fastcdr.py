@@ -173,7 +173,9 @@ def test_truncated_and_extended_marker_arrays_raise_codec_error(distro):
 def test_fast_marker_decoder_rejects_exactly_like_rosbags(data):
     codec = get_codec()
     good = M.encode(two_markers())
-    bad = corrupted(data, good, ("truncate", "flip", "extend"), flips=(1, 3), first_flip_byte=2, extend=(1, 16))
+    bad = corrupted(
+        data, good, ("truncate", "flip", "extend"), flips=(1, 3), first_flip_byte=2, extend=(1, 16)
+    )
     try:
         ref = rosbags_record(bad, codec)
     except CodecError:

@@ -60,7 +60,9 @@ def test_laser_scan_travels_between_two_sessions(pair):
     inbox = Inbox()
     sub = b.subscribe("scan", inbox)
     ranges = np.linspace(0.1, 3.5, 360, dtype=np.float32)
-    got = publish_until(a.publisher("scan"), LaserScan(stamp_ns=42, frame_id="base_scan", ranges_m=ranges), inbox)
+    got = publish_until(
+        a.publisher("scan"), LaserScan(stamp_ns=42, frame_id="base_scan", ranges_m=ranges), inbox
+    )
     assert got and isinstance(got[0], LaserScan)
     assert got[0].stamp_ns == 42 and got[0].frame_id == "base_scan"
     np.testing.assert_array_equal(got[0].ranges_m, ranges)
@@ -119,7 +121,9 @@ def test_latched_map_answers_a_late_joiner(pair):
     grid = np.zeros((4, 6), np.int8)
     grid[1, 2] = 100
     pub = a.publisher("map")
-    pub.publish(OccupancyGrid(stamp_ns=9, resolution_m=0.05, origin=Pose.from_xy_yaw(-1.0, -2.0, 0.0), data=grid))
+    pub.publish(
+        OccupancyGrid(stamp_ns=9, resolution_m=0.05, origin=Pose.from_xy_yaw(-1.0, -2.0, 0.0), data=grid)
+    )
     with Bus(node_settings(port)) as late:
         assert late.wait_for_peers(1)
         deadline = time.monotonic() + 10
@@ -213,6 +217,7 @@ def test_ordered_bus_delivers_topics_in_arrival_order(ordered):
                     time.sleep(0.0002)  # a slower handler for one topic
                 with lock:
                     seen.append((topic, rec.stamp_ns))
+
             return cb
 
         node.subscribe("amcl_pose", on("amcl_pose"))

@@ -72,7 +72,9 @@ def test_recording_reads_back_with_both_readers(tmp_path):
     assert {k: len(v) for k, v in mc.items()} == {"/scan": 30, "/humans": 30, "/cmd_vel": 30}
     assert [int(m.ranges[0]) for m in rb["/scan"]] == list(range(30))
     assert [int(m.ranges[0]) for m in mc["/scan"]] == list(range(30))
-    assert mc["/humans"][7].humans[0].id == 7 and mc["/humans"][7].humans[0].position.y == -7.0  # own msg type
+    assert (
+        mc["/humans"][7].humans[0].id == 7 and mc["/humans"][7].humans[0].position.y == -7.0
+    )  # own msg type
     assert rb["/cmd_vel"][3].linear.x == pytest.approx(0.3)
     summary = inspect(path)
     assert summary.complete and summary.profile == "ros2" and summary.message_count == 90
@@ -89,12 +91,16 @@ def test_file_format_is_ros2_profile_ros2msg_cdr_zstd():
     schemas = [r for r in recs if isinstance(r, Schema)]
     assert {s.encoding for s in schemas} == {"ros2msg"}
     tracked = next(s for s in schemas if s.name == "mesa_msgs/msg/TrackedHumans")
-    assert b"mesa_msgs/TrackedHuman[] humans" in tracked.data and b"MSG: mesa_msgs/TrackedHuman" in tracked.data
+    assert (
+        b"mesa_msgs/TrackedHuman[] humans" in tracked.data and b"MSG: mesa_msgs/TrackedHuman" in tracked.data
+    )
     assert {r.compression for r in recs if isinstance(r, Chunk)} == {"zstd"}
     buf.seek(0)
     channels = [r for r in StreamReader(buf).records if type(r).__name__ == "Channel"]
     assert {c.message_encoding for c in channels} == {"cdr"}
-    assert "reliability: 2" in next(c for c in channels if c.topic == "/scan").metadata["offered_qos_profiles"]
+    assert (
+        "reliability: 2" in next(c for c in channels if c.topic == "/scan").metadata["offered_qos_profiles"]
+    )
 
 
 def test_open_chunk_reaches_the_file_within_the_flush_period(tmp_path):
@@ -327,7 +333,9 @@ def test_sigkilled_recorder_loses_at_most_about_a_second(tmp_path):
             stamps.append(get_codec().decode("nav_msgs/msg/Odometry", m.data).header.stamp.nanosec)
     assert stamps, "nothing reached the disk"
     lost_s = t_kill - sent_at[max(stamps)]
-    print(f"recorded {len(stamps)} of {len(sent_at)} messages; last recorded was sent {lost_s:.3f} s before SIGKILL")
+    print(
+        f"recorded {len(stamps)} of {len(sent_at)} messages; last recorded was sent {lost_s:.3f} s before SIGKILL"
+    )
     assert lost_s <= 1.0, f"lost the last {lost_s:.2f} s"
     assert stamps == list(range(len(stamps)))  # a prefix, in order, nothing missing
     fixed = tmp_path / "fixed.mcap"
@@ -405,7 +413,11 @@ def test_bus_recorder_records_only_payloads_that_decode(tmp_path):
         rec.close()
     assert sink.undecodable == {"/scan": 80, "/cmd_vel": 40} and "Twist" in sink.last_undecodable
     rb, mc = read_both(path)
-    assert {k: len(v) for k, v in rb.items()} == {k: len(v) for k, v in mc.items()} == {"/scan": 40, "/cmd_vel": 40}
+    assert (
+        {k: len(v) for k, v in rb.items()}
+        == {k: len(v) for k, v in mc.items()}
+        == {"/scan": 40, "/cmd_vel": 40}
+    )
 
 
 def test_bus_recorder_records_a_resent_stamped_sample_once(tmp_path):
@@ -426,7 +438,11 @@ def test_bus_recorder_records_a_resent_stamped_sample_once(tmp_path):
         rec.close()
     assert sink.duplicates == {"/scan": 21, "/cmd_vel": 20}
     rb, mc = read_both(path)
-    assert {k: len(v) for k, v in rb.items()} == {k: len(v) for k, v in mc.items()} == {"/scan": 10, "/cmd_vel": 20}
+    assert (
+        {k: len(v) for k, v in rb.items()}
+        == {k: len(v) for k, v in mc.items()}
+        == {"/scan": 10, "/cmd_vel": 20}
+    )
 
 
 def test_standby_holds_its_window_and_takes_over_in_order(tmp_path):

@@ -45,13 +45,20 @@ def _tf_static(x: float) -> TFMessage:
 def bridge_reader(session, key: str, inbox: Inbox):
     """The bridge's route toward a robot-side TRANSIENT_LOCAL reader (route_subscriber.rs)."""
     history = zext.HistoryConfig(detect_late_publishers=True, max_samples=1)
-    return zext.declare_advanced_subscriber(session, key, lambda s: inbox(s.payload.to_bytes()), history=history)
+    return zext.declare_advanced_subscriber(
+        session, key, lambda s: inbox(s.payload.to_bytes()), history=history
+    )
 
 
 def bridge_writer(session, key: str):
     """The bridge's route from a robot-side TRANSIENT_LOCAL writer (route_publisher.rs)."""
-    return zext.declare_advanced_publisher(session, key, cache=zext.CacheConfig(max_samples=1),
-                                           publisher_detection=True, reliability=zenoh.Reliability.RELIABLE)
+    return zext.declare_advanced_publisher(
+        session,
+        key,
+        cache=zext.CacheConfig(max_samples=1),
+        publisher_detection=True,
+        reliability=zenoh.Reliability.RELIABLE,
+    )
 
 
 @pytest.fixture

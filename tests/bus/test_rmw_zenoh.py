@@ -56,14 +56,22 @@ def test_rihs01_algorithm_on_every_shipped_description():
     for f in files:
         d = json.loads(f.read_text())
         desc = d["type_description_msg"]
-        strip = lambda t: {"type_name": t["type_name"], "fields": [
-            {"name": x["name"], "type": x["type"]} for x in t["fields"]]}
-        hashable = {"type_description": strip(desc["type_description"]),
-                    "referenced_type_descriptions": sorted((strip(r) for r in desc["referenced_type_descriptions"]),
-                                                           key=lambda r: r["type_name"])}
+        strip = lambda t: {
+            "type_name": t["type_name"],
+            "fields": [{"name": x["name"], "type": x["type"]} for x in t["fields"]],
+        }
+        hashable = {
+            "type_description": strip(desc["type_description"]),
+            "referenced_type_descriptions": sorted(
+                (strip(r) for r in desc["referenced_type_descriptions"]), key=lambda r: r["type_name"]
+            ),
+        }
         assert R.rihs01_of_description(hashable) == d["type_hashes"][0]["hash_string"], f
         name = d["type_hashes"][0]["type_name"]
-        if name in ts.fielddefs and R.rihs01_of_description(R.type_description(name, ts)) == d["type_hashes"][0]["hash_string"]:
+        if (
+            name in ts.fielddefs
+            and R.rihs01_of_description(R.type_description(name, ts)) == d["type_hashes"][0]["hash_string"]
+        ):
             same += 1
     assert same >= 100
 
@@ -74,11 +82,28 @@ def test_tf_message_hash_from_the_wheels_transform_stamped():
     if ts is None:
         pytest.skip("no ros-jazzy-geometry-msgs wheel")
     d = ts["type_description_msg"]
-    strip = lambda t: {"type_name": t["type_name"], "fields": [{"name": x["name"], "type": x["type"]} for x in t["fields"]]}
+    strip = lambda t: {
+        "type_name": t["type_name"],
+        "fields": [{"name": x["name"], "type": x["type"]} for x in t["fields"]],
+    }
     refs = [strip(d["type_description"])] + [strip(r) for r in d["referenced_type_descriptions"]]
-    desc = {"type_description": {"type_name": "tf2_msgs/msg/TFMessage", "fields": [{"name": "transforms", "type": {
-        "type_id": 145, "capacity": 0, "string_capacity": 0, "nested_type_name": "geometry_msgs/msg/TransformStamped"}}]},
-        "referenced_type_descriptions": sorted(refs, key=lambda r: r["type_name"])}
+    desc = {
+        "type_description": {
+            "type_name": "tf2_msgs/msg/TFMessage",
+            "fields": [
+                {
+                    "name": "transforms",
+                    "type": {
+                        "type_id": 145,
+                        "capacity": 0,
+                        "string_capacity": 0,
+                        "nested_type_name": "geometry_msgs/msg/TransformStamped",
+                    },
+                }
+            ],
+        },
+        "referenced_type_descriptions": sorted(refs, key=lambda r: r["type_name"]),
+    }
     assert R.rihs01_of_description(desc) == R.TYPE_HASHES["tf2_msgs/msg/TFMessage"]
     # the hash a real Jazzy tf_static publisher announces
     assert R.TYPE_HASHES["tf2_msgs/msg/TFMessage"].startswith("RIHS01_e369d0f05a23ae52")
@@ -95,7 +120,8 @@ def test_keys_for_every_topic(distro, ns):
         assert key == f"3/{topic}/{pkg}::msg::dds_::{name}_/{h}"
         assert R.topic_key_any_hash(3, t.name, t.msgtype, ns) == f"3/{topic}/{pkg}::msg::dds_::{name}_/*"
     assert R.topic_key(0, "scan", "sensor_msgs/msg/LaserScan") == (
-        "0/scan/sensor_msgs::msg::dds_::LaserScan_/RIHS01_64c191398013af96509d518dac71d5164f9382553fce5c1f8cca5be7924bd828")
+        "0/scan/sensor_msgs::msg::dds_::LaserScan_/RIHS01_64c191398013af96509d518dac71d5164f9382553fce5c1f8cca5be7924bd828"
+    )
 
 
 def test_tokens_and_qos_as_rmw_zenoh_writes_them():
@@ -103,16 +129,33 @@ def test_tokens_and_qos_as_rmw_zenoh_writes_them():
     assert R.qos_keyexpr("best_effort", "volatile", 5) == "2::,5:,:,:,,"
     assert R.qos_keyexpr("reliable", "transient_local", 1) == ":1:,1:,:,:,,"  # a Jazzy tf_static publisher's
     assert R.qos_keyexpr("reliable", "volatile", 42) == ":::,:,:,:,,".replace(":::,", "::,")
-    tok = R.entity_token("MP", 0, "a1b2", 0, 7, "mesa_policy", "cmd_vel", "geometry_msgs/msg/TwistStamped",
-                         R.qos_keyexpr("reliable", "volatile", 1))
-    assert tok == ("@ros2_lv/0/a1b2/0/7/MP/%/%/mesa_policy/%cmd_vel/geometry_msgs::msg::dds_::TwistStamped_/"
-                   + R.TYPE_HASHES["geometry_msgs/msg/TwistStamped"] + "/::,1:,:,:,,")
-    tok = R.entity_token("MS", 2, "a1b2", 0, 3, "n", "scan", "sensor_msgs/msg/LaserScan", "2::,5:,:,:,,", "robot1",
-                         "humble")
-    assert tok.startswith("@ros2_lv/2/a1b2/0/3/MS/%/%robot1/n/%robot1%scan/sensor_msgs::msg::dds_::LaserScan_/"
-                          "TypeHashNotSupported/")
+    tok = R.entity_token(
+        "MP",
+        0,
+        "a1b2",
+        0,
+        7,
+        "mesa_policy",
+        "cmd_vel",
+        "geometry_msgs/msg/TwistStamped",
+        R.qos_keyexpr("reliable", "volatile", 1),
+    )
+    assert tok == (
+        "@ros2_lv/0/a1b2/0/7/MP/%/%/mesa_policy/%cmd_vel/geometry_msgs::msg::dds_::TwistStamped_/"
+        + R.TYPE_HASHES["geometry_msgs/msg/TwistStamped"]
+        + "/::,1:,:,:,,"
+    )
+    tok = R.entity_token(
+        "MS", 2, "a1b2", 0, 3, "n", "scan", "sensor_msgs/msg/LaserScan", "2::,5:,:,:,,", "robot1", "humble"
+    )
+    assert tok.startswith(
+        "@ros2_lv/2/a1b2/0/3/MS/%/%robot1/n/%robot1%scan/sensor_msgs::msg::dds_::LaserScan_/"
+        "TypeHashNotSupported/"
+    )
     p = R.parse_entity_token(tok)
-    assert p is not None and p["topic"] == "/robot1/scan" and p["kind"] == "MS" and p["namespace"] == "/robot1"
+    assert (
+        p is not None and p["topic"] == "/robot1/scan" and p["kind"] == "MS" and p["namespace"] == "/robot1"
+    )
     assert R.node_token(0, "a1b2", 0, "mesa_map") == "@ros2_lv/0/a1b2/0/0/NN/%/%/mesa_map"
     assert len(R.attachment(1, 2, b"\x00" * 16)) == 33
     with pytest.raises(ConfigError):
@@ -143,7 +186,9 @@ def test_bus_in_rmw_zenoh_mode_on_loopback():
         assert stack.wait_for_peers(1, 10)
         got: list = []
         key = R.topic_key(7, "cmd_vel", "geometry_msgs/msg/TwistStamped")
-        robot.session.declare_subscriber(key, lambda s: got.append((s.payload.to_bytes(), s.attachment.to_bytes())))
+        robot.session.declare_subscriber(
+            key, lambda s: got.append((s.payload.to_bytes(), s.attachment.to_bytes()))
+        )
         scans: list = []
         stack.subscribe("scan", scans.append)
         pub = stack.publisher("cmd_vel")
@@ -155,15 +200,22 @@ def test_bus_in_rmw_zenoh_mode_on_loopback():
         deadline = time.monotonic() + 5
         while (not got or not scans) and time.monotonic() < deadline:
             time.sleep(0.02)
-        tokens = sorted(str(r.ok.key_expr) for r in robot.session.liveliness().get("@ros2_lv/7/**", timeout=1.0)
-                        if r.ok is not None)
+        tokens = sorted(
+            str(r.ok.key_expr)
+            for r in robot.session.liveliness().get("@ros2_lv/7/**", timeout=1.0)
+            if r.ok is not None
+        )
     assert got and decode(CmdVel, got[0][0], stack.codec).v_mps == pytest.approx(0.1) and len(got[0][1]) == 33
     assert int.from_bytes(got[0][1][:8], "little") == 1  # sequence number
     assert scans and scans[0].stamp_ns == 9
     kinds = {(R.parse_entity_token(t) or {}).get("kind", t.split("/")[5]): t for t in tokens}
     assert kinds["NN"].endswith("/NN/%/%/mesa_policy")
-    assert "%cmd_vel/geometry_msgs::msg::dds_::TwistStamped_/" in kinds["MP"] and kinds["MP"].endswith("/::,1:,:,:,,")
-    assert "%scan/sensor_msgs::msg::dds_::LaserScan_/" in kinds["MS"] and kinds["MS"].endswith("/2::,5:,:,:,,")
+    assert "%cmd_vel/geometry_msgs::msg::dds_::TwistStamped_/" in kinds["MP"] and kinds["MP"].endswith(
+        "/::,1:,:,:,,"
+    )
+    assert "%scan/sensor_msgs::msg::dds_::LaserScan_/" in kinds["MS"] and kinds["MS"].endswith(
+        "/2::,5:,:,:,,"
+    )
 
 
 def test_rmw_flags_reach_every_node():
@@ -189,7 +241,10 @@ def test_recorder_key_lookup_and_acl_keys_in_the_rmw_scheme():
 
     key = R.topic_key(0, "scan", "sensor_msgs/msg/LaserScan", "robot1")
     assert topic_for_key(key, "robot1") == "/scan" and topic_for_key(key, "robot2") is None
-    assert topic_for_key(R.topic_key(0, "humans/markers", "visualization_msgs/msg/MarkerArray")) == "/humans/markers"
+    assert (
+        topic_for_key(R.topic_key(0, "humans/markers", "visualization_msgs/msg/MarkerArray"))
+        == "/humans/markers"
+    )
     assert topic_for_key("robot1/scan", "robot1") == "/scan"  # the bridge scheme unchanged
     keys = stack_key_exprs("robot1", "jazzy", rmw="zenoh", domain_id=3)
     assert "3/robot1/cmd_vel/geometry_msgs::msg::dds_::TwistStamped_/*" in keys and "@ros2_lv/3/**" in keys

@@ -56,7 +56,10 @@ def make_pki(d: Path) -> Path:
     """A CA and two leaf certificates (robot: server, CN robot; laptop: client, CN mesa-laptop), both
     valid for 127.0.0.1 and localhost, written as ca.pem, robot.pem/robot-key.pem, laptop.pem/laptop-key.pem."""
     now = datetime.datetime.now(datetime.UTC)
-    life = {"not_valid_before": now - datetime.timedelta(minutes=5), "not_valid_after": now + datetime.timedelta(hours=2)}
+    life = {
+        "not_valid_before": now - datetime.timedelta(minutes=5),
+        "not_valid_after": now + datetime.timedelta(hours=2),
+    }
     ca_key = ec.generate_private_key(ec.SECP256R1())
     ca = (x509.CertificateBuilder().subject_name(_name("mesa test CA")).issuer_name(_name("mesa test CA"))
           .public_key(ca_key.public_key()).serial_number(x509.random_serial_number())
@@ -69,8 +72,13 @@ def make_pki(d: Path) -> Path:
           .sign(ca_key, hashes.SHA256()))  # fmt: skip
     d.mkdir(parents=True, exist_ok=True)
     (d / "ca.pem").write_bytes(ca.public_bytes(serialization.Encoding.PEM))
-    san = x509.SubjectAlternativeName([x509.DNSName("localhost"), x509.IPAddress(ipaddress.ip_address("127.0.0.1"))])
-    for stem, cn, usage in (("robot", "robot", ExtendedKeyUsageOID.SERVER_AUTH), ("laptop", USER, ExtendedKeyUsageOID.CLIENT_AUTH)):
+    san = x509.SubjectAlternativeName(
+        [x509.DNSName("localhost"), x509.IPAddress(ipaddress.ip_address("127.0.0.1"))]
+    )
+    for stem, cn, usage in (
+        ("robot", "robot", ExtendedKeyUsageOID.SERVER_AUTH),
+        ("laptop", USER, ExtendedKeyUsageOID.CLIENT_AUTH),
+    ):
         key = ec.generate_private_key(ec.SECP256R1())
         cert = (x509.CertificateBuilder().subject_name(_name(cn)).issuer_name(ca.subject).public_key(key.public_key())
                 .serial_number(x509.random_serial_number())
@@ -116,7 +124,9 @@ def open_robot(pki: dict, port: int):
 
 def client_conf(pki: dict, endpoint: str, password: str, acl: bool = False):
     """A bare client of the robot (no laptop ACL in the way), failing after 2 s without a session."""
-    conf = ZenohSettings(mode="client", connect=(endpoint,), config_file=str(LAPTOP_PROFILE)).to_zenoh_config()
+    conf = ZenohSettings(
+        mode="client", connect=(endpoint,), config_file=str(LAPTOP_PROFILE)
+    ).to_zenoh_config()
     if not acl:
         conf.insert_json5("access_control/enabled", "false")
     conf.insert_json5("transport/auth/usrpwd/password", json.dumps(password))
@@ -172,10 +182,17 @@ def test_profiles_deliver_stack_keys_over_tls_both_ways_and_nothing_else(laptop_
         base = ZenohSettings(config_file=str(LAPTOP_PROFILE))
         cred = RunCredentials.generate()
         cred.write(tmp_path, base)
-        hub = hub_settings(hub_port, cred.hub_base(base, tmp_path)).replace(connect=(f"tls/127.0.0.1:{robot_port}",))
-        with Bus(hub) as hub_bus, Bus(node_settings(hub_port, cred.node_base(base, tmp_path, "policy"))) as node:
+        hub = hub_settings(hub_port, cred.hub_base(base, tmp_path)).replace(
+            connect=(f"tls/127.0.0.1:{robot_port}",)
+        )
+        with (
+            Bus(hub) as hub_bus,
+            Bus(node_settings(hub_port, cred.node_base(base, tmp_path, "policy"))) as node,
+        ):
             at_node = Keys()
-            subs += subscribe_each(node.session, ["scan", "odom", *[k.replace("cmd", "scan") for k in forbidden]], at_node)
+            subs += subscribe_each(
+                node.session, ["scan", "odom", *[k.replace("cmd", "scan") for k in forbidden]], at_node
+            )
             assert node.wait_for_peers(1, timeout_s=10)
             assert hub_bus.wait_for_peers(1, timeout_s=10)  # the robot (a router; clients are not listed)
             assert len(list(hub_bus.session.info.routers_zid())) == 1
@@ -186,7 +203,9 @@ def test_profiles_deliver_stack_keys_over_tls_both_ways_and_nothing_else(laptop_
                 node.session.put(key, cmd)
                 robot.put(key.replace("cmd", "scan"), b"x")
             # sent after the others on the same links: once these are in, the others had their chance
-            assert put_until(node.session, "diagnostics", b"x", at_robot) and put_until(robot, "odom", b"x", at_node)
+            assert put_until(node.session, "diagnostics", b"x", at_robot) and put_until(
+                robot, "odom", b"x", at_node
+            )
             time.sleep(0.3)
             assert not [k for k in at_robot.seen if k not in stack_key_exprs()], at_robot.seen
             assert not [k for k in at_node.seen if k not in stack_key_exprs()], at_node.seen
@@ -228,7 +247,9 @@ def test_only_the_policy_gets_a_command_through_the_hub(laptop_env, tmp_path):
         base = ZenohSettings(config_file=str(LAPTOP_PROFILE))
         cred = RunCredentials.generate()
         cred.write(tmp_path, base, cmd_topic="mesa/cmd_vel")
-        hub = hub_settings(hub_port, cred.hub_base(base, tmp_path)).replace(connect=(f"tls/127.0.0.1:{robot_port}",))
+        hub = hub_settings(hub_port, cred.hub_base(base, tmp_path)).replace(
+            connect=(f"tls/127.0.0.1:{robot_port}",)
+        )
         with Bus(hub) as hub_bus, Bus(node_settings(hub_port, cred.node_base(base, tmp_path, "node"))) as other, \
              Bus(node_settings(hub_port, cred.node_base(base, tmp_path, "policy"))) as policy:  # fmt: skip
             assert hub_bus.wait_for_peers(1, timeout_s=10)
@@ -332,7 +353,10 @@ def test_profile_allow_lists_are_the_topic_table():
         rules = json.loads(zenoh.Config.from_file(str(path)).get_json("access_control/rules"))
         keys = next(r["key_exprs"] for r in rules if r["id"] == rule)
         assert sorted(keys) == sorted(stack_key_exprs()), path
-        assert json.loads(zenoh.Config.from_file(str(path)).get_json("access_control/default_permission")) == "deny"
+        assert (
+            json.loads(zenoh.Config.from_file(str(path)).get_json("access_control/default_permission"))
+            == "deny"
+        )
 
 
 def test_namespace_prefixes_acl_keys(laptop_env):
@@ -351,20 +375,28 @@ def test_namespace_prefixes_acl_keys(laptop_env):
 
 def test_unset_variable_names_file_field_and_variable_not_the_password(laptop_env, monkeypatch):
     monkeypatch.delenv("MESA_ZENOH_CERTS")
-    with pytest.raises(ConfigError, match=r"zenoh-robot.json5: transport/link/tls/root_ca_certificate = "
-                                          r"'\$\{MESA_ZENOH_CERTS\}/ca.pem' needs environment variable MESA_ZENOH_CERTS"):
+    with pytest.raises(
+        ConfigError,
+        match=r"zenoh-robot.json5: transport/link/tls/root_ca_certificate = "
+        r"'\$\{MESA_ZENOH_CERTS\}/ca.pem' needs environment variable MESA_ZENOH_CERTS",
+    ):
         load_zenoh_file(LAPTOP_PROFILE)
     monkeypatch.setenv("MESA_ZENOH_CERTS", str(laptop_env["dir"]))
     monkeypatch.delenv("MESA_ZENOH_PASSWORD")
-    with pytest.raises(ConfigError, match=r"usrpwd/password = <hidden> needs environment variable MESA_ZENOH_PASSWORD"):
+    with pytest.raises(
+        ConfigError, match=r"usrpwd/password = <hidden> needs environment variable MESA_ZENOH_PASSWORD"
+    ):
         load_zenoh_file(LAPTOP_PROFILE)
 
 
 def test_missing_certificate_and_relative_names(laptop_env, tmp_path):
     (laptop_env["dir"] / "laptop.pem").rename(tmp_path / "laptop.pem")
     try:
-        with pytest.raises(ConfigError, match=r"zenoh-robot.json5: transport/link/tls/connect_certificate = "
-                                              r"'\$\{MESA_ZENOH_CERTS\}/laptop.pem': file .*laptop.pem not found"):
+        with pytest.raises(
+            ConfigError,
+            match=r"zenoh-robot.json5: transport/link/tls/connect_certificate = "
+            r"'\$\{MESA_ZENOH_CERTS\}/laptop.pem': file .*laptop.pem not found",
+        ):
             ZenohSettings(config_file=str(LAPTOP_PROFILE)).to_zenoh_config()
     finally:
         (tmp_path / "laptop.pem").rename(laptop_env["dir"] / "laptop.pem")
@@ -373,10 +405,15 @@ def test_missing_certificate_and_relative_names(laptop_env, tmp_path):
     f = tmp_path / "z.json5"
     f.write_text('{ transport: { link: { tls: { root_ca_certificate: "certs/ca.pem" } } } }')
     conf = load_zenoh_file(f)
-    assert json.loads(conf.get_json("transport/link/tls/root_ca_certificate")) == str(tmp_path / "certs" / "ca.pem")
+    assert json.loads(conf.get_json("transport/link/tls/root_ca_certificate")) == str(
+        tmp_path / "certs" / "ca.pem"
+    )
     f.write_text('{ connect: { endpoints: ["tls/127.0.0.1:7447"] } }')
-    with pytest.raises(ConfigError, match="z.json5: connect/endpoints has a tls/ endpoint but "
-                                          "transport/link/tls/root_ca_certificate is not set"):
+    with pytest.raises(
+        ConfigError,
+        match="z.json5: connect/endpoints has a tls/ endpoint but "
+        "transport/link/tls/root_ca_certificate is not set",
+    ):
         ZenohSettings(config_file=str(f)).to_zenoh_config()
 
 
@@ -420,5 +457,9 @@ def test_no_private_key_or_password_in_the_repository():
     for path in sorted((ROOT / "configs").glob("zenoh*.json5")):
         conf = zenoh.Config.from_file(str(path))
         pw = json.loads(conf.get_json("transport/auth/usrpwd/password"))
-        assert pw is None or pw.startswith("${"), f"{path}: transport/auth/usrpwd/password must come from the environment"
-        assert json.loads(conf.get_json("transport/auth/pubkey/private_key_pem")) is None, f"{path}: inline key"
+        assert pw is None or pw.startswith("${"), (
+            f"{path}: transport/auth/usrpwd/password must come from the environment"
+        )
+        assert json.loads(conf.get_json("transport/auth/pubkey/private_key_pem")) is None, (
+            f"{path}: inline key"
+        )

@@ -77,7 +77,9 @@ def segments_intersect(p, q, a, b) -> np.ndarray:
     in :func:`segment_segment_distance` through the end-point distances)."""
 
     def orient(u, v, w):
-        return (v[..., 0] - u[..., 0]) * (w[..., 1] - u[..., 1]) - (v[..., 1] - u[..., 1]) * (w[..., 0] - u[..., 0])
+        return (v[..., 0] - u[..., 0]) * (w[..., 1] - u[..., 1]) - (v[..., 1] - u[..., 1]) * (
+            w[..., 0] - u[..., 0]
+        )
 
     return (orient(p, q, a) * orient(p, q, b) < 0) & (orient(a, b, p) * orient(a, b, q) < 0)
 
@@ -85,10 +87,14 @@ def segments_intersect(p, q, a, b) -> np.ndarray:
 def segment_segment_distance(p, q, a, b) -> np.ndarray:
     """Exact distance between segments p-q and a-b (broadcast over leading dims)."""
     p, q, a, b = np.broadcast_arrays(p, q, a, b)
-    d = np.minimum.reduce([
-        point_segment_distance(p, a, b), point_segment_distance(q, a, b),
-        point_segment_distance(a, p, q), point_segment_distance(b, p, q),
-    ])
+    d = np.minimum.reduce(
+        [
+            point_segment_distance(p, a, b),
+            point_segment_distance(q, a, b),
+            point_segment_distance(a, p, q),
+            point_segment_distance(b, p, q),
+        ]
+    )
     return np.where(segments_intersect(p, q, a, b), 0.0, d)
 
 
@@ -116,9 +122,16 @@ def random_lines(rng, n: int) -> np.ndarray:
 # ---------------------------------------------------------------- config and input checks
 @pytest.mark.parametrize(
     "field, value",
-    [("neighbor_dist_m", 0.0), ("max_neighbors", -1), ("max_neighbors", 2.5), ("time_horizon_s", -1.0),
-     ("time_horizon_obst_s", float("nan")), ("radius_margin_m", -0.1), ("extra_responsibility", 1.5),
-     ("extra_responsibility", 0.0)],
+    [
+        ("neighbor_dist_m", 0.0),
+        ("max_neighbors", -1),
+        ("max_neighbors", 2.5),
+        ("time_horizon_s", -1.0),
+        ("time_horizon_obst_s", float("nan")),
+        ("radius_margin_m", -0.1),
+        ("extra_responsibility", 1.5),
+        ("extra_responsibility", 0.0),
+    ],
 )
 def test_config_rejects_bad_values(field, value):
     with pytest.raises(ConfigError, match=f"OrcaConfig.{field}"):
@@ -127,8 +140,14 @@ def test_config_rejects_bad_values(field, value):
 
 def test_shape_errors_name_the_array():
     pos = np.zeros((2, 3, 2))
-    ok = {"vel": np.zeros((2, 3, 2)), "pref_vel": np.zeros((2, 3, 2)), "radius": np.ones((2, 3)),
-              "max_speed": np.ones((2, 3)), "active": np.ones((2, 3), bool), "dt": DT}
+    ok = {
+        "vel": np.zeros((2, 3, 2)),
+        "pref_vel": np.zeros((2, 3, 2)),
+        "radius": np.ones((2, 3)),
+        "max_speed": np.ones((2, 3)),
+        "active": np.ones((2, 3), bool),
+        "dt": DT,
+    }
     with pytest.raises(ValueError, match=r"radius must have shape \(2, 3\), got \(3,\)"):
         orca_velocities(pos, **{**ok, "radius": np.ones(3)})
     with pytest.raises(ValueError, match="walls must have shape"):
@@ -224,8 +243,19 @@ def test_overlapping_pair_separates_within_one_step():
 def _lines_of(edges: np.ndarray, pos, vel, r: float, tau: float, vmax: float) -> np.ndarray:
     lines = np.empty((edges.shape[0], 4))
     scratch = np.empty(edges.shape[0])
-    n = obstacle_lines(edges, pos[0], pos[1], vel[0], vel[1], r, tau * vmax + r, 1 / tau, lines, scratch,
-                       np.empty(edges.shape[0], np.int64))
+    n = obstacle_lines(
+        edges,
+        pos[0],
+        pos[1],
+        vel[0],
+        vel[1],
+        r,
+        tau * vmax + r,
+        1 / tau,
+        lines,
+        scratch,
+        np.empty(edges.shape[0], np.int64),
+    )
     return lines[:n]
 
 
@@ -288,7 +318,9 @@ def _lp2_brute(lines: np.ndarray, radius: float, pref: np.ndarray) -> tuple[floa
                 t = np.linalg.solve(m, lines[j, :2] - lines[i, :2])
                 cands.append(lines[i, :2] + t[0] * lines[i, 2:])
     cands = np.array(cands)
-    feasible = (line_violation(lines, cands).max(-1) <= 1e-9) & (np.linalg.norm(cands, axis=-1) <= radius + 1e-9)
+    feasible = (line_violation(lines, cands).max(-1) <= 1e-9) & (
+        np.linalg.norm(cands, axis=-1) <= radius + 1e-9
+    )
     if not feasible.any():
         return np.inf, None
     dist = np.linalg.norm(cands[feasible] - pref, axis=-1)
@@ -333,7 +365,9 @@ def test_lp3_minimises_the_largest_violation_and_keeps_hard_lines():
         n_ok, _x, _y = lp_2d(lines, len(lines), 1.0, *pref, False)
         if n_ok == len(lines):
             continue
-        hard_ok_grid = line_violation(hard, grid).max(-1, initial=-np.inf) <= 0.0 if n_hard else np.ones(len(grid), bool)
+        hard_ok_grid = (
+            line_violation(hard, grid).max(-1, initial=-np.inf) <= 0.0 if n_hard else np.ones(len(grid), bool)
+        )
         if n_ok < n_hard or not hard_ok_grid.any():
             continue
         vx, vy = solve_velocity(lines, len(lines), n_hard, 1.0, *pref, np.empty_like(lines))
@@ -430,14 +464,20 @@ def test_speeds_never_exceed_max_speed(n, n_walls, n_extra, seed, dt):
     vmax = rng.uniform(0.0, 2.0, (b, n))
     active = rng.random((b, n)) < 0.8
     walls = rng.uniform(-3, 3, (b, n_walls, 4))
-    extra = {"extra_pos": rng.uniform(-3, 3, (b, n_extra, 2)), "extra_vel": rng.uniform(-1, 1, (b, n_extra, 2)),
-                 "extra_radius": rng.uniform(0.2, 0.4, (b, n_extra)), "extra_active": rng.random((b, n_extra)) < 0.7}
+    extra = {
+        "extra_pos": rng.uniform(-3, 3, (b, n_extra, 2)),
+        "extra_vel": rng.uniform(-1, 1, (b, n_extra, 2)),
+        "extra_radius": rng.uniform(0.2, 0.4, (b, n_extra)),
+        "extra_active": rng.random((b, n_extra)) < 0.7,
+    }
     cfg = OrcaConfig(max_neighbors=int(rng.integers(0, 6)), extra_responsibility=float(rng.uniform(0.01, 1)))
     v = orca_velocities(pos, vel, pref, radius, vmax, active, dt, cfg, walls, **extra)
     assert np.isfinite(v).all()
     assert (np.linalg.norm(v, axis=-1) <= vmax * (1 + 1e-12) + 1e-15).all()
     assert (v[~active] == 0.0).all()
-    np.testing.assert_array_equal(v, orca_velocities(pos, vel, pref, radius, vmax, active, dt, cfg, walls, **extra))
+    np.testing.assert_array_equal(
+        v, orca_velocities(pos, vel, pref, radius, vmax, active, dt, cfg, walls, **extra)
+    )
 
 
 def test_agents_pushed_towards_a_wall_never_cross_it():
@@ -469,8 +509,20 @@ def test_walls_stay_hard_when_the_lp_is_infeasible():
     cfg = OrcaConfig(extra_responsibility=1.0)
     path = [h_pos[0, 0]]
     for _ in range(20):
-        vel = orca_velocities(h_pos, vel, np.zeros_like(vel), R_AGENT * ones, ones, ones > 0, DT, cfg, walls,
-                              r_pos, r_vel, R_AGENT * ones)
+        vel = orca_velocities(
+            h_pos,
+            vel,
+            np.zeros_like(vel),
+            R_AGENT * ones,
+            ones,
+            ones > 0,
+            DT,
+            cfg,
+            walls,
+            r_pos,
+            r_vel,
+            R_AGENT * ones,
+        )
         h_pos, r_pos = h_pos + vel * DT, r_pos + r_vel * DT
         path.append(h_pos[0, 0])
     assert np.linalg.norm(h_pos - r_pos) < 2 * R_AGENT - 0.3  # the robot did push in: LP infeasible
@@ -490,15 +542,24 @@ def test_wall_speed_bound_is_gap_over_horizon(wall_x_m):
     np.testing.assert_allclose(v, [min(cap, 1.0), 0.0], rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize(("pref", "expect"), [((0.0, -1.0), (0.0, 0.0)), ((0.6, -0.8), (0.6, 0.0)),
-                                             ((0.0, 1.0), (0.0, 1.0))])
+@pytest.mark.parametrize(
+    ("pref", "expect"), [((0.0, -1.0), (0.0, 0.0)), ((0.6, -0.8), (0.6, 0.0)), ((0.0, 1.0), (0.0, 1.0))]
+)
 def test_agent_overlapping_a_wall_does_not_move_deeper(pref, expect):
     """Overlap case for walls (RVO2): the line through the origin along the wall, so the agent
     keeps any motion along or away from the wall but none into it."""
     pos = np.array([[[0.0, 0.2]]])
     ones = np.ones((1, 1))
-    v = orca_velocities(pos, np.zeros_like(pos), np.array([[pref]]), R_AGENT * ones, ones, ones > 0, DT,
-                        walls=np.array([[-5.0, 0.0, 5.0, 0.0]]))
+    v = orca_velocities(
+        pos,
+        np.zeros_like(pos),
+        np.array([[pref]]),
+        R_AGENT * ones,
+        ones,
+        ones > 0,
+        DT,
+        walls=np.array([[-5.0, 0.0, 5.0, 0.0]]),
+    )
     np.testing.assert_allclose(v[0, 0], expect, atol=1e-12)
 
 
@@ -554,30 +615,49 @@ def test_batched_equals_separate_runs():
     ex_act = np.array([[True, True], [False, True], [False, False], [True, False]])
     cfg = OrcaConfig(max_neighbors=4, neighbor_dist_m=5.0)
     for _ in range(5):  # a few steps so velocities and overlaps vary
-        batched = orca_velocities(pos, vel, pref, radius, vmax, active, DT, cfg, walls, ex_pos, ex_vel, ex_r, ex_act)
+        batched = orca_velocities(
+            pos, vel, pref, radius, vmax, active, DT, cfg, walls, ex_pos, ex_vel, ex_r, ex_act
+        )
         for k in range(b):
             a, e = active[k], ex_act[k]
             wk = walls[k][~np.isnan(walls[k]).any(-1)]
-            single = orca_velocities(pos[k, a][None], vel[k, a][None], pref[k, a][None], radius[k, a][None],
-                                     vmax[k, a][None], np.ones((1, a.sum()), bool), DT, cfg, wk,
-                                     ex_pos[k, e][None], ex_vel[k, e][None], ex_r[k, e][None])
+            single = orca_velocities(
+                pos[k, a][None],
+                vel[k, a][None],
+                pref[k, a][None],
+                radius[k, a][None],
+                vmax[k, a][None],
+                np.ones((1, a.sum()), bool),
+                DT,
+                cfg,
+                wk,
+                ex_pos[k, e][None],
+                ex_vel[k, e][None],
+                ex_r[k, e][None],
+            )
             np.testing.assert_array_equal(batched[k, a], single[0])
             assert (batched[k, ~a] == 0).all()
         pos, vel = pos + batched * DT, batched
     shared = orca_velocities(pos, vel, pref, radius, vmax, active, DT, cfg, walls[0, :1])
-    np.testing.assert_array_equal(shared, orca_velocities(pos, vel, pref, radius, vmax, active, DT, cfg,
-                                                          np.repeat(walls[:1, :1], b, axis=0)))
+    np.testing.assert_array_equal(
+        shared,
+        orca_velocities(pos, vel, pref, radius, vmax, active, DT, cfg, np.repeat(walls[:1, :1], b, axis=0)),
+    )
 
 
 def test_max_neighbors_keeps_the_nearest_and_range_cuts_off():
     pos = np.array([[[0.0, 0.0], [1.0, 0.1], [3.0, -0.1], [12.0, 0.0]]])
     vel = np.array([[[1.0, 0.0], [-1.0, 0.0], [-1.0, 0.0], [-1.0, 0.0]]])
     ones = np.ones((1, 4))
+
     def v_of_agent0(cfg, act):
         return orca_velocities(pos, vel, vel, 0.3 * ones, ones, act, DT, cfg)[0, 0]
+
     all_on = np.ones((1, 4), bool)
     only = lambda *idx: np.isin(np.arange(4), idx)[None]
-    np.testing.assert_array_equal(v_of_agent0(OrcaConfig(max_neighbors=1), all_on), v_of_agent0(OrcaConfig(), only(0, 1)))
+    np.testing.assert_array_equal(
+        v_of_agent0(OrcaConfig(max_neighbors=1), all_on), v_of_agent0(OrcaConfig(), only(0, 1))
+    )
     np.testing.assert_array_equal(v_of_agent0(OrcaConfig(), all_on), v_of_agent0(OrcaConfig(), only(0, 1, 2)))
     assert not np.array_equal(v_of_agent0(OrcaConfig(), only(0, 1, 2)), v_of_agent0(OrcaConfig(), only(0, 1)))
     np.testing.assert_array_equal(v_of_agent0(OrcaConfig(max_neighbors=0), all_on), vel[0, 0])
@@ -617,9 +697,18 @@ def test_extra_responsibility_scales_the_velocity_change():
     pos = np.array([[[0.0, 0.0]]])
     vel = np.array([[[1.0, 0.0]]])
     ones = np.ones((1, 1))
-    extra = {"extra_pos": np.array([[[3.0, 0.4]]]), "extra_vel": np.array([[[-1.0, 0.0]]]), "extra_radius": 0.3 * ones}
-    dv = {w: orca_velocities(pos, vel, vel, 0.3 * ones, 3 * ones, ones > 0, DT,
-                             OrcaConfig(extra_responsibility=w), **extra)[0, 0] - vel[0, 0] for w in (0.5, 1.0)}
+    extra = {
+        "extra_pos": np.array([[[3.0, 0.4]]]),
+        "extra_vel": np.array([[[-1.0, 0.0]]]),
+        "extra_radius": 0.3 * ones,
+    }
+    dv = {
+        w: orca_velocities(
+            pos, vel, vel, 0.3 * ones, 3 * ones, ones > 0, DT, OrcaConfig(extra_responsibility=w), **extra
+        )[0, 0]
+        - vel[0, 0]
+        for w in (0.5, 1.0)
+    }
     assert np.linalg.norm(dv[0.5]) > 0.05
     np.testing.assert_allclose(dv[1.0], 2 * dv[0.5], rtol=0, atol=1e-12)
 

@@ -27,8 +27,15 @@ CFG = OrcaConfig()
 
 def rvo2_run(starts: np.ndarray, goals: np.ndarray, polygons: list[np.ndarray], steps: int) -> np.ndarray:
     """(T + 1, N, 2) positions from RVO2 (pyrvo), preferred velocity as preferred_velocities."""
-    sim = pyrvo.RVOSimulator(DT, CFG.neighbor_dist_m, CFG.max_neighbors, CFG.time_horizon_s,
-                             CFG.time_horizon_obst_s, R + CFG.radius_margin_m, VMAX)
+    sim = pyrvo.RVOSimulator(
+        DT,
+        CFG.neighbor_dist_m,
+        CFG.max_neighbors,
+        CFG.time_horizon_s,
+        CFG.time_horizon_obst_s,
+        R + CFG.radius_margin_m,
+        VMAX,
+    )
     ids = [sim.add_agent((float(x), float(y))) for x, y in starts]
     for poly in polygons:
         sim.add_obstacle([(float(x), float(y)) for x, y in poly])
@@ -59,9 +66,13 @@ def ring(n: int, radius: float, phase: float) -> np.ndarray:
 CORRIDOR = [np.array([[-10.0, -1.5], [10.0, -1.5]]), np.array([[10.0, 1.5], [-10.0, 1.5]])]
 L_BUILDING = [np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 1.0], [1.0, 1.0], [1.0, 4.0], [0.0, 4.0]])]
 # a corridor bend: two L-shaped blocks, the inner one convex at the corner, the outer one reflex
-BEND = [np.array([[-6.0, -6.0], [1.0, -6.0], [1.0, 1.0], [0.0, 1.0], [0.0, -5.0], [-6.0, -5.0]]),
-        np.array([[-6.0, -3.0], [-3.0, -3.0], [-3.0, 1.0], [-4.0, 1.0], [-4.0, -2.0], [-6.0, -2.0]])]
-_starts_corridor = noisy([[-8, -0.8], [-8, 0], [-8, 0.8], [8, -0.8], [8, 0], [8, 0.8], [-6, 0.3], [6, -0.3]], 0)
+BEND = [
+    np.array([[-6.0, -6.0], [1.0, -6.0], [1.0, 1.0], [0.0, 1.0], [0.0, -5.0], [-6.0, -5.0]]),
+    np.array([[-6.0, -3.0], [-3.0, -3.0], [-3.0, 1.0], [-4.0, 1.0], [-4.0, -2.0], [-6.0, -2.0]]),
+]
+_starts_corridor = noisy(
+    [[-8, -0.8], [-8, 0], [-8, 0.8], [8, -0.8], [8, 0], [8, 0.8], [-6, 0.3], [6, -0.3]], 0
+)
 _starts_box = noisy(ring(8, 5.0, 0.1), 1)
 _starts_hex = noisy(ring(10, 5.0, 0.3), 2)
 HEXAGON = [ring(6, 1.2, 0.2) + np.array([0.3, -0.2])]
@@ -74,12 +85,14 @@ CASES = {
     "l-building-corners": (
         noisy([[5.5, -1.0], [6.0, -1.5], [-1.5, 5.0], [-1.0, 6.0], [2.5, 2.5], [3.0, 3.5]], 3),
         np.array([[-1.5, 5.0], [-1.0, 6.5], [5.5, -1.0], [6.5, -1.0], [6.0, 3.0], [-2.0, 2.0]]),
-        L_BUILDING, 120,
+        L_BUILDING,
+        120,
     ),
     "corridor-bend": (
         noisy([[-5.5, -4.0], [-5.5, -3.6], [-1.5, 0.5], [-2.0, 0.8]], 4),
         np.array([[-1.5, 0.5], [-2.0, 1.5], [-5.5, -4.2], [-5.5, -3.5]]),
-        BEND, 120,
+        BEND,
+        120,
     ),
 }
 
@@ -93,9 +106,18 @@ def test_trajectories_match_rvo2_with_obstacles(name):
     assert dev.mean() <= 0.01, f"{name}: mean deviation {dev.mean():.4f} m"
     assert dev.max() <= 0.05, f"{name}: max deviation {dev.max():.4f} m"
     # the obstacles are in the way: the agents do not walk straight (would be a vacuous comparison)
-    straight = starts[None] + np.clip(np.arange(steps + 1)[:, None, None] * DT * VMAX
-                                      / np.maximum(np.linalg.norm(goals - starts, axis=-1), 1e-9)[None, :, None],
-                                      0, 1) * (goals - starts)[None]
+    straight = (
+        starts[None]
+        + np.clip(
+            np.arange(steps + 1)[:, None, None]
+            * DT
+            * VMAX
+            / np.maximum(np.linalg.norm(goals - starts, axis=-1), 1e-9)[None, :, None],
+            0,
+            1,
+        )
+        * (goals - starts)[None]
+    )
     assert np.linalg.norm(ref - straight, axis=-1).max() > 0.3
 
 

@@ -8,7 +8,15 @@ from mesa_deploy.errors import ScenarioError
 
 
 def _arrays(e):
-    return [e.robot_start, e.robot_goal, e.human_pos, e.human_goal, e.human_radius, e.human_v_pref, e.human_group]
+    return [
+        e.robot_start,
+        e.robot_goal,
+        e.human_pos,
+        e.human_goal,
+        e.human_radius,
+        e.human_v_pref,
+        e.human_group,
+    ]
 
 
 @pytest.mark.parametrize("name", sorted(SCENARIOS))
@@ -72,7 +80,9 @@ def test_corridor_has_walls_and_two_flows():
 def test_errors_name_field_and_value():
     with pytest.raises(ScenarioError, match=r"unknown scenario 'nope'; known: \['circle-crossing'"):
         ScenarioConfig(name="nope")
-    with pytest.raises(ScenarioError, match=r"'human_radius_m' must satisfy 0 < low <= high, got \(-0.1, 0.3\)"):
+    with pytest.raises(
+        ScenarioError, match=r"'human_radius_m' must satisfy 0 < low <= high, got \(-0.1, 0.3\)"
+    ):
         ScenarioConfig(human_radius_m=(-0.1, 0.3))
     with pytest.raises(ScenarioError, match=r"'n_humans' must be >= 0, got -1"):
         ScenarioConfig(n_humans=-1)

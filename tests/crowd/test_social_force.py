@@ -80,8 +80,9 @@ def _ref_step(pos, vel, pref, rad, vmax, act, dt, cfg, walls=None, ep=None, ev=N
                     if d >= cfg.neighbor_dist_m:
                         continue
                     n = diff / d if d >= 1e-9 else np.array([1.0 if i < j else -1.0, 0.0])
-                    f, kb, cb, c, t = pair(n, rad[b, i] + rj - d, cfg.agent_strength_mps2 * scale,
-                                           cfg.agent_range_m)
+                    f, kb, cb, c, t = pair(
+                        n, rad[b, i] + rj - d, cfg.agent_strength_mps2 * scale, cfg.agent_range_m
+                    )
                     F += f
                     A[I, I] += kb + cb
                     LK[I, I] += kb
@@ -164,9 +165,17 @@ def _max_overlap(pos, radius):
 
 
 # ----------------------------------------------------------------------------- config
-@pytest.mark.parametrize("field,value", [("relaxation_time_s", 0.0), ("agent_range_m", -1.0),
-                                         ("anisotropy_lambda", 1.5), ("friction_kg_per_m_s", -1.0),
-                                         ("implicit_iterations", 0), ("mass_kg", float("nan"))])
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("relaxation_time_s", 0.0),
+        ("agent_range_m", -1.0),
+        ("anisotropy_lambda", 1.5),
+        ("friction_kg_per_m_s", -1.0),
+        ("implicit_iterations", 0),
+        ("mass_kg", float("nan")),
+    ],
+)
 def test_config_rejects_bad_values(field, value):
     with pytest.raises(ConfigError, match=field):
         SocialForceConfig(**{field: value})
@@ -185,8 +194,9 @@ def test_shape_errors_name_the_argument():
     with pytest.raises(ValueError, match="dt"):
         social_force_velocities(z, z, z, np.ones((1, 2)), np.ones((1, 2)), np.ones((1, 2), bool), 0.0)
     with pytest.raises(ValueError, match="walls"):
-        social_force_velocities(z, z, z, np.ones((1, 2)), np.ones((1, 2)), np.ones((1, 2), bool), DT,
-                                walls=np.zeros((2, 1, 4)))
+        social_force_velocities(
+            z, z, z, np.ones((1, 2)), np.ones((1, 2)), np.ones((1, 2), bool), DT, walls=np.zeros((2, 1, 4))
+        )
 
 
 # ----------------------------------------------------------------------------- closed form
@@ -217,8 +227,9 @@ def test_lone_agent_matches_backward_euler_recurrence_at_world_dt():
     one = np.ones((1, 1))
     h = DT / CFG.relaxation_time_s
     for n in range(1, 9):
-        vel = social_force_velocities(np.zeros((1, 1, 2)), vel, v0[None, None], 0.3 * one, 5 * one,
-                                      one > 0, DT)
+        vel = social_force_velocities(
+            np.zeros((1, 1, 2)), vel, v0[None, None], 0.3 * one, 5 * one, one > 0, DT
+        )
         np.testing.assert_allclose(vel[0, 0], v0 * (1 - (1 + h) ** -n), atol=1e-12)
 
 
@@ -262,17 +273,38 @@ def test_wall_force_points_away_and_decays():
     mags = []
     for y in (0.35, 0.45, 0.6, 0.9):
         pos = np.array([[[0.3, y]]])
-        f = social_forces(pos, np.zeros((1, 1, 2)), np.zeros((1, 1, 2)), np.full((1, 1), 0.3),
-                          np.ones((1, 1), bool), cfg, walls=wall).wall[0, 0]
+        f = social_forces(
+            pos,
+            np.zeros((1, 1, 2)),
+            np.zeros((1, 1, 2)),
+            np.full((1, 1), 0.3),
+            np.ones((1, 1), bool),
+            cfg,
+            walls=wall,
+        ).wall[0, 0]
         assert abs(f[0]) < 1e-12 * f[1] and f[1] > 0
         assert f[1] == pytest.approx(25.0 * np.exp((0.3 - y) / 0.08), rel=1e-12)
         mags.append(f[1])
     assert all(a > b for a, b in itertools.pairwise(mags))
     # the NaN padding row changes nothing
-    f1 = social_forces(pos, np.zeros((1, 1, 2)), np.zeros((1, 1, 2)), np.full((1, 1), 0.3),
-                       np.ones((1, 1), bool), cfg, walls=wall[:1]).wall
-    f2 = social_forces(pos, np.zeros((1, 1, 2)), np.zeros((1, 1, 2)), np.full((1, 1), 0.3),
-                       np.ones((1, 1), bool), cfg, walls=wall).wall
+    f1 = social_forces(
+        pos,
+        np.zeros((1, 1, 2)),
+        np.zeros((1, 1, 2)),
+        np.full((1, 1), 0.3),
+        np.ones((1, 1), bool),
+        cfg,
+        walls=wall[:1],
+    ).wall
+    f2 = social_forces(
+        pos,
+        np.zeros((1, 1, 2)),
+        np.zeros((1, 1, 2)),
+        np.full((1, 1), 0.3),
+        np.ones((1, 1), bool),
+        cfg,
+        walls=wall,
+    ).wall
     np.testing.assert_array_equal(f1, f2)
 
 
@@ -281,16 +313,26 @@ def test_wall_contact_body_force_and_friction_oppose_penetration_and_sliding():
     delta = 0.05
     pos = np.array([[[0.0, 0.3 - delta]]])
     vel = np.array([[[1.0, 0.0]]])
-    f = social_forces(pos, vel, np.zeros((1, 1, 2)), np.full((1, 1), 0.3), np.ones((1, 1), bool),
-                      walls=np.array([[-5.0, 0.0, 5.0, 0.0]])).wall[0, 0]
+    f = social_forces(
+        pos,
+        vel,
+        np.zeros((1, 1, 2)),
+        np.full((1, 1), 0.3),
+        np.ones((1, 1), bool),
+        walls=np.array([[-5.0, 0.0, 5.0, 0.0]]),
+    ).wall[0, 0]
     normal = 25.0 * (1 + delta / 0.08) + 1.2e5 / 80 * delta
     np.testing.assert_allclose(f, [-2.4e5 / 80 * delta * 1.0, normal], rtol=1e-12)
 
 
 # ----------------------------------------------------------------------------- walls are never crossed
 @settings(max_examples=25, deadline=None)
-@given(angle=st.floats(0.05, np.pi - 0.05), speed=st.floats(0.5, 2.0), radius=st.floats(0.2, 0.6),
-       start=st.floats(0.0, 2.0))
+@given(
+    angle=st.floats(0.05, np.pi - 0.05),
+    speed=st.floats(0.5, 2.0),
+    radius=st.floats(0.2, 0.6),
+    start=st.floats(0.0, 2.0),
+)
 def test_agent_walking_into_a_wall_never_crosses_it(angle, speed, radius, start):
     """Goal 3 m behind the wall y = 0: the centre stays above it and overlap stays shallow."""
     wall = np.array([[-50.0, 0.0, 50.0, 0.0]])
@@ -379,8 +421,20 @@ def test_speed_never_exceeds_max(seed, n):
     rng = np.random.default_rng(seed)
     pos, vel, pref, rad, vmax, act, walls, ep, ev, er, ea = _random_crowd(rng, 2, n, spread=1.0)
     vel = vel * 5.0  # even from an over-speed state
-    out = social_force_velocities(pos, vel, pref * 3, rad, vmax, act, DT, walls=walls, extra_pos=ep,
-                                  extra_vel=ev, extra_radius=er, extra_active=ea)
+    out = social_force_velocities(
+        pos,
+        vel,
+        pref * 3,
+        rad,
+        vmax,
+        act,
+        DT,
+        walls=walls,
+        extra_pos=ep,
+        extra_vel=ev,
+        extra_radius=er,
+        extra_active=ea,
+    )
     speed = np.linalg.norm(out, axis=-1)
     assert np.all(np.isfinite(out))
     assert np.all(speed <= vmax * (1 + 1e-12))
@@ -393,8 +447,21 @@ def test_vectorised_equals_loop_reference(seed):
     rng = np.random.default_rng(seed)
     pos, vel, pref, rad, vmax, act, walls, ep, ev, er, ea = _random_crowd(rng, 2, 5)
     cfg = dataclasses.replace(CFG, extra_responsibility=0.5, neighbor_dist_m=2.5)
-    got = social_force_velocities(pos, vel, pref, rad, vmax, act, DT, cfg, walls=walls, extra_pos=ep,
-                                  extra_vel=ev, extra_radius=er, extra_active=ea)
+    got = social_force_velocities(
+        pos,
+        vel,
+        pref,
+        rad,
+        vmax,
+        act,
+        DT,
+        cfg,
+        walls=walls,
+        extra_pos=ep,
+        extra_vel=ev,
+        extra_radius=er,
+        extra_active=ea,
+    )
     want = _ref_step(pos, vel, pref, rad, vmax, act, DT, cfg, walls, ep, ev, er, ea)
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-10)
 
@@ -405,8 +472,20 @@ def test_vectorised_equals_loop_reference_in_contact_with_coincident_centres():
     act[:] = True
     pos[0, 3] = pos[0, 2]  # same centre and same predicted centre -> fixed fallback directions
     vel[0, 3] = vel[0, 2]
-    got = social_force_velocities(pos, vel, pref, rad, vmax, act, DT, walls=walls, extra_pos=ep,
-                                  extra_vel=ev, extra_radius=er, extra_active=ea)
+    got = social_force_velocities(
+        pos,
+        vel,
+        pref,
+        rad,
+        vmax,
+        act,
+        DT,
+        walls=walls,
+        extra_pos=ep,
+        extra_vel=ev,
+        extra_radius=er,
+        extra_active=ea,
+    )
     want = _ref_step(pos, vel, pref, rad, vmax, act, DT, CFG, walls, ep, ev, er, ea)
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-10)
     assert np.all(np.isfinite(got))
@@ -418,10 +497,18 @@ def test_batched_equals_separate_runs():
     kw = {"walls": walls, "extra_pos": ep, "extra_vel": ev, "extra_radius": er, "extra_active": ea}
     batched = social_force_velocities(pos, vel, pref, rad, vmax, act, DT, **kw)
     for b in range(4):
-        one = {k: v[b:b + 1] for k, v in kw.items()}
-        single = social_force_velocities(pos[b:b + 1], vel[b:b + 1], pref[b:b + 1], rad[b:b + 1],
-                                         vmax[b:b + 1], act[b:b + 1], DT, **one)
-        np.testing.assert_allclose(batched[b:b + 1], single, rtol=0, atol=1e-12)
+        one = {k: v[b : b + 1] for k, v in kw.items()}
+        single = social_force_velocities(
+            pos[b : b + 1],
+            vel[b : b + 1],
+            pref[b : b + 1],
+            rad[b : b + 1],
+            vmax[b : b + 1],
+            act[b : b + 1],
+            DT,
+            **one,
+        )
+        np.testing.assert_allclose(batched[b : b + 1], single, rtol=0, atol=1e-12)
 
 
 def test_inactive_agents_get_zero_and_do_not_influence_others():
@@ -433,22 +520,48 @@ def test_inactive_agents_get_zero_and_do_not_influence_others():
     pad = lambda a, fill: np.concatenate([a, np.full((2, 3) + a.shape[2:], fill)], axis=1)
     pos2 = pad(pos, np.nan)
     pos2[:, 5:] = pos[:, :3] + 0.01  # or overlapping positions: must still be ignored
-    out = social_force_velocities(pos2, pad(vel, np.nan), pad(pref, np.nan), pad(rad, 0.5), pad(vmax, 1.0),
-                                  pad(act, False), DT, walls=walls)
+    out = social_force_velocities(
+        pos2,
+        pad(vel, np.nan),
+        pad(pref, np.nan),
+        pad(rad, 0.5),
+        pad(vmax, 1.0),
+        pad(act, False),
+        DT,
+        walls=walls,
+    )
     np.testing.assert_array_equal(out[:, 5:], 0.0)
     np.testing.assert_allclose(out[:, :5], base, rtol=0, atol=1e-12)
     # an inactive extra agent (the robot when the episode is done) is ignored too
-    out_x = social_force_velocities(pos, vel, pref, rad, vmax, act, DT, walls=walls, extra_pos=pos[:, :1],
-                                    extra_vel=vel[:, :1], extra_radius=rad[:, :1],
-                                    extra_active=np.zeros((2, 1), bool))
+    out_x = social_force_velocities(
+        pos,
+        vel,
+        pref,
+        rad,
+        vmax,
+        act,
+        DT,
+        walls=walls,
+        extra_pos=pos[:, :1],
+        extra_vel=vel[:, :1],
+        extra_radius=rad[:, :1],
+        extra_active=np.zeros((2, 1), bool),
+    )
     np.testing.assert_allclose(out_x, base, rtol=0, atol=1e-12)
 
 
 def test_visible_robot_pushes_humans_and_responsibility_scales_it():
     pos = np.array([[[0.0, 0.0]]])
     robot = np.array([[[0.8, 0.0]]])
-    args = (pos, np.zeros((1, 1, 2)), np.zeros((1, 1, 2)), np.full((1, 1), 0.3), np.ones((1, 1)),
-            np.ones((1, 1), bool), DT)
+    args = (
+        pos,
+        np.zeros((1, 1, 2)),
+        np.zeros((1, 1, 2)),
+        np.full((1, 1), 0.3),
+        np.ones((1, 1)),
+        np.ones((1, 1), bool),
+        DT,
+    )
     kw = {"extra_pos": robot, "extra_vel": np.zeros((1, 1, 2)), "extra_radius": np.full((1, 1), 0.3)}
     alone = social_force_velocities(*args)
     pushed = social_force_velocities(*args, **kw)
@@ -462,8 +575,9 @@ def test_deterministic():
     data = _random_crowd(rng, 3, 7)
     pos, vel, pref, rad, vmax, act, walls, ep, *_ = data
     a = social_force_velocities(pos, vel, pref, rad, vmax, act, DT, walls=walls, extra_pos=ep)
-    b = social_force_velocities(pos.copy(), vel.copy(), pref.copy(), rad, vmax, act, DT, walls=walls,
-                                extra_pos=ep.copy())
+    b = social_force_velocities(
+        pos.copy(), vel.copy(), pref.copy(), rad, vmax, act, DT, walls=walls, extra_pos=ep.copy()
+    )
     np.testing.assert_array_equal(a, b)
 
 
@@ -493,6 +607,7 @@ def test_singular_newton_matrix_falls_back_to_the_symmetrised_one(monkeypatch):
 @pytest.mark.parametrize("B,N", [(2, 0), (0, 3)])
 def test_empty_batches(B, N):
     z, one = np.zeros((B, N, 2)), np.ones((B, N))
-    out = social_force_velocities(z, z, z, one, one, one > 0, DT, walls=np.zeros((1, 4)),
-                                  extra_pos=np.zeros((B, 1, 2)))
+    out = social_force_velocities(
+        z, z, z, one, one, one > 0, DT, walls=np.zeros((1, 4)), extra_pos=np.zeros((B, 1, 2))
+    )
     assert out.shape == (B, N, 2)

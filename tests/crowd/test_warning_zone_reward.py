@@ -39,7 +39,12 @@ def test_gap_hand_cases(robot, expected_gap):
         p = np.array(robot)
         expected_gap = abs(p[0] * edge[1] - p[1] * edge[0]) - 0.3  # perpendicular distance to the ray
     gap = warning_zone_gap(
-        np.array([robot]), np.array([0.3]), np.zeros((1, 1, 2)), np.array([[[1.0, 0.0]]]), np.array([[0.3]]), CFG
+        np.array([robot]),
+        np.array([0.3]),
+        np.zeros((1, 1, 2)),
+        np.array([[[1.0, 0.0]]]),
+        np.array([[0.3]]),
+        CFG,
     )
     assert gap.shape == (1, 1)
     assert gap[0, 0] == pytest.approx(expected_gap, abs=1e-9)
@@ -47,7 +52,12 @@ def test_gap_hand_cases(robot, expected_gap):
 
 def test_standing_human_zone_is_body_circle():
     gap = warning_zone_gap(
-        np.array([[0.0, 0.5]]), np.array([0.3]), np.zeros((1, 1, 2)), np.zeros((1, 1, 2)), np.array([[0.3]]), CFG
+        np.array([[0.0, 0.5]]),
+        np.array([0.3]),
+        np.zeros((1, 1, 2)),
+        np.zeros((1, 1, 2)),
+        np.array([[0.3]]),
+        CFG,
     )
     assert gap[0, 0] == pytest.approx(0.5 - 0.3 - 0.3)
 

@@ -1,6 +1,5 @@
 """The batched crowd world: collisions along a step, outcomes, kinematics, lookahead, batching, groups."""
 
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -33,9 +32,17 @@ def _episode(humans=(), walls=None, start=(0.0, -1.0), goal=(0.0, 8.0), time_lim
     n = len(humans)
     arr = lambda i, shape: np.array([h[i] for h in humans], dtype=float).reshape(shape)
     return Episode(
-        scenario="test", seed=0, robot_start=np.array(start, float), robot_goal=np.array(goal, float),
-        time_limit_s=time_limit, human_pos=arr(0, (n, 2)), human_goal=arr(1, (n, 2)), human_radius=arr(2, (n,)),
-        human_v_pref=arr(3, (n,)), human_group=np.arange(n), human_offset=np.zeros((n, 2)),
+        scenario="test",
+        seed=0,
+        robot_start=np.array(start, float),
+        robot_goal=np.array(goal, float),
+        time_limit_s=time_limit,
+        human_pos=arr(0, (n, 2)),
+        human_goal=arr(1, (n, 2)),
+        human_radius=arr(2, (n,)),
+        human_v_pref=arr(3, (n,)),
+        human_group=np.arange(n),
+        human_offset=np.zeros((n, 2)),
         walls=np.zeros((0, 4)) if walls is None else np.asarray(walls, float),
     )
 
@@ -52,9 +59,16 @@ def _towards_goal(state, speed):
 def _transition_one(robot_from, robot_to, human_at, walls=None):
     walls = np.zeros((0, 4)) if walls is None else walls
     return transition(
-        FAST, robot_pos=np.array(robot_from, float), robot_new=np.array(robot_to, float),
-        robot_goal=np.array([0.0, 8.0]), human_pos=np.array([human_at], float), human_new=np.array([human_at], float),
-        human_vel=np.zeros((1, 2)), human_radius=np.array([0.3]), human_active=np.array([True]), walls=walls,
+        FAST,
+        robot_pos=np.array(robot_from, float),
+        robot_new=np.array(robot_to, float),
+        robot_goal=np.array([0.0, 8.0]),
+        human_pos=np.array([human_at], float),
+        human_new=np.array([human_at], float),
+        human_vel=np.zeros((1, 2)),
+        human_radius=np.array([0.3]),
+        human_active=np.array([True]),
+        walls=walls,
     )
 
 
@@ -111,7 +125,9 @@ def test_goal_reached_on_empty_scenario():
     np.testing.assert_allclose(traj.robot_pos[-1, 0], [0.0, 7.75], atol=1e-9)
     last = int(traj.steps[0]) - 1
     assert traj.reward[last, 0] == pytest.approx(cfg.reward.goal_reward + cfg.reward.route_gain * 0.25)
-    assert traj.reward[last - 1, 0] == pytest.approx(cfg.reward.route_gain * 0.25)  # not reached one step earlier
+    assert traj.reward[last - 1, 0] == pytest.approx(
+        cfg.reward.route_gain * 0.25
+    )  # not reached one step earlier
     assert traj.path_length[0] == pytest.approx(15.75)
 
 
@@ -134,8 +150,11 @@ def test_timeout_at_the_time_limit():
 def test_timeout_never_exceeds_the_limit(limit):
     # the episode ends at the last step end within the limit, also when the limit is not a multiple of dt
     cfg = WorldConfig()
-    traj = rollout(cfg, [make_episode(ScenarioConfig("empty", time_limit_s=limit), 0)],
-                   lambda cfg, state: np.zeros((state.batch_size, 2)))
+    traj = rollout(
+        cfg,
+        [make_episode(ScenarioConfig("empty", time_limit_s=limit), 0)],
+        lambda cfg, state: np.zeros((state.batch_size, 2)),
+    )
     assert traj.outcome[0] == TIMEOUT
     assert limit - cfg.dt_s < traj.time_s[0] <= limit + 1e-9
 
@@ -219,7 +238,8 @@ def _constant_velocity_state(cfg):
     The first crosses just ahead of the robot so that some actions collide and some enter its warning zone."""
     ep = _episode(
         [((-0.5, -7.4), (30.0, -7.4), 0.3, 1.0), ((10.0, 6.0), (-30.0, 6.0), 0.4, 1.2)],
-        start=(0.0, -8.0), goal=(0.0, 8.0),
+        start=(0.0, -8.0),
+        goal=(0.0, 8.0),
     )
     state = reset(cfg, [ep])
     state.human_vel[0] = [[1.0, 0.0], [-1.2, 0.0]]
@@ -286,8 +306,11 @@ def test_visible_robot_is_avoided_by_humans():
 
 def _mixed_batch():
     return [
-        make_episode("grouped-10", 1), make_episode("grouped-15", 2), make_episode("corridor", 3),
-        make_episode("empty", 4), make_episode("circle-crossing", 5),
+        make_episode("grouped-10", 1),
+        make_episode("grouped-15", 2),
+        make_episode("corridor", 3),
+        make_episode("empty", 4),
+        make_episode("circle-crossing", 5),
     ]
 
 
@@ -324,7 +347,10 @@ def _formation_deviation(state) -> np.ndarray:
             if m.sum() < 2:
                 continue
             centre = (state.human_pos[b, m] - state.human_offset[b, m]).mean(axis=0)
-            out[b] = max(out[b], np.linalg.norm(state.human_pos[b, m] - centre - state.human_offset[b, m], axis=1).max())
+            out[b] = max(
+                out[b],
+                np.linalg.norm(state.human_pos[b, m] - centre - state.human_offset[b, m], axis=1).max(),
+            )
     return out
 
 
@@ -333,9 +359,16 @@ def _group_episode(displace):
     pos = np.array([-8.0, 3.0]) + offsets
     pos[0] += displace
     return Episode(
-        scenario="test", seed=0, robot_start=np.array([0.0, -8.0]), robot_goal=np.array([0.0, 8.0]),
-        time_limit_s=40.0, human_pos=pos, human_goal=np.array([8.0, 3.0]) + offsets,
-        human_radius=np.full(3, 0.25), human_v_pref=np.full(3, 1.0), human_group=np.zeros(3, int),
+        scenario="test",
+        seed=0,
+        robot_start=np.array([0.0, -8.0]),
+        robot_goal=np.array([0.0, 8.0]),
+        time_limit_s=40.0,
+        human_pos=pos,
+        human_goal=np.array([8.0, 3.0]) + offsets,
+        human_radius=np.full(3, 0.25),
+        human_v_pref=np.full(3, 1.0),
+        human_group=np.zeros(3, int),
         human_offset=offsets,
     )
 
@@ -385,7 +418,11 @@ def test_grouped_scenario_groups_stay_near_their_slots():
 @pytest.mark.parametrize("kinematics", ["holonomic", "unicycle"])
 def test_every_rollout_ends_in_success_collision_or_timeout(kinematics):
     cfg = WorldConfig(robot=RobotConfig(kinematics=kinematics))
-    eps = [make_episode(name, s) for name in ("grouped-10", "corridor", "circle-crossing", "empty") for s in range(3)]
+    eps = [
+        make_episode(name, s)
+        for name in ("grouped-10", "corridor", "circle-crossing", "empty")
+        for s in range(3)
+    ]
     eps.append(make_episode(ScenarioConfig("grouped-15", time_limit_s=5.0), 0))
     for policy in (GoalSeeker(), OrcaRobot(), SocialForceRobot()):
         traj = rollout(cfg, eps, policy)

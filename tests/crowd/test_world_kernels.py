@@ -17,7 +17,9 @@ def preferred_velocity_reference(cfg: WorldConfig, state) -> np.ndarray:
     speed = np.minimum(state.human_v_pref, dist / cfg.dt_s)
     pref = to_goal / np.maximum(dist, 1e-9)[..., None] * speed[..., None]
     if cfg.cohesion_gain_hz > 0 and state.human_pos.shape[1] > 1:
-        same = (state.human_group[:, :, None] == state.human_group[:, None, :]) & state.human_active[:, None, :]
+        same = (state.human_group[:, :, None] == state.human_group[:, None, :]) & state.human_active[
+            :, None, :
+        ]
         count = same.sum(-1, keepdims=True)
         centre = np.einsum("bij,bjk->bik", same.astype(float), state.human_pos - state.human_offset)
         slot = centre / np.maximum(count, 1) + state.human_offset
@@ -42,8 +44,9 @@ def mixed_state(seed: int):
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_preferred_velocity_kernel_equals_the_numpy_formula(seed):
     cfg, state, _ = mixed_state(seed)
-    np.testing.assert_allclose(human_preferred_velocity(cfg, state), preferred_velocity_reference(cfg, state),
-                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        human_preferred_velocity(cfg, state), preferred_velocity_reference(cfg, state), rtol=0, atol=1e-12
+    )
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
@@ -57,15 +60,40 @@ def test_transition_kernel_equals_world_transition(seed):
         r_new = state.robot_pos + rng.uniform(-scale, scale, (B, 2))
         # aim some moves straight at a human so collisions occur
         r_new[::2] = state.human_pos[::2, 0] + rng.uniform(-0.2, 0.2, (len(r_new[::2]), 2))
-        ref = transition(cfg, robot_pos=state.robot_pos, robot_new=r_new, robot_goal=state.robot_goal,
-                         human_pos=state.human_pos, human_new=h_new, human_vel=h_vel,
-                         human_radius=state.human_radius, human_active=state.human_active, walls=state.walls)
+        ref = transition(
+            cfg,
+            robot_pos=state.robot_pos,
+            robot_new=r_new,
+            robot_goal=state.robot_goal,
+            human_pos=state.human_pos,
+            human_new=h_new,
+            human_vel=h_vel,
+            human_radius=state.human_radius,
+            human_active=state.human_active,
+            walls=state.walls,
+        )
         out = [np.empty(B), np.empty(B), np.empty(B, bool), np.empty(B, bool), np.empty(B), np.empty(B)]
         wz = cfg.warning_zone
-        transition_kernel(state.robot_pos, r_new, state.robot_goal, state.human_pos, h_new, h_vel,
-                          state.human_radius, state.human_active, state.walls, cfg.robot.radius_m,
-                          cfg.goal_radius_m, wz.t_step_s, wz.k_step, wz.min_extent_m, wz.angle_wide_rad,
-                          wz.angle_decay_spm, wz.angle_narrow_rad, *out)
+        transition_kernel(
+            state.robot_pos,
+            r_new,
+            state.robot_goal,
+            state.human_pos,
+            h_new,
+            h_vel,
+            state.human_radius,
+            state.human_active,
+            state.walls,
+            cfg.robot.radius_m,
+            cfg.goal_radius_m,
+            wz.t_step_s,
+            wz.k_step,
+            wz.min_extent_m,
+            wz.angle_wide_rad,
+            wz.angle_decay_spm,
+            wz.angle_narrow_rad,
+            *out,
+        )
         min_gap, min_wz, collided, reached, d_before, d_after = out
         np.testing.assert_allclose(min_gap, ref.min_gap, rtol=0, atol=1e-12)
         np.testing.assert_allclose(min_wz, ref.min_wz_gap, rtol=0, atol=1e-12)

@@ -21,8 +21,20 @@ from mesa_deploy.policy.baselines import GoalSeeker
 DT = 0.25
 
 
-def make_traj(pos, *, theta=None, vel=None, min_gap=None, wz=None, reward=None, outcome=SUCCESS,
-              start=None, goal=None, disc=0.9, seed=0):
+def make_traj(
+    pos,
+    *,
+    theta=None,
+    vel=None,
+    min_gap=None,
+    wz=None,
+    reward=None,
+    outcome=SUCCESS,
+    start=None,
+    goal=None,
+    disc=0.9,
+    seed=0,
+):
     """One-episode Trajectory from robot positions p_0..p_n (n steps); other records default to benign."""
     pos = np.asarray(pos, float)
     n = len(pos) - 1
@@ -35,14 +47,27 @@ def make_traj(pos, *, theta=None, vel=None, min_gap=None, wz=None, reward=None, 
     goal = pos[-1] if goal is None else np.asarray(goal, float)
     col = lambda x, default: np.asarray(default if x is None else x, float)[:, None]
     return Trajectory(
-        dt_s=DT, robot_pos=pos[:, None], robot_vel=np.asarray(vel, float)[:, None],
-        robot_theta=np.asarray(theta, float)[:, None], human_pos=np.zeros((n + 1, 1, 1, 2)),
-        human_vel=np.zeros((n + 1, 1, 1, 2)), human_radius=np.full((1, 1), 0.3),
-        human_active=np.ones((1, 1), bool), human_group=np.zeros((1, 1), int), robot_start=start[None],
-        robot_goal=goal[None], walls=np.zeros((1, 0, 4)), alive=np.ones((n, 1), bool),
-        reward=col(reward, np.zeros(n)), min_gap=col(min_gap, np.full(n, 5.0)),
-        min_wz_gap=col(wz, np.full(n, 5.0)), path_increment=inc[:, None], outcome=np.array([outcome]),
-        time_s=np.array([n * DT]), seeds=np.array([seed]), step_discount=disc,
+        dt_s=DT,
+        robot_pos=pos[:, None],
+        robot_vel=np.asarray(vel, float)[:, None],
+        robot_theta=np.asarray(theta, float)[:, None],
+        human_pos=np.zeros((n + 1, 1, 1, 2)),
+        human_vel=np.zeros((n + 1, 1, 1, 2)),
+        human_radius=np.full((1, 1), 0.3),
+        human_active=np.ones((1, 1), bool),
+        human_group=np.zeros((1, 1), int),
+        robot_start=start[None],
+        robot_goal=goal[None],
+        walls=np.zeros((1, 0, 4)),
+        alive=np.ones((n, 1), bool),
+        reward=col(reward, np.zeros(n)),
+        min_gap=col(min_gap, np.full(n, 5.0)),
+        min_wz_gap=col(wz, np.full(n, 5.0)),
+        path_increment=inc[:, None],
+        outcome=np.array([outcome]),
+        time_s=np.array([n * DT]),
+        seeds=np.array([seed]),
+        step_discount=disc,
     )
 
 
@@ -100,8 +125,10 @@ def test_path_irregularity_counts_only_unnecessary_turning():
 
 
 def test_safety_metrics_count_steps():
-    m = one(make_traj(straight(4), min_gap=[1.0, 0.15, 0.5, 0.25], wz=[0.1, -0.2, 0.0, 0.3]),
-            cfg=MetricConfig(discomfort_dist_m=0.2))
+    m = one(
+        make_traj(straight(4), min_gap=[1.0, 0.15, 0.5, 0.25], wz=[0.1, -0.2, 0.0, 0.3]),
+        cfg=MetricConfig(discomfort_dist_m=0.2),
+    )
     assert m["min_gap_m"] == pytest.approx(0.15)
     assert m["discomfort_steps"] == 1 and m["discomfort_freq"] == pytest.approx(0.25)
     assert m["wz_steps"] == 2 and m["wz_freq"] == pytest.approx(0.5)  # k_wz ≤ 0 intrudes
@@ -202,18 +229,34 @@ def test_vectorised_metrics_equal_a_plain_loop_and_ignore_padding(lengths, seed)
         rew[n:, b] = 0.0
     inc = np.hypot(*np.diff(pos, axis=0).transpose(2, 0, 1)) * alive
     tr = Trajectory(
-        dt_s=DT, robot_pos=pos, robot_vel=vel, robot_theta=theta, human_pos=np.zeros((T + 1, B, 1, 2)),
-        human_vel=np.zeros((T + 1, B, 1, 2)), human_radius=np.full((B, 1), 0.3), human_active=np.ones((B, 1), bool),
-        human_group=np.zeros((B, 1), int), robot_start=start, robot_goal=goal, walls=np.zeros((B, 0, 4)),
-        alive=alive, reward=rew, min_gap=np.where(alive, gap, 99.0), min_wz_gap=np.where(alive, wz, 99.0),
-        path_increment=inc, outcome=np.full(B, SUCCESS), time_s=np.array(lengths) * DT, seeds=np.arange(B),
+        dt_s=DT,
+        robot_pos=pos,
+        robot_vel=vel,
+        robot_theta=theta,
+        human_pos=np.zeros((T + 1, B, 1, 2)),
+        human_vel=np.zeros((T + 1, B, 1, 2)),
+        human_radius=np.full((B, 1), 0.3),
+        human_active=np.ones((B, 1), bool),
+        human_group=np.zeros((B, 1), int),
+        robot_start=start,
+        robot_goal=goal,
+        walls=np.zeros((B, 0, 4)),
+        alive=alive,
+        reward=rew,
+        min_gap=np.where(alive, gap, 99.0),
+        min_wz_gap=np.where(alive, wz, 99.0),
+        path_increment=inc,
+        outcome=np.full(B, SUCCESS),
+        time_s=np.array(lengths) * DT,
+        seeds=np.arange(B),
         step_discount=0.9,
     )
     cfg = MetricConfig()
     got = episode_metrics(tr, cfg)
     for b, n in enumerate(lengths):
-        ref = reference_metrics(pos[:, b], vel[:, b], theta[:, b], gap[:n, b], wz[:n, b], rew[:n, b], start[b],
-                                goal[b], 0.9, cfg)
+        ref = reference_metrics(
+            pos[:, b], vel[:, b], theta[:, b], gap[:n, b], wz[:n, b], rew[:n, b], start[b], goal[b], 0.9, cfg
+        )
         for k, v in ref.items():
             assert got[k][b] == pytest.approx(v, rel=1e-9, abs=1e-9, nan_ok=True), (k, b)
 

@@ -33,8 +33,12 @@ def models(tmp_path_factory):
     root = tmp_path_factory.mktemp("models")
     for name, folder, rdim in [("mesa", "mesa", 5), ("sarl", "sarl-circle", 5), ("mesa", "mesa-tb3", 6)]:
         torch.manual_seed(3)
-        save_checkpoint(root / folder / "best.pt", make_network(name, robot_dim=rdim), policy_name=name,
-                        config={"train": {"scenario": {"name": "grouped-10"}}, "rl_episode": 0})
+        save_checkpoint(
+            root / folder / "best.pt",
+            make_network(name, robot_dim=rdim),
+            policy_name=name,
+            config={"train": {"scenario": {"name": "grouped-10"}}, "rl_episode": 0},
+        )
     return root
 
 
@@ -67,8 +71,10 @@ def test_chunking_does_not_change_any_number(models):
 @pytest.mark.slow
 def test_process_pool_equals_serial(models):
     s = spec(models, methods=("orca", "mesa"), episodes=4)
-    assert_same(evaluate(s, backend="serial", chunk_size=4, progress=False).columns,
-                evaluate(s, backend="process", workers=2, chunk_size=1, progress=False).columns)
+    assert_same(
+        evaluate(s, backend="serial", chunk_size=4, progress=False).columns,
+        evaluate(s, backend="process", workers=2, chunk_size=1, progress=False).columns,
+    )
 
 
 @pytest.mark.slow
@@ -98,7 +104,9 @@ def test_episodewise_lookahead_scores_match_the_batched_value_policy(models):
     np.testing.assert_allclose(ours.scores, theirs.scores, rtol=1e-5, atol=1e-6)
     # head mode: one pass of the policy head per episode
     head = build_policy(MethodSpec("mesa_head", str(models / "mesa" / "best.pt")), cfg)
-    np.testing.assert_array_equal(head.select(cfg, state), ValuePolicy(pol.network, pol.space, mode="head").select(cfg, state))
+    np.testing.assert_array_equal(
+        head.select(cfg, state), ValuePolicy(pol.network, pol.space, mode="head").select(cfg, state)
+    )
 
 
 def test_alive_only_hands_the_policy_running_episodes_only():
@@ -153,7 +161,13 @@ def test_fingerprint_follows_the_code_that_computes_the_results(models, tmp_path
     changes the code hash, and the code hash changes the fingerprint; other files do not count."""
     from mesa_deploy.evaluate import runner
 
-    for rel in ("config.py", "crowd/world.py", "policy/networks/bigru.py", "learn/config.py", "learn/trainer.py"):
+    for rel in (
+        "config.py",
+        "crowd/world.py",
+        "policy/networks/bigru.py",
+        "learn/config.py",
+        "learn/trainer.py",
+    ):
         (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / rel).write_text(f"# {rel}\n")
     first = runner.code_sha256(tmp_path)
@@ -184,8 +198,23 @@ def test_results_round_trip_bit_exact(models, tmp_path):
 def test_eval_cli_writes_csv_and_json(models, tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(sys, "argv", ["mesa-deploy", "eval"])
     out = tmp_path / "ev"
-    rc = main(["eval", "--scenario", "circle-crossing", "--policies", "orca,sarl,goal_seeker", "--episodes", "3",
-               "--backend", "serial", "--models", str(models), "--out", str(out)])
+    rc = main(
+        [
+            "eval",
+            "--scenario",
+            "circle-crossing",
+            "--policies",
+            "orca,sarl,goal_seeker",
+            "--episodes",
+            "3",
+            "--backend",
+            "serial",
+            "--models",
+            str(models),
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 0
     rows = list(csv.DictReader((out / "episodes.csv").open()))
     assert [r["method"] for r in rows] == ["orca"] * 3 + ["sarl"] * 3 + ["goal_seeker"] * 3

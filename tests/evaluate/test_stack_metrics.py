@@ -164,7 +164,9 @@ def test_contacts_say_who_moved_into_whom():
     for k in range(12):
         t = 0.1 * k
         m.truth_pose(round(t * 1e9), np.array([0.0, 0.0, 0.0]))
-        m.truth_humans(round(t * 1e9), np.array([[-0.8 + 0.6 * t, 0.0]]), np.array([[0.6, 0.0]]), np.array([0.25]))
+        m.truth_humans(
+            round(t * 1e9), np.array([[-0.8 + 0.6 * t, 0.0]]), np.array([[0.6, 0.0]]), np.array([0.25])
+        )
     r = m.finish(0, 0, "success", 0.8, 1, 0)
     assert (r.contacts_robot, r.contacts_human) == (0, 1) and r.min_gap_m < 0
     assert math.isclose(r.contact_speeds[0][1], 0.6)
@@ -174,8 +176,12 @@ def test_contacts_say_who_moved_into_whom():
 def test_recall_over_visible_humans_leaves_out_a_human_behind_a_wall():
     d = np.zeros((100, 100), np.int8)  # 5 m x 5 m, a wall across x = 2.0-2.1 m
     d[:, 40:42] = 100
-    scene = MeterScene(OccupancyMap(data=d, resolution_m=0.05, source="wall"), np.radians(np.arange(360.0)), 5.6,
-                       (0.0, 0.0, 0.0))
+    scene = MeterScene(
+        OccupancyMap(data=d, resolution_m=0.05, source="wall"),
+        np.radians(np.arange(360.0)),
+        5.6,
+        (0.0, 0.0, 0.0),
+    )
     m = EpisodeMeter(scene=scene)
     m.truth_pose(1, np.array([1.0, 2.5, 0.0]))
     humans = np.array([[1.0, 1.5], [3.0, 2.5]])  # one in the open, one behind the wall

@@ -47,8 +47,10 @@ def test_wilcoxon_exact_p_by_sign_flips():
     r = paired_test(a, b, "continuous")
     ranks = sps.rankdata(np.abs(d))
     w_obs = min(ranks[d > 0].sum(), ranks[d < 0].sum())
-    flips = [min(ranks[np.array(s) > 0].sum(), ranks[np.array(s) < 0].sum())
-             for s in itertools.product([1, -1], repeat=len(d))]
+    flips = [
+        min(ranks[np.array(s) > 0].sum(), ranks[np.array(s) < 0].sum())
+        for s in itertools.product([1, -1], repeat=len(d))
+    ]
     assert r.statistic == w_obs
     assert r.p == pytest.approx(np.mean(np.array(flips) <= w_obs))
     assert r.test == "wilcoxon" and r.n_pairs == 6 and r.effect == pytest.approx(np.median(d))
@@ -87,10 +89,17 @@ def test_holm_hand_computed():
 def _cols(seed, success, time_s):
     n = len(seed)
     z = np.zeros(n)
-    return {"seed": np.array(seed), "success": np.array(success), "collision": 1 - np.array(success),
-            "timeout": z.astype(int), "time_s": np.array(time_s, float), "discounted_return": np.array(time_s, float),
-            "path_length_m": np.array(time_s, float), "min_gap_m": np.array(time_s, float),
-            "deviation_m": np.array(time_s, float)}
+    return {
+        "seed": np.array(seed),
+        "success": np.array(success),
+        "collision": 1 - np.array(success),
+        "timeout": z.astype(int),
+        "time_s": np.array(time_s, float),
+        "discounted_return": np.array(time_s, float),
+        "path_length_m": np.array(time_s, float),
+        "min_gap_m": np.array(time_s, float),
+        "deviation_m": np.array(time_s, float),
+    }
 
 
 def test_compare_pairs_by_seed_and_restricts_success_metrics():

@@ -80,15 +80,28 @@ def test_n_step_refuses_cut_off_episodes():
         n_step_transitions(c, 3, 0.9)
 
 
-TINY = {"il_episodes": 6, "il_epochs": 2, "il_batch_size": 50, "rl_episodes": 8, "rl_warmup_episodes": 0,
-            "updates_per_episode": 1, "parallel_episodes": 4, "val_episodes": 3, "val_interval_episodes": 4,
-            "checkpoint_interval_episodes": 4, "target_update_episodes": 4, "memory_capacity": 5000, "threads": 1}
+TINY = {
+    "il_episodes": 6,
+    "il_epochs": 2,
+    "il_batch_size": 50,
+    "rl_episodes": 8,
+    "rl_warmup_episodes": 0,
+    "updates_per_episode": 1,
+    "parallel_episodes": 4,
+    "val_episodes": 3,
+    "val_interval_episodes": 4,
+    "checkpoint_interval_episodes": 4,
+    "target_update_episodes": 4,
+    "memory_capacity": 5000,
+    "threads": 1,
+}
 
 
 @pytest.mark.parametrize("policy", ["mesa", "sarl", "lstm_rl", "cadrl", "cam_rl"])
 def test_tiny_training_run_of_every_policy(tmp_path, policy):
-    cfg = TrainConfig(policy=policy, scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3),
-                      **TINY)
+    cfg = TrainConfig(
+        policy=policy, scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3), **TINY
+    )
     out = Trainer(cfg, tmp_path).run()
     with open(out / "log.csv", newline="") as f:
         rows = list(csv.DictReader(f))
@@ -101,8 +114,10 @@ def test_tiny_training_run_of_every_policy(tmp_path, policy):
 
 
 def test_imitation_lowers_the_value_loss(tmp_path):
-    cfg = TrainConfig(scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3),
-                      **{**TINY, "il_episodes": 20, "il_epochs": 8, "rl_episodes": 0})
+    cfg = TrainConfig(
+        scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3),
+        **{**TINY, "il_episodes": 20, "il_epochs": 8, "rl_episodes": 0},
+    )
     Trainer(cfg, tmp_path).run()
     with open(tmp_path / "log.csv", newline="") as f:
         il = [float(r["value_loss"]) for r in csv.DictReader(f) if r["phase"] == "il"]
@@ -110,8 +125,10 @@ def test_imitation_lowers_the_value_loss(tmp_path):
 
 
 def test_keep_validated_saves_every_validated_state(tmp_path):
-    cfg = TrainConfig(scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3),
-                      **{**TINY, "keep_validated": True})
+    cfg = TrainConfig(
+        scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3),
+        **{**TINY, "keep_validated": True},
+    )
     out = Trainer(cfg, tmp_path).run()
     saved = sorted(p.name for p in out.glob("val_*.pt"))
     assert saved == ["val_00004.pt", "val_00008.pt"]
@@ -126,16 +143,23 @@ def test_select_scores_checkpoints_with_the_paper_reward(tmp_path, capsys):
     from mesa_deploy.learn.select import score
 
     world = TrainConfig().world
-    cfg = TrainConfig(scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3),
-                      world=dataclasses.replace(world, reward=dataclasses.replace(world.reward, route_gain=1.0)),
-                      **{**TINY, "rl_episodes": 4})
+    cfg = TrainConfig(
+        scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3),
+        world=dataclasses.replace(world, reward=dataclasses.replace(world.reward, route_gain=1.0)),
+        **{**TINY, "rl_episodes": 4},
+    )
     out = Trainer(cfg, tmp_path).run()
     row = score(str(out / "last.pt"), 3)
     paper = validate(world, dataclasses.replace(cfg, world=world), load_checkpoint(out / "last.pt")[0], n=3)
     assert {k: row[k] for k in paper} == pytest.approx(paper, nan_ok=True)  # scored with the paper's reward
     trained = validate(cfg.world, cfg, load_checkpoint(out / "last.pt")[0], n=3)
     assert trained["val_return"] != pytest.approx(row["val_return"])  # ... not with the run's own
-    assert select_main([str(out / "last.pt"), "--episodes", "3", "--workers", "1", "--json", str(tmp_path / "s.json")]) == 0
+    assert (
+        select_main(
+            [str(out / "last.pt"), "--episodes", "3", "--workers", "1", "--json", str(tmp_path / "s.json")]
+        )
+        == 0
+    )
     assert "last.pt" in capsys.readouterr().out and (tmp_path / "s.json").exists()
     with pytest.raises(SystemExit):
         select_main([str(tmp_path / "missing.pt")])
@@ -146,14 +170,33 @@ def test_model_card_ships_the_chosen_file_with_its_figures(tmp_path):
 
     from mesa_deploy.learn.model_card import write_card
 
-    cfg = TrainConfig(scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3),
-                      **{**TINY, "keep_validated": True})
+    cfg = TrainConfig(
+        scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3),
+        **{**TINY, "keep_validated": True},
+    )
     out = Trainer(cfg, tmp_path / "run").run()
-    sel = [{"checkpoint": "run/val_00004.pt", "rl_episode": 4, "episodes": 500, "val_sr": 0.987, "val_cr": 0.011,
-            "val_to": 0.002, "val_time_s": 19.5, "val_return": 1.4}]
+    sel = [
+        {
+            "checkpoint": "run/val_00004.pt",
+            "rl_episode": 4,
+            "episodes": 500,
+            "val_sr": 0.987,
+            "val_cr": 0.011,
+            "val_to": 0.002,
+            "val_time_s": 19.5,
+            "val_return": 1.4,
+        }
+    ]
     (tmp_path / "sel.json").write_text(json.dumps(sel))
-    dst = write_card(out, "tiny", "a note", tmp_path / "models", checkpoint=out / "val_00004.pt",
-                     chosen_by="the highest SR on 500 episodes", selection=tmp_path / "sel.json")
+    dst = write_card(
+        out,
+        "tiny",
+        "a note",
+        tmp_path / "models",
+        checkpoint=out / "val_00004.pt",
+        chosen_by="the highest SR on 500 episodes",
+        selection=tmp_path / "sel.json",
+    )
     card = (dst / "README.md").read_text()
     _, shipped = load_checkpoint(dst / "best.pt")
     _, chosen = load_checkpoint(out / "val_00004.pt")
@@ -171,10 +214,14 @@ def test_tb3_preset_trains(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("extra", [{}, {"rl_demo_fraction": 0.5, "explore_top_k": 3, "epsilon_start": 0.5, "rl_n_step": 4}])
+@pytest.mark.parametrize(
+    "extra", [{}, {"rl_demo_fraction": 0.5, "explore_top_k": 3, "epsilon_start": 0.5, "rl_n_step": 4}]
+)
 def test_killed_run_resumes_to_the_same_weights(tmp_path, extra):
-    cfg = TrainConfig(scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3),
-                      **{**TINY, "rl_episodes": 16, **extra})
+    cfg = TrainConfig(
+        scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3),
+        **{**TINY, "rl_episodes": 16, **extra},
+    )
     a = Trainer(cfg, tmp_path / "a")
     a.run()
     b = Trainer(cfg, tmp_path / "b")
@@ -212,7 +259,9 @@ def test_head_distillation_keeps_the_value_and_learns_the_lookahead(tmp_path):
 
 
 def _circle3(**kw):
-    return TrainConfig(scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3), **{**TINY, **kw})
+    return TrainConfig(
+        scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3), **{**TINY, **kw}
+    )
 
 
 def test_rl_batches_mix_demonstrations_with_their_returns(tmp_path):
@@ -244,10 +293,17 @@ def test_top_k_exploration_only_picks_among_the_best_scores():
     from mesa_deploy.policy.value_policy import ValuePolicy, action_space_for
 
     world = WorldConfig()
-    state = reset(world, [make_episode(ScenarioConfig(name="circle-crossing", n_humans=4), s) for s in range(6)])
+    state = reset(
+        world, [make_episode(ScenarioConfig(name="circle-crossing", n_humans=4), s) for s in range(6)]
+    )
     torch.manual_seed(0)
-    pol = ValuePolicy(make_network("sarl"), action_space_for(world), epsilon=1.0, explore_top_k=3,
-                      rng=np.random.default_rng(1))
+    pol = ValuePolicy(
+        make_network("sarl"),
+        action_space_for(world),
+        epsilon=1.0,
+        explore_top_k=3,
+        rng=np.random.default_rng(1),
+    )
     picks = []
     for _ in range(20):
         idx = pol.select(world, state)
@@ -261,7 +317,9 @@ def test_top_k_exploration_only_picks_among_the_best_scores():
 def test_init_checkpoint_is_the_starting_point(tmp_path):
     a = Trainer(_circle3(rl_episodes=0), tmp_path / "a")
     a.run()
-    b = Trainer(_circle3(il_epochs=0, rl_episodes=0, init_checkpoint=str(tmp_path / "a" / "best.pt")), tmp_path / "b")
+    b = Trainer(
+        _circle3(il_epochs=0, rl_episodes=0, init_checkpoint=str(tmp_path / "a" / "best.pt")), tmp_path / "b"
+    )
     for (k, va), (_, vb) in zip(a.net.state_dict().items(), b.net.state_dict().items()):
         assert torch.equal(va, vb), k
     from mesa_deploy.errors import CheckpointError
@@ -281,7 +339,9 @@ def test_dagger_rounds_label_the_heads_own_states_with_the_lookahead():
     world = TrainConfig().world
     scen = ScenarioConfig(name="circle-crossing", n_humans=3)
     # the shipped value network: an untrained trunk's features hardly vary, no linear head separates them
-    net, _ = load_checkpoint(Path(__file__).resolve().parents[2] / "mesa_deploy" / "models" / "mesa" / "best.pt")
+    net, _ = load_checkpoint(
+        Path(__file__).resolve().parents[2] / "mesa_deploy" / "models" / "mesa" / "best.pt"
+    )
     space = action_space_for(world)
     teacher = ValuePolicy(net, space)
     plain = distill_head(net, world, scen, list(range(6)), epochs=60, lr=1e-2)
@@ -290,9 +350,13 @@ def test_dagger_rounds_label_the_heads_own_states_with_the_lookahead():
     # with the lookahead's choice there
     x, y = _labelled(world, scen, [6, 7, 8], _HeadDriver(plain, space), teacher, 32, "test")
     own = collect(world, scen, [6, 7, 8], _HeadDriver(plain, space), lambda w, s, a: teacher.select(w, s))
-    assert torch.equal(x[0], torch.from_numpy(own.state.robot)) and torch.equal(y, torch.from_numpy(own.action))
+    assert torch.equal(x[0], torch.from_numpy(own.state.robot)) and torch.equal(
+        y, torch.from_numpy(own.action)
+    )
     lookahead_run = collect(world, scen, [6, 7, 8], teacher, lambda w, s, a: teacher.last.best)
-    assert len(y) != len(lookahead_run.action) or not np.array_equal(own.state.robot, lookahead_run.state.robot)
+    assert len(y) != len(lookahead_run.action) or not np.array_equal(
+        own.state.robot, lookahead_run.state.robot
+    )
     with torch.no_grad():
         assert torch.equal(dag(*x), net(*x))  # the value (so the lookahead) is untouched by DAgger too
         agree_plain = (plain.forward_with_policy(*x)[1].argmax(-1) == y).float().mean()

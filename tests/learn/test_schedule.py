@@ -79,9 +79,21 @@ def test_round_chunks_cover_the_round_in_order():
 
 
 def _tiny(**kw) -> TrainConfig:
-    base = {"il_episodes": 6, "il_epochs": 1, "il_batch_size": 50, "rl_episodes": 8, "parallel_episodes": 8,
-            "collect_chunk_episodes": 2, "rl_warmup_episodes": 0, "updates_per_episode": 1.0, "rl_batch_size": 32,
-            "val_episodes": 2, "val_interval_episodes": 8, "checkpoint_interval_episodes": 8, "seed": 5}
+    base = {
+        "il_episodes": 6,
+        "il_epochs": 1,
+        "il_batch_size": 50,
+        "rl_episodes": 8,
+        "parallel_episodes": 8,
+        "collect_chunk_episodes": 2,
+        "rl_warmup_episodes": 0,
+        "updates_per_episode": 1.0,
+        "rl_batch_size": 32,
+        "val_episodes": 2,
+        "val_interval_episodes": 8,
+        "checkpoint_interval_episodes": 8,
+        "seed": 5,
+    }
     return TrainConfig(**(base | kw))
 
 

@@ -72,7 +72,9 @@ def test_particle_at_true_pose_scores_highest(room):
     ll = field.log_likelihood(np.vstack([true, others]), s, OFFSET)
     assert int(np.argmax(ll)) == 0
     # closed form: every endpoint of a perfect scan lies within half a cell of an obstacle centre
-    expected = len(field.select_beams(s)[1]) * math.log(0.5 * math.exp(-(0.025**2) / (2 * 0.2**2)) + 0.5 / 3.5)
+    expected = len(field.select_beams(s)[1]) * math.log(
+        0.5 * math.exp(-(0.025**2) / (2 * 0.2**2)) + 0.5 / 3.5
+    )
     assert ll[0] >= expected - 1e-9
     amcl = LikelihoodField(room, LaserModelConfig(combine="amcl"))
     assert int(np.argmax(amcl.log_likelihood(np.vstack([true, others]), s, OFFSET))) == 0
@@ -92,7 +94,9 @@ def _direct_score(field: LikelihoodField, particles: np.ndarray, s, offset) -> t
         for j, (a, r) in enumerate(zip(angles, ranges)):
             e = np.array([[sx + r * math.cos(th + oyaw + a), sy + r * math.sin(th + oyaw + a)]])
             d = dist[i, j] = float(field.distance_at(e)[0])
-            ll[i, j] = math.log(cfg.z_hit * math.exp(-d * d / (2 * cfg.sigma_hit_m**2)) + cfg.z_rand / s.range_max_m)
+            ll[i, j] = math.log(
+                cfg.z_hit * math.exp(-d * d / (2 * cfg.sigma_hit_m**2)) + cfg.z_rand / s.range_max_m
+            )
     return ll, dist
 
 
@@ -124,8 +128,9 @@ def test_vectorised_score_equals_the_per_beam_formula(room, yaw_offset, map_orig
     # the per-cell table follows the scan's range_max (z_rand / range_max), here a longer-range sensor
     s5 = type(s)(s.angle_min_rad, s.angle_increment_rad, s.range_min_m, 5.0, s.ranges)
     ref5, _ = _direct_score(field, parts, s5, offset)
-    np.testing.assert_allclose(field.score(parts, s5, offset, allow_skip=False).loglik, ref5.sum(axis=1),
-                               rtol=0, atol=1e-9)
+    np.testing.assert_allclose(
+        field.score(parts, s5, offset, allow_skip=False).loglik, ref5.sum(axis=1), rtol=0, atol=1e-9
+    )
 
 
 def test_beam_selection_uses_at_most_max_beams_valid_returns(room):
@@ -167,8 +172,13 @@ def test_particle_count_adapts_to_spread(room):
     pf.set_pose(np.array([3.0, 2.0, 0.0]), np.diag([1e-4, 1e-4, 1e-4]))
     pf.update(np.zeros(3), s)
     assert len(pf.particles) == 500  # one or two bins: min_particles
-    flat = ParticleFilter(room, AmclConfig(global_max_particles=2000, global_init="uniform",
-                                           laser=LaserModelConfig(z_hit=0.0, z_rand=1.0)), seed=0)
+    flat = ParticleFilter(
+        room,
+        AmclConfig(
+            global_max_particles=2000, global_init="uniform", laser=LaserModelConfig(z_hit=0.0, z_rand=1.0)
+        ),
+        seed=0,
+    )
     flat.global_localise()
     flat.update(np.zeros(3), s)  # uninformative model: the spread stays → the bound hits max
     assert len(flat.particles) == 2000
@@ -176,8 +186,13 @@ def test_particle_count_adapts_to_spread(room):
 
 def test_global_phase_keeps_its_larger_budget_until_annealing_ends(room):
     s = synthetic_scan(room, np.array([3.0, 2.0, 0.0]), sensor_offset=OFFSET)
-    cfg = AmclConfig(global_max_particles=6000, global_anneal_start=0.25, global_anneal_growth=2.0, global_init="uniform",
-                     laser=LaserModelConfig(z_hit=0.0, z_rand=1.0))  # flat model: the bound stays at its cap
+    cfg = AmclConfig(
+        global_max_particles=6000,
+        global_anneal_start=0.25,
+        global_anneal_growth=2.0,
+        global_init="uniform",
+        laser=LaserModelConfig(z_hit=0.0, z_rand=1.0),
+    )  # flat model: the bound stays at its cap
     pf = ParticleFilter(room, cfg, seed=0)
     pf.global_localise()
     assert len(pf.particles) == 6000
@@ -288,8 +303,9 @@ def drive(room, pf, true, odom, steps, rng, odom_noise=0.02):
         dt = 0.1
         w = (0.4 * math.sin((k + 1) / 20) - 0.4 * math.sin(k / 20)) / dt
         true = compose(true, np.array([0.22 * dt, 0.0, w * dt]))
-        odom = compose(odom, np.array([0.22 * dt * (1 + rng.normal(0, odom_noise)), 0.0,
-                                       w * dt + rng.normal(0, 0.005)]))
+        odom = compose(
+            odom, np.array([0.22 * dt * (1 + rng.normal(0, odom_noise)), 0.0, w * dt + rng.normal(0, 0.005)])
+        )
         pf.update(odom, synthetic_scan(room, true, sensor_offset=OFFSET, noise_std_m=0.01, rng=rng))
         est = pf.pose_at(odom)
         errs.append([np.linalg.norm(est[:2] - true[:2]), abs(float(wrap(est[2] - true[2])))])
@@ -400,6 +416,8 @@ def test_endpoint_kernel_puts_the_map_edges_where_the_numpy_form_does(room):
     ys = 0.25 * np.array([-1, 0, 1, h - 1, h, h + 1], dtype=float)
     parts = np.array([[x, y, 0.0] for x in xs for y in ys])
     got = field._endpoint_cells(parts, np.zeros(1), np.zeros(1), np.zeros(3))
-    np.testing.assert_array_equal(got, _numpy_endpoint_cells(field, parts, np.zeros(1), np.zeros(1), (0.0, 0.0, 0.0)))
+    np.testing.assert_array_equal(
+        got, _numpy_endpoint_cells(field, parts, np.zeros(1), np.zeros(1), (0.0, 0.0, 0.0))
+    )
     inside = (parts[:, 0] >= 0) & (parts[:, 0] < 0.25 * w) & (parts[:, 1] >= 0) & (parts[:, 1] < 0.25 * h)
     assert inside.sum() == 9 and np.all((got[:, 0] == h * w) == ~inside)

@@ -59,7 +59,9 @@ def test_no_progress_triggers_back_up_then_spin_then_replan():
         t += DT
         x -= 0.05 * DT
         out = m.step(inp(t, xy=(x, 0.0)))
-    assert out.mode is Mode.FOLLOW and "backed up" in out.transition.why and x == pytest.approx(-0.3, abs=0.01)
+    assert (
+        out.mode is Mode.FOLLOW and "backed up" in out.transition.why and x == pytest.approx(-0.3, abs=0.01)
+    )
     # stuck again: next recovery is SPIN toward the sub-goal side (sub-goal to the left → positive ω)
     out = None
     for k in range(1, 200):
@@ -115,8 +117,17 @@ def test_blocked_door_waits_then_replans_then_gives_up_with_the_place():
     m = BehaviorMachine()
     t, out, seen = 0.0, None, []
     while t < 120 and m.mode is not Mode.GIVE_UP:
-        out = m.step(inp(t, xy=(6.0, 4.3), sub=(7.0, 4.3), humans=[(6.9, 4.3)], fv=0.0, reason="obstacle",
-                         scan=DOOR_WALLS))
+        out = m.step(
+            inp(
+                t,
+                xy=(6.0, 4.3),
+                sub=(7.0, 4.3),
+                humans=[(6.9, 4.3)],
+                fv=0.0,
+                reason="obstacle",
+                scan=DOOR_WALLS,
+            )
+        )
         if out.transition is not None:
             seen.append(out.transition.to_mode)
         t += DT
@@ -142,7 +153,11 @@ def test_humans_behind_do_not_block():
     cfg = BehaviorConfig()
     pose = np.array([0.0, 0.0, 0.0])
     h = np.array([[-0.8, 0.0], [0.8, 0.0], [3.0, 0.0]])
-    assert blocking_humans(pose, np.array([1.0, 0.0]), h, np.full(3, 0.3), cfg).tolist() == [False, True, False]
+    assert blocking_humans(pose, np.array([1.0, 0.0]), h, np.full(3, 0.3), cfg).tolist() == [
+        False,
+        True,
+        False,
+    ]
 
 
 def test_free_width_sees_a_door():
@@ -152,12 +167,16 @@ def test_free_width_sees_a_door():
 
 def test_localisation_lost_and_planner_errors_give_up_with_their_reason():
     m = BehaviorMachine()
-    outs = [m.step(inp(k * DT, xy=(0.022 * k, 0.0), sub=(0.022 * k + 1, 0.0), localization_ok=not 10 <= k < 150))
-            for k in range(300)]  # driving; lost for 14 s, then recovered
+    outs = [
+        m.step(inp(k * DT, xy=(0.022 * k, 0.0), sub=(0.022 * k + 1, 0.0), localization_ok=not 10 <= k < 150))
+        for k in range(300)
+    ]  # driving; lost for 14 s, then recovered
     assert all(o.mode is Mode.FOLLOW for o in outs)
     m = BehaviorMachine()
-    outs = [m.step(inp(k * DT, xy=(0.022 * k, 0.0), sub=(0.022 * k + 1, 0.0), localization_ok=k < 10))
-            for k in range(220)]
+    outs = [
+        m.step(inp(k * DT, xy=(0.022 * k, 0.0), sub=(0.022 * k + 1, 0.0), localization_ok=k < 10))
+        for k in range(220)
+    ]
     assert outs[208].mode is Mode.FOLLOW and outs[210].mode is Mode.GIVE_UP
     assert outs[210].give_up.startswith("localisation lost")
     m = BehaviorMachine()

@@ -163,7 +163,9 @@ def test_two_people_side_by_side_are_two_detections():
     m = box_map()
     humans = np.array([[7.0, 4.74, 0.25], [7.0, 5.26, 0.25]])  # 2 cm apart
     robot = np.array([4.0, 5.0, 0.0])
-    d = HumanDetector(m).detect(synthetic_scan(m, robot, n_beams=720, range_max_m=5.6, circles_xyr=humans), robot)
+    d = HumanDetector(m).detect(
+        synthetic_scan(m, robot, n_beams=720, range_max_m=5.6, circles_xyr=humans), robot
+    )
     assert len(d.centers_xy) == 2
     assert np.allclose(np.sort(d.centers_xy[:, 1]), [4.74, 5.26], atol=0.05)
 
@@ -196,7 +198,9 @@ def test_detector_config_validation():
 # ------------------------------------------------------------------ tracking
 def dets(xy, stamp_ns, r=0.25):
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-    return Detections(centers_xy=xy, radii_m=np.full(len(xy), r), n_points=np.full(len(xy), 5), stamp_ns=stamp_ns)
+    return Detections(
+        centers_xy=xy, radii_m=np.full(len(xy), r), n_points=np.full(len(xy), 5), stamp_ns=stamp_ns
+    )
 
 
 def test_tracker_recovers_constant_velocity_targets():
@@ -269,8 +273,9 @@ def test_crossing_targets_keep_their_ids():
 def test_pose_refinement_removes_wall_remnants_of_a_yaw_error():
     m = box_map()
     humans = np.array([[7.0, 5.5, 0.25], [4.0, 7.0, 0.25]])
-    s = synthetic_scan(m, ROBOT, range_max_m=5.6, circles_xyr=humans, noise_std_m=0.005,
-                       rng=np.random.default_rng(2))
+    s = synthetic_scan(
+        m, ROBOT, range_max_m=5.6, circles_xyr=humans, noise_std_m=0.005, rng=np.random.default_rng(2)
+    )
     skewed = ROBOT + np.array([0.05, -0.03, math.radians(3.0)])  # odometry drift between filter updates
     raw = HumanDetector(m, DetectorConfig(refine_pose=False, centre_clearance_m=0.0)).detect(s, skewed)
     fixed = HumanDetector(m).detect(s, skewed)
@@ -288,7 +293,11 @@ def test_a_see_through_beam_separates_two_people_in_front_of_a_wall():
     # two people at 4 m, shoulder to shoulder with a 0.12 m gap through which beams reach the wall
     humans = np.array([[9.0, 5.0, 0.25], [9.0, 5.62, 0.25]])
     s = synthetic_scan(m, robot, range_max_m=5.6, circles_xyr=humans)
-    loose = {"group_distance_m": 0.3, "group_beam_factor": 3.0, "split_depth_m": 10.0}  # no distance / concavity cut
+    loose = {
+        "group_distance_m": 0.3,
+        "group_beam_factor": 3.0,
+        "split_depth_m": 10.0,
+    }  # no distance / concavity cut
     d = HumanDetector(m, DetectorConfig(max_beam_gap=1, **loose)).detect(s, robot)
     assert len(d.centers_xy) == 2
     for h in humans:
@@ -316,8 +325,9 @@ def pillar_map(with_pillars: bool) -> OccupancyMap:
     return OccupancyMap(data=d, resolution_m=m.resolution_m, source="pillars")
 
 
-def walk_past_pillars(grid: OccupancyMap, n_scans: int = 80, seed: int = 0,
-                      tracker: TrackerConfig | None = None) -> tuple[list, np.ndarray]:
+def walk_past_pillars(
+    grid: OccupancyMap, n_scans: int = 80, seed: int = 0, tracker: TrackerConfig | None = None
+) -> tuple[list, np.ndarray]:
     """The robot drives along y = 5 while one person walks across; scans of the exact pillar discs and
     the person (with the walls of an empty box), placed with a pose off by ~3 cm / 0.5° (a localiser's
     error). Returns the tracks of every scan and the person's (n_scans, 2) positions."""
@@ -329,8 +339,15 @@ def walk_past_pillars(grid: OccupancyMap, n_scans: int = 80, seed: int = 0,
         robot = np.array([1.5 + 0.2 * t, 5.0, 0.0])
         p = np.array([6.5 - 0.6 * t, 4.0 - 0.05 * t])
         person.append(p)
-        s = synthetic_scan(box_map(), robot, range_max_m=5.6, noise_std_m=0.01, rng=rng, stamp_ns=round(t * 1e9),
-                           circles_xyr=np.vstack([PILLARS, [[*p, 0.25]]]))
+        s = synthetic_scan(
+            box_map(),
+            robot,
+            range_max_m=5.6,
+            noise_std_m=0.01,
+            rng=rng,
+            stamp_ns=round(t * 1e9),
+            circles_xyr=np.vstack([PILLARS, [[*p, 0.25]]]),
+        )
         pose = robot + np.r_[rng.normal(0, 0.03, 2), rng.normal(0, math.radians(0.5))]
         out.append(trk.update(det.detect(s, pose, pose_std_m=0.03)))
     return out, np.array(person)
@@ -363,7 +380,9 @@ def test_unmapped_pillars_become_static_memory_and_the_person_stays_tracked():
     for ks in on.values():
         assert 0.1 * (ks[-1] - ks[0]) <= cfg.static_after_s
     assert sum(len(ks) for ks in on.values()) < 0.6 * len(PILLARS) * len(tracks)
-    seen = sum(any(np.linalg.norm(h.position_xy - person[k]) < 0.3 for h in hs) for k, hs in enumerate(tracks))
+    seen = sum(
+        any(np.linalg.norm(h.position_xy - person[k]) < 0.3 for h in hs) for k, hs in enumerate(tracks)
+    )
     assert seen >= 0.85 * len(tracks)
 
 
@@ -424,4 +443,9 @@ def test_unknown_cells_explain_points_like_walls():
     s = synthetic_scan(OccupancyMap(data=inner, resolution_m=0.05, source="inner"), robot, range_max_m=5.6)
     cfg = DetectorConfig(refine_pose=False)
     assert HumanDetector(m, cfg).detect(s, robot).n_dynamic_points == 0
-    assert HumanDetector(m, DetectorConfig(refine_pose=False, unknown_is_static=False)).detect(s, robot).n_dynamic_points > 0
+    assert (
+        HumanDetector(m, DetectorConfig(refine_pose=False, unknown_is_static=False))
+        .detect(s, robot)
+        .n_dynamic_points
+        > 0
+    )

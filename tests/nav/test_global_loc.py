@@ -37,12 +37,12 @@ def twin_rooms(pillar: bool = True) -> OccupancyMap:
     m = 10  # unknown margin [cells] so that no wall lies on the grid border
     d = np.full((160 + 2 * m, 170 + 2 * m), -1, np.int8)  # unknown outside the rooms
     for r0 in (m, m + 80):  # room A y 0..3.2 m, room B y 4..7.2 m (0.05 m cells)
-        d[r0:r0 + 64, m:m + 164] = 100
-        d[r0 + 2:r0 + 62, m + 2:m + 162] = 0  # 8 m x 3 m free inside 10 cm walls
-        d[r0 + 12:r0 + 20, m + 30:m + 40] = 100  # box
-        d[r0 + 40:r0 + 62, m + 60:m + 63] = 100  # stub from the upper wall
+        d[r0 : r0 + 64, m : m + 164] = 100
+        d[r0 + 2 : r0 + 62, m + 2 : m + 162] = 0  # 8 m x 3 m free inside 10 cm walls
+        d[r0 + 12 : r0 + 20, m + 30 : m + 40] = 100  # box
+        d[r0 + 40 : r0 + 62, m + 60 : m + 63] = 100  # stub from the upper wall
     if pillar:
-        d[m + 30:m + 40, m + 140:m + 150] = 100  # room A only: pillar at x 7.0–7.5 m, y 1.5–2.0 m
+        d[m + 30 : m + 40, m + 140 : m + 150] = 100  # room A only: pillar at x 7.0–7.5 m, y 1.5–2.0 m
     return OccupancyMap(data=d, resolution_m=0.05, origin_xy_yaw=(-0.5, -0.5, 0.0), source="twin-rooms")
 
 
@@ -57,8 +57,9 @@ def near(poses: np.ndarray, pose: np.ndarray, xy_m: float = 0.15, yaw_rad: float
 
 
 def scan_at(grid: OccupancyMap, pose: np.ndarray, rng: np.random.Generator, people: np.ndarray | None = None):
-    return synthetic_scan(grid, pose, range_max_m=RANGE, sensor_offset=OFFSET, circles_xyr=people, noise_std_m=0.01,
-                          rng=rng)
+    return synthetic_scan(
+        grid, pose, range_max_m=RANGE, sensor_offset=OFFSET, circles_xyr=people, noise_std_m=0.01, rng=rng
+    )
 
 
 # ------------------------------------------------------------------ hypotheses from one scan
@@ -86,7 +87,9 @@ def test_filter_converges_on_the_first_update_with_the_feature_and_people_in_vie
     pf.global_localise()
     pf.update(np.zeros(3), scan_at(twins, true_a, rng, people))
     est = pf.estimate.pose_xy_yaw
-    assert np.linalg.norm(est[:2] - true_a[:2]) < 0.1 and abs(float(wrap(est[2] - true_a[2]))) < math.radians(5)
+    assert np.linalg.norm(est[:2] - true_a[:2]) < 0.1 and abs(float(wrap(est[2] - true_a[2]))) < math.radians(
+        5
+    )
     assert pf.hypotheses is not None and len(pf.hypotheses.loglik) >= 1
 
 
@@ -136,7 +139,9 @@ def test_per_hypothesis_beam_skipping_keeps_a_beam_only_the_minority_explains(tw
     field = LikelihoodField(twins, LaserModelConfig(max_beams=360))
     true_a = np.array([6.0, 1.4, 0.2])
     s = scan_at(twins, true_a, np.random.default_rng(4))
-    poses = np.vstack([np.repeat(true_a[None], 20, 0), np.repeat((true_a + [0.0, ROOM_B_DY, 0.0])[None], 80, 0)])
+    poses = np.vstack(
+        [np.repeat(true_a[None], 20, 0), np.repeat((true_a + [0.0, ROOM_B_DY, 0.0])[None], 80, 0)]
+    )
     groups = np.repeat([0, 1], [20, 80])
     plain = field.score(poses, s, np.array(OFFSET))
     grouped = field.score(poses, s, np.array(OFFSET), groups=groups)
@@ -168,10 +173,14 @@ def test_see_through_is_zero_at_the_truth_with_people_and_large_at_a_look_alike(
     people = np.array([[5.3, 0.8 + ROOM_B_DY, 0.25], [6.8, 2.2 + ROOM_B_DY, 0.22]])
     s = scan_at(twins, true_b, np.random.default_rng(6), people)
     field = LikelihoodField(twins)
-    frac = see_through_fraction(field, np.vstack([true_b, true_b - [0.0, ROOM_B_DY, 0.0]]), s, np.array(OFFSET))
+    frac = see_through_fraction(
+        field, np.vstack([true_b, true_b - [0.0, ROOM_B_DY, 0.0]]), s, np.array(OFFSET)
+    )
     assert frac[0] == 0.0  # people only shorten beams
     through, checked = see_through(field, true_b - [0.0, ROOM_B_DY, 0.0], s, np.array(OFFSET))
-    assert through[0] >= 3 and frac[1] == pytest.approx(through[0] / checked[0])  # the beams through the pillar
+    assert through[0] >= 3 and frac[1] == pytest.approx(
+        through[0] / checked[0]
+    )  # the beams through the pillar
 
 
 def test_wrong_convergence_is_detected_and_recovered(twins):

@@ -129,15 +129,23 @@ def test_beams_on_people_and_on_unknown_cells_are_not_scored():
 
 
 def test_too_few_beams_left_means_an_odometry_only_update(room):
-    pf = ParticleFilter(room, AmclConfig(sensor_offset_xy_yaw=OFFSET, max_particles=500, min_particles=100), seed=0)
+    pf = ParticleFilter(
+        room, AmclConfig(sensor_offset_xy_yaw=OFFSET, max_particles=500, min_particles=100), seed=0
+    )
     true = np.array([3.0, 2.0, 0.0])
     pf.set_pose(true, np.diag([0.05**2, 0.05**2, 0.02**2]))
     pf.update(np.zeros(3), synthetic_scan(room, true, sensor_offset=OFFSET))
-    ring = np.array([[true[0] + 0.6 * math.cos(t), true[1] + 0.6 * math.sin(t), 0.25]
-                     for t in np.linspace(0, 2 * math.pi, 9)[:-1]])  # people all around: every beam on one
+    ring = np.array(
+        [
+            [true[0] + 0.6 * math.cos(t), true[1] + 0.6 * math.sin(t), 0.25]
+            for t in np.linspace(0, 2 * math.pi, 9)[:-1]
+        ]
+    )  # people all around: every beam on one
     w_before = pf.weights.copy()
     odom = np.array([0.3, 0.0, 0.0])
-    assert pf.update(odom, synthetic_scan(room, compose(true, odom), sensor_offset=OFFSET, circles_xyr=ring), ring)
+    assert pf.update(
+        odom, synthetic_scan(room, compose(true, odom), sensor_offset=OFFSET, circles_xyr=ring), ring
+    )
     assert pf.n_skipped == 1
     assert np.array_equal(pf.weights, w_before)  # no measurement, no resampling
     assert np.linalg.norm(pf.estimate.pose_xy_yaw[:2] - compose(true, odom)[:2]) < 0.1  # moved by odometry
@@ -156,14 +164,18 @@ def test_scans_from_another_pose_are_flagged_within_three_updates(room):
     pf.set_pose(true, np.diag([0.05**2, 0.05**2, 0.02**2]))
     odom = np.zeros(3)
     for _ in range(4):  # tracking: OK
-        pf.update(odom, synthetic_scan(room, compose(true, odom), sensor_offset=OFFSET, noise_std_m=0.01, rng=rng))
+        pf.update(
+            odom, synthetic_scan(room, compose(true, odom), sensor_offset=OFFSET, noise_std_m=0.01, rng=rng)
+        )
         odom = compose(odom, np.array([0.0, 0.0, 0.25]))
         assert pf.health == Health.OK
     elsewhere = np.array([7.5, 1.0, 2.0])  # the scans now come from here; the odometry keeps turning in place
     states = []
     for _ in range(3):
-        pf.update(odom, synthetic_scan(room, compose(elsewhere, odom), sensor_offset=OFFSET, noise_std_m=0.01,
-                                       rng=rng))
+        pf.update(
+            odom,
+            synthetic_scan(room, compose(elsewhere, odom), sensor_offset=OFFSET, noise_std_m=0.01, rng=rng),
+        )
         odom = compose(odom, np.array([0.0, 0.0, 0.25]))
         states.append(pf.health)
     assert states[-1] in (Health.DEGRADED, Health.LOST)
@@ -190,7 +202,11 @@ def test_kidnapped_robot_relocalises_within_twelve_updates(room):
         est = pf.pose_at(odom)
         if flagged is None and pf.health != Health.OK:
             flagged = k
-        if back is None and np.hypot(*(est[:2] - true[:2])) < 0.1 and abs(wrap(est[2] - true[2])) < math.radians(5):
+        if (
+            back is None
+            and np.hypot(*(est[:2] - true[:2])) < 0.1
+            and abs(wrap(est[2] - true[2])) < math.radians(5)
+        ):
             back = k
         true, odom = compose(true, step), compose(odom, step)
     assert flagged is not None and flagged <= 3
@@ -244,8 +260,9 @@ def test_global_relocalisation_keeps_the_track_against_its_exact_twin(sym):
         assert np.hypot(*(est[:2] - true[:2])) < 0.2
         true, odom = compose(true, step), compose(odom, step)
     assert pf.n_relocalisations == 1
-    assert pf.hypotheses is not None and np.any(np.hypot(*(pf.hypotheses.poses_xy_yaw[:, :2] - twin(true)[:2]).T)
-                                                < 3.0)  # the twin was a hypothesis
+    assert pf.hypotheses is not None and np.any(
+        np.hypot(*(pf.hypotheses.poses_xy_yaw[:, :2] - twin(true)[:2]).T) < 3.0
+    )  # the twin was a hypothesis
 
 
 def _wall_crowd(pose: np.ndarray) -> np.ndarray:
@@ -311,8 +328,10 @@ def test_a_robot_pushed_while_standing_still_is_relocalised_without_moving(room)
     pushed = true + np.array([0.05, 0.2, 0.03])
     errs = []
     for _ in range(30):
-        assert not pf.update(odom, synthetic_scan(room, pushed, sensor_offset=OFFSET, noise_std_m=0.01, rng=rng)) \
+        assert (
+            not pf.update(odom, synthetic_scan(room, pushed, sensor_offset=OFFSET, noise_std_m=0.01, rng=rng))
             or pf.n_local_relocalisations >= 1
+        )
         errs.append(np.hypot(*(pf.pose_at(odom)[:2] - pushed[:2])))
     assert errs[0] > 0.15 and pf.n_local_relocalisations >= 1
     assert errs[-1] < 0.05 and pf.n_relocalisations == 0
@@ -342,8 +361,12 @@ def test_a_crowd_the_detector_misses_does_not_drag_the_filter(room, sym, which, 
         odom, errs = np.zeros(3), []
         for k in range(40):
             crowd = _ring(true, k, n) if k >= 4 else None
-            pf.update(odom, synthetic_scan(grid, true, sensor_offset=OFFSET, circles_xyr=crowd, noise_std_m=0.01,
-                                           rng=rng))
+            pf.update(
+                odom,
+                synthetic_scan(
+                    grid, true, sensor_offset=OFFSET, circles_xyr=crowd, noise_std_m=0.01, rng=rng
+                ),
+            )
             errs.append(np.hypot(*(pf.pose_at(odom)[:2] - true[:2])))
             move = np.array([0.0, 0.0, 0.3 if (k // 8) % 2 == 0 else -0.3])
             true, odom = compose(true, move), compose(odom, move)

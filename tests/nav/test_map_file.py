@@ -24,8 +24,14 @@ def _write(tmp: Path, doc: dict, img: np.ndarray | None = None, name: str = "m")
     return p
 
 
-BASE = {"image": "m.pgm", "resolution": 0.05, "origin": [-1.0, 2.0, 0.0], "negate": 0,
-        "occupied_thresh": 0.65, "free_thresh": 0.196}
+BASE = {
+    "image": "m.pgm",
+    "resolution": 0.05,
+    "origin": [-1.0, 2.0, 0.0],
+    "negate": 0,
+    "occupied_thresh": 0.65,
+    "free_thresh": 0.196,
+}
 
 
 def test_trinary_semantics_and_row_flip(tmp_path: Path) -> None:
@@ -93,8 +99,12 @@ def test_data_is_read_only() -> None:
 
 @settings(max_examples=50, deadline=None)
 @given(
-    ox=st.floats(-10, 10), oy=st.floats(-10, 10), yaw=st.floats(-math.pi, math.pi),
-    res=st.floats(0.01, 1.0), r=st.integers(-5, 30), c=st.integers(-5, 30),
+    ox=st.floats(-10, 10),
+    oy=st.floats(-10, 10),
+    yaw=st.floats(-math.pi, math.pi),
+    res=st.floats(0.01, 1.0),
+    r=st.integers(-5, 30),
+    c=st.integers(-5, 30),
 )
 def test_cell_world_round_trip(ox: float, oy: float, yaw: float, res: float, r: int, c: int) -> None:
     m = OccupancyMap(np.zeros((20, 25), dtype=np.int8), res, (ox, oy, yaw))

@@ -18,8 +18,14 @@ NOW = 10_000_000_000
 
 def ring_scan(ranges, stamp_ns=NOW) -> ScanData:
     r = np.asarray(ranges, dtype=np.float32)
-    return ScanData(angle_min_rad=-math.pi, angle_increment_rad=2 * math.pi / len(r), range_min_m=0.06,
-                    range_max_m=5.6, ranges=r, stamp_ns=stamp_ns)
+    return ScanData(
+        angle_min_rad=-math.pi,
+        angle_increment_rad=2 * math.pi / len(r),
+        range_min_m=0.06,
+        range_max_m=5.6,
+        ranges=r,
+        stamp_ns=stamp_ns,
+    )
 
 
 CLEAR = ring_scan(np.full(360, 2.0))
@@ -65,8 +71,14 @@ def points_scan(points_xy) -> ScanData:
         sx = px - off
         i = int(np.argmin(np.abs(np.angle(np.exp(1j * (a - math.atan2(py, sx)))))))
         r[i] = min(r[i], math.hypot(sx, py))
-    return ScanData(angle_min_rad=-math.pi, angle_increment_rad=2 * math.pi / 720, range_min_m=0.06,
-                    range_max_m=5.6, ranges=r.astype(np.float32), stamp_ns=NOW)
+    return ScanData(
+        angle_min_rad=-math.pi,
+        angle_increment_rad=2 * math.pi / 720,
+        range_min_m=0.06,
+        range_max_m=5.6,
+        ranges=r.astype(np.float32),
+        stamp_ns=NOW,
+    )
 
 
 def test_obstacle_on_the_arc_stops_forward_only():
@@ -108,7 +120,9 @@ def test_approach_slows_to_keep_the_collision_time_before_collision_away():
     v, _w, reason = f.filter(0.22, 0.0, points_scan(box), NOW, NOW)
     assert reason == "slowed"
     free = 0.3 - (cfg.footprint_radius_m + cfg.stop_margin_m)  # 0.175 m, to one simulation step
-    assert v == pytest.approx(free / cfg.time_before_collision_s, abs=0.22 * cfg.simulation_time_step_s + 1e-9)
+    assert v == pytest.approx(
+        free / cfg.time_before_collision_s, abs=0.22 * cfg.simulation_time_step_s + 1e-9
+    )
     assert v <= free / cfg.time_before_collision_s + 1e-9  # never later than time_before_collision
 
 
@@ -132,16 +146,30 @@ floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
 
 
 @settings(max_examples=300, deadline=None)
-@given(v=floats, w=floats, age_ns=st.integers(-2_000_000_000, 2_000_000_000),
-       scan_age_ns=st.integers(-2_000_000_000, 2_000_000_000),
-       ranges=st.lists(st.floats(allow_nan=True, allow_infinity=True, width=32), min_size=0, max_size=40),
-       max_v=st.floats(0.0, 2.0), max_w=st.floats(0.0, 5.0))
+@given(
+    v=floats,
+    w=floats,
+    age_ns=st.integers(-2_000_000_000, 2_000_000_000),
+    scan_age_ns=st.integers(-2_000_000_000, 2_000_000_000),
+    ranges=st.lists(st.floats(allow_nan=True, allow_infinity=True, width=32), min_size=0, max_size=40),
+    max_v=st.floats(0.0, 2.0),
+    max_w=st.floats(0.0, 5.0),
+)
 def test_output_never_exceeds_limits(v, w, age_ns, scan_age_ns, ranges, max_v, max_w):
     cfg = SafetyConfig(max_linear_mps=max_v, min_linear_mps=-max_v / 2, max_angular_radps=max_w)
     f = SafetyFilter(cfg)
-    scan = None if not ranges else ScanData(angle_min_rad=-math.pi, angle_increment_rad=2 * math.pi / len(ranges),
-                                            range_min_m=0.06, range_max_m=5.6,
-                                            ranges=np.asarray(ranges, np.float32), stamp_ns=NOW - scan_age_ns)
+    scan = (
+        None
+        if not ranges
+        else ScanData(
+            angle_min_rad=-math.pi,
+            angle_increment_rad=2 * math.pi / len(ranges),
+            range_min_m=0.06,
+            range_max_m=5.6,
+            ranges=np.asarray(ranges, np.float32),
+            stamp_ns=NOW - scan_age_ns,
+        )
+    )
     out_v, out_w, reason = f.filter(v, w, scan, NOW, NOW - age_ns)
     assert math.isfinite(out_v) and math.isfinite(out_w)
     assert cfg.min_linear_mps <= out_v <= cfg.max_linear_mps

@@ -13,8 +13,14 @@ from mesa_deploy.se2 import compose
 
 
 def scan(ranges, inc=math.pi / 2, amin=0.0) -> ScanData:
-    return ScanData(angle_min_rad=amin, angle_increment_rad=inc, range_min_m=0.1, range_max_m=5.0,
-                    ranges=np.asarray(ranges, dtype=np.float32), stamp_ns=7)
+    return ScanData(
+        angle_min_rad=amin,
+        angle_increment_rad=inc,
+        range_min_m=0.1,
+        range_max_m=5.0,
+        ranges=np.asarray(ranges, dtype=np.float32),
+        stamp_ns=7,
+    )
 
 
 def test_points_in_map_frame_with_sensor_offset():
@@ -39,8 +45,13 @@ def test_bad_beams_are_dropped_and_counted():
 def test_wrong_beam_count_and_bad_header_reject_the_scan():
     pts = scan_to_points(scan([1.0, 1.0, 1.0]), expected_beams=360)
     assert len(pts.points_xy) == 0 and "beam count 3 != expected 360" in pts.stats.rejected
-    bad = ScanData(angle_min_rad=float("nan"), angle_increment_rad=0.1, range_min_m=0.1, range_max_m=5.0,
-                   ranges=np.ones(3, np.float32))
+    bad = ScanData(
+        angle_min_rad=float("nan"),
+        angle_increment_rad=0.1,
+        range_min_m=0.1,
+        range_max_m=5.0,
+        ranges=np.ones(3, np.float32),
+    )
     pts = scan_to_points(bad)
     assert len(pts.points_xy) == 0 and "bad scan header" in pts.stats.rejected
     empty = scan_to_points(scan([]))
@@ -55,8 +66,13 @@ def test_compose_inverse_roundtrip():
 
 
 def test_raycast_against_disc_and_wall(room):
-    r = raycast(None, np.array([0.0, 0.0, 0.0]), np.array([0.0, math.pi / 2]), 5.0,
-                circles_xyr=np.array([[2.0, 0.0, 0.5]]))
+    r = raycast(
+        None,
+        np.array([0.0, 0.0, 0.0]),
+        np.array([0.0, math.pi / 2]),
+        5.0,
+        circles_xyr=np.array([[2.0, 0.0, 0.5]]),
+    )
     assert r[0] == pytest.approx(1.5) and np.isinf(r[1])
     s = synthetic_scan(room, np.array([5.0, 2.0, 0.0]), n_beams=4, range_max_m=5.0)
     # room interior y in [0.1, 3.9]: beams at +90 deg and -90 deg hit at 1.9 m (± march step)
@@ -69,9 +85,16 @@ def _wire(amin, amax, inc, rmin, rmax, ranges):
     from mesa_deploy.bus import messages as M
     from mesa_deploy.nodes.convert import scan_data
 
-    m = M.LaserScan(stamp_ns=1, frame_id="base_scan", angle_min_rad=amin, angle_max_rad=amax,
-                    angle_increment_rad=inc, range_min_m=rmin, range_max_m=rmax,
-                    ranges_m=np.asarray(ranges, np.float32))
+    m = M.LaserScan(
+        stamp_ns=1,
+        frame_id="base_scan",
+        angle_min_rad=amin,
+        angle_max_rad=amax,
+        angle_increment_rad=inc,
+        range_min_m=rmin,
+        range_max_m=rmax,
+        ranges_m=np.asarray(ranges, np.float32),
+    )
     return scan_data(M.decode(M.LaserScan, M.encode(m)))
 
 
@@ -104,12 +127,21 @@ def hokuyo():
     from mesa_deploy.physics.lidar import HOKUYO
 
     inc = HOKUYO.angle_increment_rad
-    return _wire(HOKUYO.angle_min_rad, HOKUYO.angle_min_rad + (HOKUYO.beams - 1) * inc, inc,
-                 HOKUYO.range_min_m, HOKUYO.range_max_m, np.full(HOKUYO.beams, 2.0))
+    return _wire(
+        HOKUYO.angle_min_rad,
+        HOKUYO.angle_min_rad + (HOKUYO.beams - 1) * inc,
+        inc,
+        HOKUYO.range_min_m,
+        HOKUYO.range_max_m,
+        np.full(HOKUYO.beams, 2.0),
+    )
 
 
-@pytest.mark.parametrize("make", [lds01, lambda: lds02(2160.0, 0.42, 359.61), lambda: lds03(460), hokuyo],
-                         ids=["LDS-01", "LDS-02", "LDS-03", "hokuyo"])
+@pytest.mark.parametrize(
+    "make",
+    [lds01, lambda: lds02(2160.0, 0.42, 359.61), lambda: lds03(460), hokuyo],
+    ids=["LDS-01", "LDS-02", "LDS-03", "hokuyo"],
+)
 def test_each_tb3_driver_header_is_accepted(make):
     s = make()
     _, st = classify_beams(s)
@@ -142,8 +174,19 @@ def test_lds03_count_minus_one_over_a_full_turn(count):
     assert classify_beams(lds03(count))[1].rejected == ""
 
 
-@pytest.mark.parametrize("n,ok", [(360, True), (359, True), (358, True), (361, True), (357, False), (362, False),
-                                  (180, False), (720, False)])
+@pytest.mark.parametrize(
+    "n,ok",
+    [
+        (360, True),
+        (359, True),
+        (358, True),
+        (361, True),
+        (357, False),
+        (362, False),
+        (180, False),
+        (720, False),
+    ],
+)
 def test_counts_more_than_a_beam_off_the_header_are_rejected(n, ok):
     inc = 2.0 * math.pi / 360.0
     s = _wire(0.0, 2.0 * math.pi - inc, inc, 0.12, 3.5, np.full(n, 1.0))  # LDS-01 header, k = 359

@@ -38,8 +38,10 @@ def test_gradient_matches_finite_differences(x, y):
     p = np.array([[x, y]])
     _, g = f.value_and_gradient(p, 9.0)
     h = 1e-4
-    num = [(f.value_and_gradient(p + e, 9.0)[0] - f.value_and_gradient(p - e, 9.0)[0])[0] / (2 * h)
-           for e in (np.array([[h, 0.0]]), np.array([[0.0, h]]))]
+    num = [
+        (f.value_and_gradient(p + e, 9.0)[0] - f.value_and_gradient(p - e, 9.0)[0])[0] / (2 * h)
+        for e in (np.array([[h, 0.0]]), np.array([[0.0, h]]))
+    ]
     # bilinear interpolation is piecewise smooth: compare away from cell-centre lines only
     gx = (x + 1.0) / 0.05 - 0.5
     gy = (y - 0.5) / 0.05 - 0.5
@@ -51,8 +53,9 @@ def test_refine_recovers_a_perturbed_pose_with_people_in_view():
     m = room()
     true = np.array([2.0, 3.0, 0.4])
     people = np.array([[3.0, 3.5, 0.25], [1.0, 2.0, 0.3], [4.0, 2.0, 0.25]])
-    s = synthetic_scan(m, true, range_max_m=5.6, circles_xyr=people, noise_std_m=0.01,
-                       rng=np.random.default_rng(0))
+    s = synthetic_scan(
+        m, true, range_max_m=5.6, circles_xyr=people, noise_std_m=0.01, rng=np.random.default_rng(0)
+    )
     wrong = true + np.array([0.12, -0.08, math.radians(3.0)])
     pts = scan_to_points(s, wrong).points_xy
     r = refine_pose(field_of(m), pts, wrong)
@@ -160,10 +163,14 @@ def test_distance_field_value_is_bilinear_interpolation_on_a_rotated_map():
     dist = ndimage.distance_transform_edt(~occ) * m.resolution_m
     f = DistanceField(m, dist)
     rng = np.random.default_rng(7)
-    gxy = np.column_stack([rng.uniform(-3, 72, 400), rng.uniform(-3, 52, 400)])  # continuous (col, row) of centres
+    gxy = np.column_stack(
+        [rng.uniform(-3, 72, 400), rng.uniform(-3, 52, 400)]
+    )  # continuous (col, row) of centres
     local = (gxy + 0.5) * m.resolution_m
     c, s_ = math.cos(yaw), math.sin(yaw)
-    xy = np.column_stack([1.0 + c * local[:, 0] - s_ * local[:, 1], -2.0 + s_ * local[:, 0] + c * local[:, 1]])
+    xy = np.column_stack(
+        [1.0 + c * local[:, 0] - s_ * local[:, 1], -2.0 + s_ * local[:, 0] + c * local[:, 1]]
+    )
     val, grad = f.value_and_gradient(xy, outside_m=-1.0)
     inside = (gxy[:, 0] >= 0) & (gxy[:, 0] < 69) & (gxy[:, 1] >= 0) & (gxy[:, 1] < 49)
     want = ndimage.map_coordinates(dist, [gxy[inside, 1], gxy[inside, 0]], order=1)

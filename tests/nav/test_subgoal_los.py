@@ -72,7 +72,9 @@ def test_plain_lookahead_would_cut_the_corner_but_the_los_subgoal_does_not():
         nav.set_goal(np.array([1.0, 3.5]))
         step = nav.update(robot)
         naive = point_at(step.plan.points_xy, step.progress_m + 1.5)
-        cuts += line_clearance(cm, robot, naive) < 0.16  # the straight line to the 1.5 m point grazes the jamb
+        cuts += (
+            line_clearance(cm, robot, naive) < 0.16
+        )  # the straight line to the 1.5 m point grazes the jamb
         assert line_clearance(cm, robot, step.subgoal_xy) >= 0.2
         assert np.linalg.norm(step.subgoal_xy - robot) >= 0.3  # still a useful distance ahead
     assert cuts >= 3

@@ -57,10 +57,14 @@ def test_a_delayed_jittered_link_stops_the_robot(tmp_path):
     policy = diag["policy"]
     stale = int(policy.get("safety/stale_input", 0))
     decisions = int(policy.get("decisions", 0))
-    late = {n: sum(int(v) for k, v in diag[n].items() if k.startswith("late/")) for n in PIPELINE if n != "map"}
+    late = {
+        n: sum(int(v) for k, v in diag[n].items() if k.startswith("late/")) for n in PIPELINE if n != "map"
+    }
     moving = [c for c in cmds if abs(c.v_mps) > 1e-6]
-    print(f"outcome {res.outcome}, path {res.path_length_m:.2f} m, decisions {decisions}, stale_input {stale}, "
-          f"watchdog stops {policy.get('stops')}, moving commands {len(moving)}/{len(cmds)}, late drops {late}")
+    print(
+        f"outcome {res.outcome}, path {res.path_length_m:.2f} m, decisions {decisions}, stale_input {stale}, "
+        f"watchdog stops {policy.get('stops')}, moving commands {len(moving)}/{len(cmds)}, late drops {late}"
+    )
     assert res.collisions == 0 and not res.success, res
     assert decisions > 20 and stale >= 0.9 * decisions, policy  # judged old on their own stamps
     assert int(policy.get("stops", 0)) > 0, policy

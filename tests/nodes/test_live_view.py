@@ -78,11 +78,21 @@ def test_a_foxglove_client_gets_every_topic_and_the_latched_map(tmp_path):
                         advertised(ws.recv(timeout=0.2))
                     except TimeoutError:
                         pass
-                for topic, msgtype in (("/map", "nav_msgs/msg/OccupancyGrid"), ("/scan", "sensor_msgs/msg/LaserScan")):
+                for topic, msgtype in (
+                    ("/map", "nav_msgs/msg/OccupancyGrid"),
+                    ("/scan", "sensor_msgs/msg/LaserScan"),
+                ):
                     c = channels[topic]
-                    assert (c["encoding"], c["schemaName"], c["schemaEncoding"]) == ("cdr", msgtype, "ros2msg")
+                    assert (c["encoding"], c["schemaName"], c["schemaEncoding"]) == (
+                        "cdr",
+                        msgtype,
+                        "ros2msg",
+                    )
                     assert "float32[] ranges" in c["schema"] or topic == "/map"
-                subs = [{"id": 1, "channelId": channels["/map"]["id"]}, {"id": 2, "channelId": channels["/scan"]["id"]}]
+                subs = [
+                    {"id": 1, "channelId": channels["/map"]["id"]},
+                    {"id": 2, "channelId": channels["/scan"]["id"]},
+                ]
                 ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
 
                 def data(sub_id):

@@ -51,9 +51,15 @@ def _scan_record(grid, pose, stamp):
 
     s = synthetic_scan(grid, pose, stamp_ns=stamp)
     n = len(s.ranges)
-    return LaserScan(stamp_ns=stamp, angle_min_rad=0.0, angle_max_rad=(n - 1) * s.angle_increment_rad,
-                     angle_increment_rad=s.angle_increment_rad, range_min_m=s.range_min_m,
-                     range_max_m=s.range_max_m, ranges_m=s.ranges)
+    return LaserScan(
+        stamp_ns=stamp,
+        angle_min_rad=0.0,
+        angle_max_rad=(n - 1) * s.angle_increment_rad,
+        angle_increment_rad=s.angle_increment_rad,
+        range_min_m=s.range_min_m,
+        range_max_m=s.range_max_m,
+        ranges_m=s.ranges,
+    )
 
 
 def _drive(loc, grid, teleport_at=None, bad_scan_at=None, steps=30):
@@ -171,15 +177,22 @@ def test_tracks_are_predicted_to_the_scan_and_their_beams_not_scored():
     loc = _localizer(grid)
     truth = np.array([2.0, 2.0, 0.0])
     loc.step(_scan_record(grid, truth, 100_000_000), odom(100_000_000, *truth))
-    tracks = TrackedHumans(stamp_ns=100_000_000, frame_id="map", ids=np.array([1], np.uint32),
-                           positions_m=np.array([[2.7, 2.0]]), velocities_mps=np.array([[1.0, 0.0]]),
-                           radii_m=np.array([0.25]))
+    tracks = TrackedHumans(
+        stamp_ns=100_000_000,
+        frame_id="map",
+        ids=np.array([1], np.uint32),
+        positions_m=np.array([[2.7, 2.0]]),
+        velocities_mps=np.array([[1.0, 0.0]]),
+        radii_m=np.array([0.25]),
+    )
     stamp = 1_100_000_000  # 1 s later (0.3 m in 0.1 s would be an odometry jump)
     assert np.allclose(loc.people(tracks, 200_000_000), [[2.8, 2.0, 0.25]])  # 0.1 s at 1 m/s
     moved = np.array([2.3, 2.0, 0.0])
     person = np.array([[2.8, 2.0, 0.25]])
     tracks = dc.replace(tracks, velocities_mps=np.zeros((1, 2)), positions_m=person[:, :2])
-    rec = dc.replace(_scan_record(grid, moved, stamp), ranges_m=synthetic_scan(grid, moved, circles_xyr=person).ranges)
+    rec = dc.replace(
+        _scan_record(grid, moved, stamp), ranges_m=synthetic_scan(grid, moved, circles_xyr=person).ranges
+    )
     pending = loc.prepare(rec, odom(stamp, *moved))
     assert pending is not None and pending.good_scan
     loc.finish(pending, tracks)

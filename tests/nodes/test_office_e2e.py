@@ -46,7 +46,16 @@ def test_a_give_up_ends_the_episode_with_its_reason(tmp_path):
     from mesa_deploy.nodes.stack import EXIT_EPISODE_FAILED, StackConfig
 
     scenario = Path(__file__).with_name("short_corridor.yaml")
-    extra = {"policy": ["--movement-time-allowance", "2", "--required-movement-radius", "3", "--max-recoveries", "0"]}
+    extra = {
+        "policy": [
+            "--movement-time-allowance",
+            "2",
+            "--required-movement-radius",
+            "3",
+            "--max-recoveries",
+            "0",
+        ]
+    }
     lines: list[str] = []
     run = StackRun(StackConfig(map="corridor", scenario=str(scenario), episodes=1, seed=3, record=None,
                                checkpoint="straight-line", run_dir=tmp_path / "run", extra_args=extra),

@@ -65,23 +65,43 @@ def test_bridge_robot_progress_type_refusal_and_scan_gap():
     try:
         w = RobotWatch(hub, endpoints=(ep,), cmd_topic="cmd_vel", log=lines.append, clock=clock).start()
         zid = str(robot.session.info.zid())
-        toks = [robot.session.liveliness().declare_token(f"@/{zid}/@ros2_lv/MP/scan/sensor_msgs§msg§LaserScan/:2::1,5"),
-                robot.session.liveliness().declare_token(
-                    f"@/{zid}/@ros2_lv/MS/cmd_vel/geometry_msgs§msg§TwistStamped/:::1,10")]
+        toks = [
+            robot.session.liveliness().declare_token(
+                f"@/{zid}/@ros2_lv/MP/scan/sensor_msgs§msg§LaserScan/:2::1,5"
+            ),
+            robot.session.liveliness().declare_token(
+                f"@/{zid}/@ros2_lv/MS/cmd_vel/geometry_msgs§msg§TwistStamped/:::1,10"
+            ),
+        ]
         clock.t = 6.0
         assert _wait(lambda: (w.poll(), w.fatal)[1] != "")
         assert "router connected" in "\n".join(lines)
         assert any("topics seen" in s and "scan (publisher, sensor_msgs/msg/LaserScan)" in s for s in lines)
-        assert "--ros-distro jazzy" in w.fatal and "/cmd_vel subscriber takes geometry_msgs/msg/TwistStamped" in w.fatal
+        assert (
+            "--ros-distro jazzy" in w.fatal
+            and "/cmd_vel subscriber takes geometry_msgs/msg/TwistStamped" in w.fatal
+        )
         assert any("waiting for the robot's scan on key 'scan' (" in s for s in lines)
         clock.t += 5.0  # repeated every 5 s, now knowing the publisher
         w.poll()
-        assert "waiting for the robot's scan on key 'scan' (publisher seen, sensor_msgs/msg/LaserScan" in lines[-1]
+        assert (
+            "waiting for the robot's scan on key 'scan' (publisher seen, sensor_msgs/msg/LaserScan"
+            in lines[-1]
+        )
         # scans: the first is reported, a 1 s gap is warned once, their return too
         pub = robot.publisher("scan")
-        scan = LaserScan(stamp_ns=1, frame_id="base_scan", angle_max_rad=6.27, angle_increment_rad=0.0175,
-                         range_min_m=0.12, range_max_m=3.5, ranges_m=np.ones(360, np.float32))
-        assert _wait(lambda: (pub.publish(scan), w.poll(), any("first scan: 360 beams" in s for s in lines))[2])
+        scan = LaserScan(
+            stamp_ns=1,
+            frame_id="base_scan",
+            angle_max_rad=6.27,
+            angle_increment_rad=0.0175,
+            range_min_m=0.12,
+            range_max_m=3.5,
+            ranges_m=np.ones(360, np.float32),
+        )
+        assert _wait(
+            lambda: (pub.publish(scan), w.poll(), any("first scan: 360 beams" in s for s in lines))[2]
+        )
         clock.t += 1.5
         w.poll()
         w.poll()
@@ -99,9 +119,14 @@ def test_robot_tf_static_against_the_robot_description():
     robot, hub, ep = _robot_and_hub(ZenohSettings())
     lines: list[str] = []
     try:
-        pub = zext.declare_advanced_publisher(robot.session, "tf_static", cache=zext.CacheConfig(max_samples=1),
-                                              publisher_detection=True)
-        pub.put(encode(TFMessage((TransformStamped(1, "base_link", "base_scan", Vec3(-0.064, 0.0, 0.122), Quat()),))))
+        pub = zext.declare_advanced_publisher(
+            robot.session, "tf_static", cache=zext.CacheConfig(max_samples=1), publisher_detection=True
+        )
+        pub.put(
+            encode(
+                TFMessage((TransformStamped(1, "base_link", "base_scan", Vec3(-0.064, 0.0, 0.122), Quat()),))
+            )
+        )
         w = RobotWatch(hub, endpoints=(ep,), robot="burger", log=lines.append).start()  # started after
         assert _wait(lambda: (w.poll(), any("tf_static puts base_scan at x=-0.064" in s for s in lines))[1])
         assert any("--robot burger assumes x=-0.032" in s for s in lines)
@@ -119,8 +144,11 @@ def test_rmw_zenoh_robot_tokens_are_read():
     try:
         w = RobotWatch(hub, endpoints=(ep,), log=lines.append).start()
         zid = str(robot.session.info.zid())
-        tok = robot.session.liveliness().declare_token(rmw_zenoh.entity_token(
-            "MS", 4, zid, 1, 2, "turtlebot3_node", "cmd_vel", "geometry_msgs/msg/Twist", "::,10:,:,:,,"))
+        tok = robot.session.liveliness().declare_token(
+            rmw_zenoh.entity_token(
+                "MS", 4, zid, 1, 2, "turtlebot3_node", "cmd_vel", "geometry_msgs/msg/Twist", "::,10:,:,:,,"
+            )
+        )
         assert _wait(lambda: (w.poll(), w.fatal)[1] != "")
         assert "takes geometry_msgs/msg/Twist" in w.fatal and "--ros-distro humble" in w.fatal
         tok.undeclare()
@@ -142,19 +170,37 @@ def test_mesa_deploy_robot_refuses_a_wrong_distro_with_a_clear_error(tmp_path):
     with Bus(hub_settings(port)) as robot:
         zid = str(robot.session.info.zid())
         tok = robot.session.liveliness().declare_token(
-            f"@/{zid}/@ros2_lv/MS/mesa§cmd_vel/geometry_msgs§msg§TwistStamped/:::1,10")
+            f"@/{zid}/@ros2_lv/MS/mesa§cmd_vel/geometry_msgs§msg§TwistStamped/:::1,10"
+        )
         got = []
         robot.session.declare_subscriber("**", lambda s: got.append(str(s.key_expr)))
         t0 = time.monotonic()
-        proc = subprocess.run([sys.executable, "-m", "mesa_deploy.cli", "robot", "--connect", f"tcp/127.0.0.1:{port}",
-                               "--map", "corridor", "--run-dir", str(tmp_path / "run")],
-                              check=False, capture_output=True, text=True, timeout=120)
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "mesa_deploy.cli",
+                "robot",
+                "--connect",
+                f"tcp/127.0.0.1:{port}",
+                "--map",
+                "corridor",
+                "--run-dir",
+                str(tmp_path / "run"),
+            ],
+            check=False,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         took = time.monotonic() - t0
         tok.undeclare()
     out = proc.stdout + proc.stderr
     assert proc.returncode == 3, out
-    assert ("error: the robot's /mesa/cmd_vel subscriber takes geometry_msgs/msg/TwistStamped, but --ros-distro "
-            "humble sends geometry_msgs/msg/Twist") in out and "--ros-distro jazzy" in out
+    assert (
+        "error: the robot's /mesa/cmd_vel subscriber takes geometry_msgs/msg/TwistStamped, but --ros-distro "
+        "humble sends geometry_msgs/msg/Twist"
+    ) in out and "--ros-distro jazzy" in out
     assert "robot: router connected" in out and "Traceback" not in out
     assert not any(k.endswith("cmd_vel") for k in got)  # nothing was sent to the robot
     assert took < 60

@@ -228,7 +228,9 @@ def test_localization_predicted_pose_is_the_pre_update_pose_and_the_filter_is_un
             assert had_estimate and "amcl_pose" not in late
             from mesa_deploy.se2 import compose
 
-            np.testing.assert_allclose(pose_to_xy_yaw(early["amcl_pose"].pose), compose(m2o_before, truth), atol=1e-9)
+            np.testing.assert_allclose(
+                pose_to_xy_yaw(early["amcl_pose"].pose), compose(m2o_before, truth), atol=1e-9
+            )
         if not updated or not early:
             g, w = got["amcl_pose"], want["amcl_pose"]
             assert g.pose == w.pose and g.stamp_ns == w.stamp_ns

@@ -69,8 +69,14 @@ def test_configuration_error_is_not_retried(tmp_path):
 
 
 def test_a_silent_node_is_killed_and_restarted(tmp_path):
-    sup = one_node(tmp_path, "hung", "import time; time.sleep(60)", health_timeout_s=0.3, startup_grace_s=0.0,
-                   max_restarts=1)
+    sup = one_node(
+        tmp_path,
+        "hung",
+        "import time; time.sleep(60)",
+        health_timeout_s=0.3,
+        startup_grace_s=0.0,
+        max_restarts=1,
+    )
     sup.start()
     run_until_done(sup, timeout_s=10)
     sup.shutdown()

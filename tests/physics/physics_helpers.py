@@ -33,4 +33,3 @@ def with_flow(sim: SimConfig, **flow_kw) -> SimConfig:
 
 def with_physics(sim: SimConfig, **kw) -> SimConfig:
     return dataclasses.replace(sim, physics=PhysicsConfig(**kw))
-

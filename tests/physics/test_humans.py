@@ -14,15 +14,21 @@ from mesa_deploy.physics.robot import BURGER
 from mesa_deploy.physics.scenario import HumansConfig
 
 
-def closest_gap(responsibility: float, start: tuple[float, float], goal: tuple[float, float],
-                seen_radius: float = BURGER.radius_m, visible: bool = True,
-                robot_vel: tuple[float, float] = (0.0, 0.0)) -> float:
+def closest_gap(
+    responsibility: float,
+    start: tuple[float, float],
+    goal: tuple[float, float],
+    seen_radius: float = BURGER.radius_m,
+    visible: bool = True,
+    robot_vel: tuple[float, float] = (0.0, 0.0),
+) -> float:
     """One human walks from ``start`` to ``goal`` past a robot that starts at the origin and drives at
     ``robot_vel`` without reacting; the humans see it as a disc of ``seen_radius``. Returns the smallest gap
     between the human's disc and the robot's true bounding circle [m]."""
     cfg = HumansConfig(max_humans=1, robot_visible=visible, robot_responsibility=responsibility)
-    grid = OccupancyMap(data=np.zeros((200, 200), np.int8), resolution_m=0.05, origin_xy_yaw=(-5.0, -5.0, 0.0),
-                        source="open")
+    grid = OccupancyMap(
+        data=np.zeros((200, 200), np.int8), resolution_m=0.05, origin_xy_yaw=(-5.0, -5.0, 0.0), source="open"
+    )
     crowd = HumanCrowd(cfg, grid, np.zeros((0, 4)), np.random.default_rng(0))
     crowd.active[0] = True
     crowd.pos[0] = crowd.next_pos[0] = start
@@ -59,8 +65,9 @@ def group_gap(responsibility: float, seen_radius: float = BURGER.radius_m) -> fl
     """Three humans abreast walk down a 2 m corridor at a robot driving at them at 0.22 m/s without reacting;
     the smallest gap between a human and the robot's true bounding circle [m] (deterministic: no spawns)."""
     cfg = HumansConfig(max_humans=3, robot_visible=True, robot_responsibility=responsibility)
-    grid = OccupancyMap(data=np.zeros((200, 200), np.int8), resolution_m=0.05, origin_xy_yaw=(-5.0, -5.0, 0.0),
-                        source="open")
+    grid = OccupancyMap(
+        data=np.zeros((200, 200), np.int8), resolution_m=0.05, origin_xy_yaw=(-5.0, -5.0, 0.0), source="open"
+    )
     walls = np.array([[-5.0, 1.0, 5.0, 1.0], [-5.0, -1.0, 5.0, -1.0]])
     crowd = HumanCrowd(cfg, grid, walls, np.random.default_rng(0))
     for i, y in enumerate(np.linspace(-0.65, 0.65, 3)):
@@ -76,7 +83,9 @@ def group_gap(responsibility: float, seen_radius: float = BURGER.radius_m) -> fl
         for f in np.linspace(0, 1, 5):
             p = crowd.positions_at(f)[crowd.active]
             if len(p):
-                gap = min(gap, float((np.linalg.norm(p - v * 0.1 * (k + f), axis=1) - 0.25 - BURGER.radius_m).min()))
+                gap = min(
+                    gap, float((np.linalg.norm(p - v * 0.1 * (k + f), axis=1) - 0.25 - BURGER.radius_m).min())
+                )
     return gap
 
 

@@ -18,7 +18,7 @@ def room_with_block():
     k = round(0.2 / RES)
     data = occ.data.copy()
     r0, c0 = k + round(1.5 / RES), k + round(2.5 / RES)
-    data[r0:r0 + round(1.0 / RES), c0:c0 + round(1.0 / RES)] = 100
+    data[r0 : r0 + round(1.0 / RES), c0 : c0 + round(1.0 / RES)] = 100
     return type(occ)(data, occ.resolution_m, occ.origin_xy_yaw, occ.source)
 
 
@@ -32,8 +32,13 @@ def test_wall_boxes_become_counter_clockwise_convex_polygons() -> None:
     occ = room_with_block()
     _, built = wall_boxes(occ)
     centres, half, yaw = boxes_to_world(occ, built)
-    crowd = HumanCrowd(HumansConfig(max_humans=1), occ, outline_segments(occ), np.random.default_rng(0),
-                       wall_boxes=(centres, half, yaw))
+    crowd = HumanCrowd(
+        HumansConfig(max_humans=1),
+        occ,
+        outline_segments(occ),
+        np.random.default_rng(0),
+        wall_boxes=(centres, half, yaw),
+    )
     edges = crowd.obstacles
     assert edges.shape == (4 * len(built), 12)
     np.testing.assert_array_equal(edges, obstacle_edges(box_polygons(centres, half, yaw)))
@@ -51,8 +56,13 @@ def test_a_human_walks_around_the_block_without_touching_it() -> None:
     occ = room_with_block()
     _, built = wall_boxes(occ)
     centres, half, yaw = boxes_to_world(occ, built)
-    crowd = HumanCrowd(HumansConfig(max_humans=1), occ, outline_segments(occ), np.random.default_rng(0),
-                       wall_boxes=(centres, half, yaw))
+    crowd = HumanCrowd(
+        HumansConfig(max_humans=1),
+        occ,
+        outline_segments(occ),
+        np.random.default_rng(0),
+        wall_boxes=(centres, half, yaw),
+    )
     start, via, goal = np.array([1.0, 2.1]), np.array([3.0, 2.8]), np.array([5.0, 2.1])
     crowd.active[0] = True
     crowd.pos[0] = crowd.next_pos[0] = start

@@ -46,7 +46,9 @@ def test_ragged_map_with_unknown_cells_is_covered_exactly_by_few_boxes(seed: int
     assert len(cover) < blocked.sum() / 10  # far fewer boxes than cells
     # the built boxes hold every blocked cell that touches a passable one (all a robot can meet)
     touching = blocked & ndimage.binary_dilation(~blocked, structure=np.ones((3, 3), bool))
-    inner = built[(built[:, 0] >= 0) & (built[:, 1] >= 0) & (built[:, 2] <= m.shape[0]) & (built[:, 3] <= m.shape[1])]
+    inner = built[
+        (built[:, 0] >= 0) & (built[:, 1] >= 0) & (built[:, 2] <= m.shape[0]) & (built[:, 3] <= m.shape[1])
+    ]
     assert rasterize_boxes(inner, m.shape)[touching].all()
 
 
@@ -67,7 +69,9 @@ def test_merge_beats_one_box_per_row_run_on_a_ragged_wall() -> None:
         mask[t:40, c] = True
     boxes = merge_cells(mask)
     np.testing.assert_array_equal(rasterize_boxes(boxes, mask.shape), mask)
-    row_runs = sum(int(np.count_nonzero(np.diff(np.concatenate(([0], r, [0])))) // 2) for r in mask.astype(int))
+    row_runs = sum(
+        int(np.count_nonzero(np.diff(np.concatenate(([0], r, [0])))) // 2) for r in mask.astype(int)
+    )
     assert len(boxes) < 0.7 * row_runs  # fewer than one box per row run (the stacking merge's floor)
 
 

@@ -24,7 +24,9 @@ def _wrap(a: float) -> float:
     return math.atan2(math.sin(a), math.cos(a))
 
 
-@pytest.mark.parametrize(("model", "v", "w"), [("burger", 0.15, 0.6), ("burger", 0.22, 0.0), ("waffle_pi", 0.2, -0.8)])
+@pytest.mark.parametrize(
+    ("model", "v", "w"), [("burger", 0.15, 0.6), ("burger", 0.22, 0.0), ("waffle_pi", 0.2, -0.8)]
+)
 def test_commanded_twist_reached_in_steady_state(room, model: str, v: float, w: float) -> None:
     with PhysicsWorld(room_sim(model=model, start=(3.0, 2.0, 0.0)), room) as world:
         world.reset(0)
@@ -71,8 +73,13 @@ def test_zero_noise_odometry_equals_ground_truth(room) -> None:
 
 def test_odometry_error_drifts_from_ground_truth(room) -> None:
     sim = room_sim(start=(1.0, 2.0, 0.0))
-    sim = dataclasses.replace(sim, robot=dataclasses.replace(
-        sim.robot, odometry=dataclasses.replace(sim.robot.odometry, radius_error_left=0.03, radius_error_right=0.03)))
+    sim = dataclasses.replace(
+        sim,
+        robot=dataclasses.replace(
+            sim.robot,
+            odometry=dataclasses.replace(sim.robot.odometry, radius_error_left=0.03, radius_error_right=0.03),
+        ),
+    )
     with PhysicsWorld(sim, room) as world:
         res0 = world.reset(0)
         for _ in range(50):
@@ -91,8 +98,10 @@ def _run(world: PhysicsWorld, seed: int, steps: int, prepare: bool = False) -> l
 
 
 def _crowded(room):
-    sim = dataclasses.replace(with_flow(room_sim(start=(2.5, 2.0, 0.0)), initial_groups=2, groups_per_min=20.0),
-                              robot=dataclasses.replace(room_sim().robot, start=(2.5, 2.0, 0.0)))
+    sim = dataclasses.replace(
+        with_flow(room_sim(start=(2.5, 2.0, 0.0)), initial_groups=2, groups_per_min=20.0),
+        robot=dataclasses.replace(room_sim().robot, start=(2.5, 2.0, 0.0)),
+    )
     return sim
 
 
@@ -118,10 +127,16 @@ def test_prepare_step_changes_nothing(room) -> None:
 
 
 def test_same_seed_same_run(room) -> None:
-    sim = dataclasses.replace(with_flow(room_sim(start=(2.5, 2.0, 0.0)), initial_groups=2, groups_per_min=20.0),
-                              robot=dataclasses.replace(room_sim().robot, start=(2.5, 2.0, 0.0)))
-    sim = dataclasses.replace(sim, robot=dataclasses.replace(sim.robot, odometry=dataclasses.replace(
-        sim.robot.odometry, noise_k_sqrt_m=0.01)))
+    sim = dataclasses.replace(
+        with_flow(room_sim(start=(2.5, 2.0, 0.0)), initial_groups=2, groups_per_min=20.0),
+        robot=dataclasses.replace(room_sim().robot, start=(2.5, 2.0, 0.0)),
+    )
+    sim = dataclasses.replace(
+        sim,
+        robot=dataclasses.replace(
+            sim.robot, odometry=dataclasses.replace(sim.robot.odometry, noise_k_sqrt_m=0.01)
+        ),
+    )
     with PhysicsWorld(sim, room) as a, PhysicsWorld(sim, room) as b:  # two worlds in one process
         ra, rb = _run(a, 7, 30), _run(b, 7, 30)
         rc = _run(a, 8, 30)
@@ -136,8 +151,14 @@ def test_same_seed_same_run(room) -> None:
 
 def test_human_contact_is_recorded(room) -> None:
     # robot parked in the middle of a flow it cannot see; humans do not see the robot either
-    sim = with_flow(room_sim(start=(3.0, 2.0, 0.0)), spawn=(0.3, 1.9, 0.6, 2.1), goal=(5.5, 1.9, 5.8, 2.1),
-                    group_size=(1, 1), groups_per_min=0.0, initial_groups=0)
+    sim = with_flow(
+        room_sim(start=(3.0, 2.0, 0.0)),
+        spawn=(0.3, 1.9, 0.6, 2.1),
+        goal=(5.5, 1.9, 5.8, 2.1),
+        group_size=(1, 1),
+        groups_per_min=0.0,
+        initial_groups=0,
+    )
     sim = dataclasses.replace(sim, humans=dataclasses.replace(sim.humans, robot_visible=False))
     with PhysicsWorld(sim, room) as world:
         world.reset(0)

@@ -20,8 +20,10 @@ def test_shipped_scenarios_load(name: str) -> None:
     # start, goal and every spawn/goal rectangle centre lie on free cells
     pts = [sim.robot.start[:2], sim.robot.goal]
     for f in sim.humans.flows:
-        pts += [((f.spawn[0] + f.spawn[2]) / 2, (f.spawn[1] + f.spawn[3]) / 2),
-                ((f.goal[0] + f.goal[2]) / 2, (f.goal[1] + f.goal[3]) / 2)] + list(f.waypoints)
+        pts += [
+            ((f.spawn[0] + f.spawn[2]) / 2, (f.spawn[1] + f.spawn[3]) / 2),
+            ((f.goal[0] + f.goal[2]) / 2, (f.goal[1] + f.goal[3]) / 2),
+        ] + list(f.waypoints)
     for x, y in pts:
         r, c = occ.world_to_cell([x, y])
         assert occ.data[r, c] == 0, (name, x, y)
@@ -46,8 +48,11 @@ def _write(tmp_path: Path, doc: dict) -> Path:
     return path
 
 
-GOOD = {"map": "m.yaml", "robot": {"start": [0, 0, 0], "goal": [1, 0]},
-        "humans": {"flows": [{"name": "a", "spawn": [0, 0, 1, 1], "goal": [2, 2, 3, 3]}]}}
+GOOD = {
+    "map": "m.yaml",
+    "robot": {"start": [0, 0, 0], "goal": [1, 0]},
+    "humans": {"flows": [{"name": "a", "spawn": [0, 0, 1, 1], "goal": [2, 2, 3, 3]}]},
+}
 
 
 @pytest.mark.parametrize(
@@ -62,12 +67,24 @@ GOOD = {"map": "m.yaml", "robot": {"start": [0, 0, 0], "goal": [1, 0]},
         ({"physics": {"lidar": "velodyne"}}, r"'physics.lidar' = 'velodyne'"),
         ({"physics": {"control_period_s": 0.013}}, r"multiple of 1/physics_hz"),
         ({"physics": {"wall_rays": "gpu"}}, r"'physics.wall_rays' = 'gpu'"),
-        ({"humans": {"flows": [{"name": "a", "spawn": [1, 0, 0, 1], "goal": [2, 2, 3, 3]}]}},
-         r"flow 'a': field 'spawn' must be \[xmin, ymin, xmax, ymax\]"),
-        ({"humans": {"flows": [{"name": "a", "spawn": [0, 0, 1, 1], "goal": [2, 2, 3, 3], "group_size": [3, 1]}]}},
-         r"flow 'a': field 'group_size' must be \[low, high\]"),
-        ({"humans": {"flows": [{"name": "a", "spawn": [0, 0, 1, 1], "goal": [2, 2, 3, 3], "speed": 1}]}},
-         r"unknown field\(s\) \['humans.flows\[0\].speed'\]"),
+        (
+            {"humans": {"flows": [{"name": "a", "spawn": [1, 0, 0, 1], "goal": [2, 2, 3, 3]}]}},
+            r"flow 'a': field 'spawn' must be \[xmin, ymin, xmax, ymax\]",
+        ),
+        (
+            {
+                "humans": {
+                    "flows": [
+                        {"name": "a", "spawn": [0, 0, 1, 1], "goal": [2, 2, 3, 3], "group_size": [3, 1]}
+                    ]
+                }
+            },
+            r"flow 'a': field 'group_size' must be \[low, high\]",
+        ),
+        (
+            {"humans": {"flows": [{"name": "a", "spawn": [0, 0, 1, 1], "goal": [2, 2, 3, 3], "speed": 1}]}},
+            r"unknown field\(s\) \['humans.flows\[0\].speed'\]",
+        ),
         ({"humans": {"max_humans": 2.5}}, r"'humans.max_humans' must be an integer"),
     ],
 )

@@ -45,7 +45,9 @@ def test_map_name_alone_picks_the_shipped_scenario(tmp_path, monkeypatch):
 
 def test_matching_map_and_scenario_are_accepted():
     m, s = resolve_map_and_scenario(str(ROOT / "maps" / "office.yaml"), str(ROOT / "sim" / "office.yaml"))
-    assert same_file(resolve_map_arg(m), ROOT / "maps" / "office.yaml") and same_file(s, ROOT / "sim" / "office.yaml")
+    assert same_file(resolve_map_arg(m), ROOT / "maps" / "office.yaml") and same_file(
+        s, ROOT / "sim" / "office.yaml"
+    )
 
 
 def test_mismatched_map_and_scenario_are_refused():

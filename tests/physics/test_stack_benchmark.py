@@ -18,7 +18,9 @@ SHORT = ROOT / "tests" / "nodes" / "short_corridor.yaml"
 
 
 def _load():
-    spec = importlib.util.spec_from_file_location("stack_benchmark", ROOT / "tools" / "bench" / "stack_benchmark.py")
+    spec = importlib.util.spec_from_file_location(
+        "stack_benchmark", ROOT / "tools" / "bench" / "stack_benchmark.py"
+    )
     mod = importlib.util.module_from_spec(spec)
     sys.modules["stack_benchmark"] = mod  # dataclasses look their module up
     assert spec.loader is not None
@@ -73,10 +75,23 @@ def test_summary_figures_from_records() -> None:
 @pytest.mark.slow
 def test_one_short_episode_writes_a_valid_report_and_a_rerun_resumes(tmp_path: Path) -> None:
     out, work = tmp_path / "docs" / "stack-benchmark.md", tmp_path / "work"
-    cmd = [sys.executable, str(ROOT / "tools" / "bench" / "stack_benchmark.py"), "--maps", str(SHORT),
-           "--episodes", "1", "--out", str(out), "--work", str(work),
-           "--code-version", "test"]  # fmt: skip (other commits landing between the runs must not void the resume)
-    run = subprocess.run(cmd, capture_output=True, text=True, timeout=400, check=False)  # ~40 s on a quiet machine
+    cmd = [
+        sys.executable,
+        str(ROOT / "tools" / "bench" / "stack_benchmark.py"),
+        "--maps",
+        str(SHORT),
+        "--episodes",
+        "1",
+        "--out",
+        str(out),
+        "--work",
+        str(work),
+        "--code-version",
+        "test",
+    ]  # fmt: skip (other commits landing between the runs must not void the resume)
+    run = subprocess.run(
+        cmd, capture_output=True, text=True, timeout=400, check=False
+    )  # ~40 s on a quiet machine
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
     assert "episode seed 1000:" in run.stdout  # progress while running
     recs = [json.loads(ln) for ln in (work / "short_corridor.jsonl").read_text().splitlines()]

@@ -26,7 +26,10 @@ def test_names_and_tree(model) -> None:
     casters = {"caster_back_link"} if model is BURGER else {"caster_back_left_link", "caster_back_right_link"}
     assert casters <= links
     assert {"base_joint", "wheel_left_joint", "wheel_right_joint", "scan_joint", "imu_joint"} <= set(joints)
-    tree = {name: (j.find("parent").get("link"), j.find("child").get("link"), j.get("type")) for name, j in joints.items()}
+    tree = {
+        name: (j.find("parent").get("link"), j.find("child").get("link"), j.get("type"))
+        for name, j in joints.items()
+    }
     assert tree["base_joint"] == ("base_footprint", "base_link", "fixed")
     assert tree["scan_joint"] == ("base_link", "base_scan", "fixed")
     assert tree["wheel_left_joint"][2] == tree["wheel_right_joint"][2] == "continuous"
@@ -51,7 +54,11 @@ def test_published_dimensions(model) -> None:
 
 def test_limits() -> None:
     assert (BURGER.max_speed_mps, BURGER.max_yaw_rate_radps, BURGER.wheel_separation_m) == (0.22, 2.84, 0.160)
-    assert (WAFFLE_PI.max_speed_mps, WAFFLE_PI.max_yaw_rate_radps, WAFFLE_PI.wheel_separation_m) == (0.26, 1.82, 0.287)
+    assert (WAFFLE_PI.max_speed_mps, WAFFLE_PI.max_yaw_rate_radps, WAFFLE_PI.wheel_separation_m) == (
+        0.26,
+        1.82,
+        0.287,
+    )
 
 
 @pytest.mark.parametrize("model", list(ROBOT_MODELS.values()), ids=list(ROBOT_MODELS))
@@ -60,12 +67,16 @@ def test_loads_in_pybullet_with_revolute_wheels(model) -> None:
     try:
         body = p.loadURDF(str(model.urdf_path), physicsClientId=c)
         assert p.getBodyInfo(body, physicsClientId=c)[0].decode() == "base_footprint"
-        info = {p.getJointInfo(body, j, physicsClientId=c)[1].decode(): p.getJointInfo(body, j, physicsClientId=c)
-                for j in range(p.getNumJoints(body, physicsClientId=c))}
+        info = {
+            p.getJointInfo(body, j, physicsClientId=c)[1].decode(): p.getJointInfo(body, j, physicsClientId=c)
+            for j in range(p.getNumJoints(body, physicsClientId=c))
+        }
         assert info["wheel_left_joint"][2] == p.JOINT_REVOLUTE
         assert info["wheel_right_joint"][2] == p.JOINT_REVOLUTE
         assert info["scan_joint"][12].decode() == "base_scan"
         # wheel axes point to the robot's left (+y), so positive joint speed drives forward
-        assert p.getJointInfo(body, info["wheel_left_joint"][0], physicsClientId=c)[13] == pytest.approx((0, 0, 1))
+        assert p.getJointInfo(body, info["wheel_left_joint"][0], physicsClientId=c)[13] == pytest.approx(
+            (0, 0, 1)
+        )
     finally:
         p.disconnect(c)

@@ -58,9 +58,11 @@ def test_outline_of_a_pillar() -> None:
     data[2:4, 1:4] = 100  # 2 rows x 3 cols pillar
     m = OccupancyMap(data, 1.0, (0.0, 0.0, 0.0))
     segs = outline_segments(m)
-    on_edge = np.all((segs == 0.0) | (segs == 6.0), axis=1) | (segs[:, 0] == segs[:, 2]) & np.isin(
-        segs[:, 0], [0.0, 6.0]
-    ) | (segs[:, 1] == segs[:, 3]) & np.isin(segs[:, 1], [0.0, 6.0])
+    on_edge = (
+        np.all((segs == 0.0) | (segs == 6.0), axis=1)
+        | (segs[:, 0] == segs[:, 2]) & np.isin(segs[:, 0], [0.0, 6.0])
+        | (segs[:, 1] == segs[:, 3]) & np.isin(segs[:, 1], [0.0, 6.0])
+    )
     assert on_edge.sum() == 4  # the grid's edge next to free cells: outside the map is blocked
     segs = segs[~on_edge]
     assert segs.shape == (4, 4)

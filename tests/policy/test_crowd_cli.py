@@ -28,7 +28,9 @@ def _render(tmp_path, out, *extra):
 
 def _small_rollout(**robot):
     cfg = WorldConfig(robot=RobotConfig(**robot))
-    return rollout(cfg, [make_episode(ScenarioConfig("grouped-10", n_humans=4, time_limit_s=3.0), 0)], OrcaRobot())
+    return rollout(
+        cfg, [make_episode(ScenarioConfig("grouped-10", n_humans=4, time_limit_s=3.0), 0)], OrcaRobot()
+    )
 
 
 def test_gif_has_one_frame_per_step_and_summary_matches_rollout(tmp_path, capsys):
@@ -87,7 +89,9 @@ def test_bad_input_is_an_error_line_and_exit_2(tmp_path, capsys, args, message):
 
 
 def test_policy_registry_is_the_extension_point(tmp_path, capsys, monkeypatch):
-    with pytest.raises(ConfigError, match=r"valid policies: \['goal_seeker', 'learned', 'orca', 'social_force'\]"):
+    with pytest.raises(
+        ConfigError, match=r"valid policies: \['goal_seeker', 'learned', 'orca', 'social_force'\]"
+    ):
         crowd_cli.make_policy("nope", WorldConfig())
 
     def stand_still(req):
@@ -100,8 +104,21 @@ def test_policy_registry_is_the_extension_point(tmp_path, capsys, monkeypatch):
     with pytest.raises(ConfigError, match="needs --checkpoint"):
         crowd_cli.make_policy("still", WorldConfig())
     capsys.readouterr()
-    rc = main(["crowd", "render", *SMALL, "--policy", "still", "--checkpoint", "w.pt",
-               "--human-radius", "0.2", "--out", str(tmp_path / "s.png")])
+    rc = main(
+        [
+            "crowd",
+            "render",
+            *SMALL,
+            "--policy",
+            "still",
+            "--checkpoint",
+            "w.pt",
+            "--human-radius",
+            "0.2",
+            "--out",
+            str(tmp_path / "s.png"),
+        ]
+    )
     out = capsys.readouterr().out
     assert rc == 0
     assert "path length: 0.00 m" in out and "time: 3.00 s" in out
@@ -128,15 +145,33 @@ def test_learned_policy_loads_a_shipped_model_and_refuses_a_mismatch():
 
 def test_discs_zones_and_robot_are_drawn_where_they_are():
     zones = WarningZoneConfig()
-    scene = Scene(0.3, np.array([0.0, -4.0]), np.array([0.0, 4.0]), np.array([0.4, 0.3]), np.array([0, 3]),
-                  np.zeros((0, 4)), zones, "test")
+    scene = Scene(
+        0.3,
+        np.array([0.0, -4.0]),
+        np.array([0.0, 4.0]),
+        np.array([0.4, 0.3]),
+        np.array([0, 3]),
+        np.zeros((0, 4)),
+        zones,
+        "test",
+    )
     # human 0 walks +x fast (narrow zone ahead, 1.8 m long), human 1 stands (full circle of radius 0.3 m)
-    frame = Frame(1.0, np.array([0.0, -2.0]), np.pi / 2, np.array([[0.0, -4.0], [0.0, -2.0]]),
-                  np.array([[-2.0, 1.0], [3.0, 1.0]]), np.array([[1.5, 0.0], [0.0, 0.0]]), "running")
+    frame = Frame(
+        1.0,
+        np.array([0.0, -2.0]),
+        np.pi / 2,
+        np.array([[0.0, -4.0], [0.0, -2.0]]),
+        np.array([[-2.0, 1.0], [3.0, 1.0]]),
+        np.array([[1.5, 0.0], [0.0, 0.0]]),
+        "running",
+    )
     canvas = EpisodeCanvas(scene, (-5.0, 5.0, -5.0, 5.0))
     canvas.draw(frame, "t")
     white = np.ones(3)
-    palette = {f"group {g}": to_rgb(group_colour(g)) for g in range(10)} | {"robot": to_rgb("#ffd400"), "white": white}
+    palette = {f"group {g}": to_rgb(group_colour(g)) for g in range(10)} | {
+        "robot": to_rgb("#ffd400"),
+        "white": white,
+    }
 
     def nearest(xy):
         rgb = _pixel(canvas, xy)
@@ -169,8 +204,25 @@ def test_make_crowd_demo_command(tmp_path):
     # exactly what `make crowd-demo` runs (output path aside), as a separate process
     out = tmp_path / "runs" / "episode.gif"
     exe = [sys.executable, "-m", "mesa_deploy.cli"]
-    proc = subprocess.run([*exe, "crowd", "render", "--scenario", "grouped-10", "--policy", "orca", "--seed", "0",
-                           "--out", str(out)], capture_output=True, text=True, timeout=300, check=False)
+    proc = subprocess.run(
+        [
+            *exe,
+            "crowd",
+            "render",
+            "--scenario",
+            "grouped-10",
+            "--policy",
+            "orca",
+            "--seed",
+            "0",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "outcome: " in proc.stdout and "path length: " in proc.stdout
     with Image.open(out) as im:

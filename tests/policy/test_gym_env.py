@@ -21,7 +21,9 @@ STRAIGHT_FULL_SPEED = 1 + 4 * 16  # fastest speed, heading 0 (= towards the goal
 @pytest.mark.parametrize("kinematics", ["holonomic", "unicycle"])
 def test_check_env_passes_with_warnings_as_errors(scenario, kinematics):
     world = WorldConfig(robot=RobotConfig(kinematics=kinematics))
-    env = gymnasium.make(ENV_ID, scenario=scenario, world=world, render_mode="rgb_array", disable_env_checker=True)
+    env = gymnasium.make(
+        ENV_ID, scenario=scenario, world=world, render_mode="rgb_array", disable_env_checker=True
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_env(env.unwrapped)  # with a spec, so it also checks the declared render modes and close()

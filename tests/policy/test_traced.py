@@ -31,7 +31,10 @@ def test_traced_value_is_bit_identical_to_the_eager_value(name: str, robot_dim: 
         r, h = torch.rand(4, robot_dim, generator=g), torch.randn(4, 9, 7, generator=g)
         assert torch.equal(traced(r, h, m), net(r, h, m))
         empty = torch.zeros(2, 0, 7)
-        assert torch.equal(traced(r[:2], empty, torch.zeros(2, 0, dtype=torch.bool)), net(r[:2], empty, torch.zeros(2, 0, dtype=torch.bool)))
+        assert torch.equal(
+            traced(r[:2], empty, torch.zeros(2, 0, dtype=torch.bool)),
+            net(r[:2], empty, torch.zeros(2, 0, dtype=torch.bool)),
+        )
         assert traced.n_traces == 4
 
 
@@ -60,7 +63,10 @@ def test_warm_builds_the_traces_ahead() -> None:
 def test_a_traced_value_policy_picks_the_same_actions() -> None:
     world = WorldConfig()
     net = make_network("mesa").eval()
-    eager, traced = ValuePolicy(net, action_space_for(world)), ValuePolicy(net, action_space_for(world), traced=True)
+    eager, traced = (
+        ValuePolicy(net, action_space_for(world)),
+        ValuePolicy(net, action_space_for(world), traced=True),
+    )
     state = reset(world, [make_episode("grouped-10", s) for s in (0, 1)])
     for _ in range(6):
         a, b = eager.select(world, state), traced.select(world, state)

@@ -18,7 +18,9 @@ from mesa_deploy.policy.vector_env import CrowdNavVectorEnv
 SHORT = ScenarioConfig("grouped-10", time_limit_s=3.0)  # timeouts after 12 steps: many autoresets
 
 
-def run_both(mode: AutoresetMode, scenario, n_envs: int, steps: int, world: WorldConfig | None = None) -> dict:
+def run_both(
+    mode: AutoresetMode, scenario, n_envs: int, steps: int, world: WorldConfig | None = None
+) -> dict:
     ref = SyncVectorEnv([lambda: CrowdNavEnv(scenario, world) for _ in range(n_envs)], autoreset_mode=mode)
     ours = CrowdNavVectorEnv(n_envs, scenario, world, autoreset_mode=mode)
     assert ours.observation_space == ref.observation_space and ours.action_space == ref.action_space
@@ -54,7 +56,9 @@ def test_equals_sync_vector_env_with_walls_and_unicycle():
 
 
 def test_make_vec_uses_the_batched_env_and_default_autoreset_is_next_step():
-    envs = gymnasium.make_vec(ENV_ID, num_envs=3, vectorization_mode="vector_entry_point", scenario="circle-crossing")
+    envs = gymnasium.make_vec(
+        ENV_ID, num_envs=3, vectorization_mode="vector_entry_point", scenario="circle-crossing"
+    )
     assert isinstance(envs.unwrapped, CrowdNavVectorEnv)
     assert envs.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
     obs, info = envs.reset(seed=0)

@@ -166,14 +166,21 @@ class Killer:
     def _wait(self, cond, timeout_s: float = 120.0) -> bool:
         deadline = time.monotonic() + timeout_s
         while not cond():
-            if time.monotonic() > deadline or self.run.stop.is_set() or getattr(self.run, "sup", None) and self.run.sup.done:
+            if (
+                time.monotonic() > deadline
+                or self.run.stop.is_set()
+                or getattr(self.run, "sup", None)
+                and self.run.sup.done
+            ):
                 return False
             time.sleep(0.01)
         return True
 
     def _main(self) -> None:
         rng = random.Random(self.seed)
-        if not self._wait(lambda: self.listener.ready.is_set() and hasattr(self.run, "sup") and self.run._last_stamp > 0):
+        if not self._wait(
+            lambda: self.listener.ready.is_set() and hasattr(self.run, "sup") and self.run._last_stamp > 0
+        ):
             self.error = "the run never started"
             return
         base = self.run._last_stamp + int(self.first_after_s * 1e9)
@@ -194,7 +201,11 @@ class Killer:
                 self.error = f"{name} was not restarted"
                 return
             t_ready = time.monotonic()
-            if not self._wait(lambda t_ready=t_ready: any(s.t > t_ready and s.v != 0.0 for s in self.listener.get("cmd_vel")[-20:])):
+            if not self._wait(
+                lambda t_ready=t_ready: any(
+                    s.t > t_ready and s.v != 0.0 for s in self.listener.get("cmd_vel")[-20:]
+                )
+            ):
                 self.error = f"the robot did not drive again after {name} restarted"
                 return
             base = self.run._last_stamp

@@ -24,7 +24,9 @@ def test_bad_fault_config_names_the_field(kw, field):
 
 
 def test_topic_patterns_and_flags_round_trip():
-    cfg = FaultConfig(drop_prob=0.25, delay_s=0.05, jitter_s=0.02, seed=7, topics=parse_topics("scan, ground_truth/*"))
+    cfg = FaultConfig(
+        drop_prob=0.25, delay_s=0.05, jitter_s=0.02, seed=7, topics=parse_topics("scan, ground_truth/*")
+    )
     assert cfg.matches("scan") and cfg.matches("/ground_truth/pose") and not cfg.matches("map")
     assert not FaultConfig().enabled and cfg.enabled
     assert fault_config_from_args(base_parser("x", "y").parse_args(fault_argv(cfg))) == cfg

@@ -72,7 +72,9 @@ def assert_restarted_and_succeeded(run: StackRun, killer: Killer, code: int) -> 
     assert res.success and res.collisions == 0, res
 
 
-def test_killing_each_pipeline_node_stops_the_robot_and_the_episode_completes(tmp_path, fault_scenario, report):
+def test_killing_each_pipeline_node_stops_the_robot_and_the_episode_completes(
+    tmp_path, fault_scenario, report
+):
     run, listener, killer, code = run_with_kills(
         tmp_path, "pipe", ["detector", "planner", "localization", "map"], 11, fault_scenario
     )
@@ -85,21 +87,29 @@ def test_killing_each_pipeline_node_stops_the_robot_and_the_episode_completes(tm
                       f"{g.gap_s:.3f} s; stale for {g.fresh_t - g.last_input_t:.2f} s; moving while stale {g.moving_while_stale}")  # fmt: skip
         assert g.gap_s <= STOP_BOUND_S + STOP_SLACK_S, g
         assert g.moving_while_stale == 0, g  # every command while the input was stale was a stop
-    report.append(f"episode: {run.results[0].time_s:.1f} s, loc error max {run.results[0].loc_error_max_m:.3f} m")
+    report.append(
+        f"episode: {run.results[0].time_s:.1f} s, loc error max {run.results[0].loc_error_max_m:.3f} m"
+    )
 
 
 MAX_LOSS_S = 1.0  # the recorder flushes every 0.5 s; a SIGKILL must not cost more than 1 s of data
 LOSS_TOPICS = ("scan", "odom", "amcl_pose", "humans", "subgoal", "ground_truth/pose", "clock")
 
 
-def test_killing_sim_policy_and_recorder_stops_the_robot_loses_under_a_second(tmp_path, fault_scenario, report):
-    run, listener, killer, code = run_with_kills(tmp_path, "spr", ["sim", "policy", "recorder"], 23, fault_scenario)
+def test_killing_sim_policy_and_recorder_stops_the_robot_loses_under_a_second(
+    tmp_path, fault_scenario, report
+):
+    run, listener, killer, code = run_with_kills(
+        tmp_path, "spr", ["sim", "policy", "recorder"], 23, fault_scenario
+    )
     assert_restarted_and_succeeded(run, killer, code)
     kills = {k.name: k for k in killer.kills}
 
     # sim: no scans → the policy's watchdog stops the robot; the episode in progress is run again
     g = stop_gap(listener, kills["sim"])
-    report.append(f"kill sim: last scan → first zero cmd_vel {g.gap_s:.3f} s; moving while stale {g.moving_while_stale}")
+    report.append(
+        f"kill sim: last scan → first zero cmd_vel {g.gap_s:.3f} s; moving while stale {g.moving_while_stale}"
+    )
     assert g.gap_s <= STOP_BOUND_S + STOP_SLACK_S and g.moving_while_stale == 0, g
     starts = [e for e in run.episode_events if e["event"] == "start"]
     assert len(starts) == 2  # the killed attempt and the rerun (only the rerun is scored)
@@ -128,7 +138,9 @@ def test_killing_sim_policy_and_recorder_stops_the_robot_loses_under_a_second(tm
     # next standby (its file would exist only had it taken over). Every file but the killed one is closed.
     first, second = run.recordings[:2]
     assert second.name == f"{first.stem}.part2.mcap", run.recordings  # the standby's --out
-    assert not inspect(first).complete and all(inspect(p).complete for p in run.recordings[1:]), run.recordings
+    assert not inspect(first).complete and all(inspect(p).complete for p in run.recordings[1:]), (
+        run.recordings
+    )
     fixed = tmp_path / "recovered.mcap"
     assert cli_main(["recover", str(first), str(fixed)]) == 0
     s = inspect(fixed)

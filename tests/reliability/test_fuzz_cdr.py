@@ -132,11 +132,20 @@ def decode_outcome(cls: type, payload: bytes, codec: Codec) -> str:
 
 
 def test_every_topic_type_is_fuzzed_and_its_rich_payload_decodes():
-    assert {t for _, t, _ in TYPES} >= {"sensor_msgs/msg/LaserScan", "nav_msgs/msg/Odometry", "geometry_msgs/msg/Twist",
-                                        "geometry_msgs/msg/TwistStamped", "nav_msgs/msg/OccupancyGrid",
-                                        "mesa_msgs/msg/TrackedHumans", "tf2_msgs/msg/TFMessage", "nav_msgs/msg/Path",
-                                        "rosgraph_msgs/msg/Clock", "geometry_msgs/msg/PointStamped",
-                                        "geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseWithCovarianceStamped"}
+    assert {t for _, t, _ in TYPES} >= {
+        "sensor_msgs/msg/LaserScan",
+        "nav_msgs/msg/Odometry",
+        "geometry_msgs/msg/Twist",
+        "geometry_msgs/msg/TwistStamped",
+        "nav_msgs/msg/OccupancyGrid",
+        "mesa_msgs/msg/TrackedHumans",
+        "tf2_msgs/msg/TFMessage",
+        "nav_msgs/msg/Path",
+        "rosgraph_msgs/msg/Clock",
+        "geometry_msgs/msg/PointStamped",
+        "geometry_msgs/msg/PoseStamped",
+        "geometry_msgs/msg/PoseWithCovarianceStamped",
+    }
     for distro, msgtype, cls in TYPES:
         rec = M.decode(cls, RICH[(distro, msgtype)], get_codec(distro))  # the baseline is valid
         assert isinstance(rec, cls)
@@ -158,10 +167,14 @@ def test_deterministic_corpus_raises_only_codec_error_and_never_allocates_a_huge
     total = sum(tally.values())
     with capsys.disabled():
         kinds = sorted({k for k, _ in tally})
-        print(f"\nCDR fuzz corpus: {total} payloads over {len(TYPES)} (distro, type) pairs, peak {peak - base} B traced")
+        print(
+            f"\nCDR fuzz corpus: {total} payloads over {len(TYPES)} (distro, type) pairs, peak {peak - base} B traced"
+        )
         for k in kinds:
-            print(f"  {k:10s} {tally[(k, 'rejected')] + tally[(k, 'decoded')]:6d}  rejected {tally[(k, 'rejected')]:6d}"
-                  f"  decoded {tally[(k, 'decoded')]:6d}")
+            print(
+                f"  {k:10s} {tally[(k, 'rejected')] + tally[(k, 'decoded')]:6d}  rejected {tally[(k, 'rejected')]:6d}"
+                f"  decoded {tally[(k, 'decoded')]:6d}"
+            )
     assert total >= MIN_CASES
     assert peak - base < PEAK_LIMIT_B
     # a length field of 2^31 can never fit a small payload; truncations and bad headers never decode
@@ -169,7 +182,9 @@ def test_deterministic_corpus_raises_only_codec_error_and_never_allocates_a_huge
     assert tally[("huge", "rejected")] > 0
 
 
-@pytest.mark.parametrize("distro,msgtype,cls", TYPES, ids=[f"{d.value}-{t.split('/')[-1]}" for d, t, _ in TYPES])
+@pytest.mark.parametrize(
+    "distro,msgtype,cls", TYPES, ids=[f"{d.value}-{t.split('/')[-1]}" for d, t, _ in TYPES]
+)
 @settings(max_examples=150, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_random_payloads_raise_only_codec_error(distro, msgtype, cls, data):

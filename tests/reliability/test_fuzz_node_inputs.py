@@ -114,7 +114,10 @@ def node_context(module: Any, name: str, argv: list[str]) -> tuple[NodeContext, 
 
 
 NODES = {
-    "localization": (localization, ["--initial-pose", "3.0", "0.0", "0.0", "--min-particles", "100", "--max-particles", "200"]),
+    "localization": (
+        localization,
+        ["--initial-pose", "3.0", "0.0", "0.0", "--min-particles", "100", "--max-particles", "200"],
+    ),
     "detector": (detector, []),
     "planner": (planner, []),
     "policy": (policy, ["--checkpoint", "straight-line"]),
@@ -170,7 +173,9 @@ def test_malformed_payloads_on_every_subscription_are_dropped_and_counted(node):
         rejected = sub.dropped
         # every payload was either dropped as undecodable or decoded and handled without an error
         assert rejected + sub.received == len(bad), (topic, rejected, sub.received)
-        assert rejected >= len(good), f"{node}/{topic}: {rejected} dropped of {len(bad)}"  # all truncations at least
+        assert rejected >= len(good), (
+            f"{node}/{topic}: {rejected} dropped of {len(bad)}"
+        )  # all truncations at least
         assert sub.last_error.startswith("cannot decode") or sub.last_error.startswith("geometry_msgs")
         assert ctx.callback_errors == before_cb, f"{node}/{topic}: {ctx.health.message}"
         total += len(bad)

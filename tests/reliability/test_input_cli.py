@@ -46,8 +46,16 @@ def _train_args(*argv: str) -> argparse.Namespace:
 
 
 # ------------------------------------------------------------------ training: non-finite, policy, empty
-@pytest.mark.parametrize("line,field", [("il_lr: .nan", "il_lr"), ("rl_lr: -1", "rl_lr"), ("il_lr: .inf", "il_lr"),
-                                        ("rl_lr: 0", "rl_lr"), ("updates_per_episode: .nan", "updates_per_episode")])
+@pytest.mark.parametrize(
+    "line,field",
+    [
+        ("il_lr: .nan", "il_lr"),
+        ("rl_lr: -1", "rl_lr"),
+        ("il_lr: .inf", "il_lr"),
+        ("rl_lr: 0", "rl_lr"),
+        ("updates_per_episode: .nan", "updates_per_episode"),
+    ],
+)
 def test_non_finite_or_negative_rates_are_refused_naming_the_field(tmp_path, capsys, line, field):
     cfg = tmp_path / "t.yaml"
     cfg.write_text(line + "\n")
@@ -60,7 +68,9 @@ def test_the_config_policy_is_not_overridden_by_the_flag_default(tmp_path):
     cfg = tmp_path / "t.yaml"
     cfg.write_text("policy: sarl\nil_episodes: 2\n")
     assert build_config(_train_args("--config", str(cfg))).policy == "sarl"
-    assert build_config(_train_args("--config", str(cfg), "--policy", "cadrl")).policy == "cadrl"  # the flag wins
+    assert (
+        build_config(_train_args("--config", str(cfg), "--policy", "cadrl")).policy == "cadrl"
+    )  # the flag wins
     assert build_config(_train_args()).policy == "mesa"
 
 

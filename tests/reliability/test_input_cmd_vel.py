@@ -31,7 +31,9 @@ NOW_NS = 1_000_000_000_000
 
 # Any float, with the nasty ones drawn often: NaN, ±inf, huge, tiny, signed zero.
 SPECIAL = [math.nan, math.inf, -math.inf, 1e308, -1e308, 1e30, -1e30, 1e-300, -0.0, 0.0]
-wild = st.one_of(st.sampled_from(SPECIAL), st.floats(-50.0, 50.0), st.floats(allow_nan=True, allow_infinity=True))
+wild = st.one_of(
+    st.sampled_from(SPECIAL), st.floats(-50.0, 50.0), st.floats(allow_nan=True, allow_infinity=True)
+)
 sane = st.floats(-10.0, 10.0)
 value = st.one_of(sane, wild)  # a mix: mostly plausible values, often broken ones
 # Finite values inside PolicyCore's plausibility bounds, extremes included: these reach the network.
@@ -62,7 +64,9 @@ def scans(draw):
             range_max_m=draw(st.one_of(st.just(5.6), wild)),
             ranges=r,
             stamp_ns=stamp,
-            angle_max_rad=draw(st.one_of(st.just(None), st.just(-math.pi + (n - 1) * 2 * math.pi / max(n, 1)), wild)),
+            angle_max_rad=draw(
+                st.one_of(st.just(None), st.just(-math.pi + (n - 1) * 2 * math.pi / max(n, 1)), wild)
+            ),
         )
 
 
@@ -78,7 +82,9 @@ def inputs(draw, plausible: bool):
     hv = np.array([[draw(sp), draw(sp)] for _ in range(n)]).reshape(n, 2)
     hr = np.array([draw(st.one_of(st.floats(0.1, 0.5), r)) for _ in range(n)]).reshape(n)
     speed = draw(st.one_of(st.floats(-0.3, 0.3), sp))
-    input_ns = NOW_NS - draw(st.sampled_from([0, 100_000_000, 499_000_000, 501_000_000, -501_000_000, 10**15]))
+    input_ns = NOW_NS - draw(
+        st.sampled_from([0, 100_000_000, 499_000_000, 501_000_000, -501_000_000, 10**15])
+    )
     return pose, speed, goal, hp, hv, hr, draw(scans()), input_ns
 
 
@@ -148,11 +154,26 @@ def test_non_finite_inputs_stop_without_running_the_policy():
     ok = crowd_state(np.zeros(3), 0.0, np.array([3.0, 0.0]), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0))
     assert core.decide(ok, scan, NOW_NS, NOW_NS).v_mps > 0  # sanity: a free goal ahead is driven to
     for bad in (
-        crowd_state(np.array([np.nan, 0, 0]), 0.0, np.array([3.0, 0.0]), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)),
-        crowd_state(np.zeros(3), np.inf, np.array([3.0, 0.0]), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)),
-        crowd_state(np.zeros(3), 0.0, np.array([np.nan, 0.0]), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)),
-        crowd_state(np.zeros(3), 0.0, np.array([3.0, 0.0]), np.array([[1.0, np.inf]]), np.zeros((1, 2)), np.ones(1)),
-        crowd_state(np.zeros(3), 0.0, np.array([3.0, 0.0]), np.ones((1, 2)), np.zeros((1, 2)), np.array([np.nan])),
+        crowd_state(
+            np.array([np.nan, 0, 0]),
+            0.0,
+            np.array([3.0, 0.0]),
+            np.zeros((0, 2)),
+            np.zeros((0, 2)),
+            np.zeros(0),
+        ),
+        crowd_state(
+            np.zeros(3), np.inf, np.array([3.0, 0.0]), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)
+        ),
+        crowd_state(
+            np.zeros(3), 0.0, np.array([np.nan, 0.0]), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)
+        ),
+        crowd_state(
+            np.zeros(3), 0.0, np.array([3.0, 0.0]), np.array([[1.0, np.inf]]), np.zeros((1, 2)), np.ones(1)
+        ),
+        crowd_state(
+            np.zeros(3), 0.0, np.array([3.0, 0.0]), np.ones((1, 2)), np.zeros((1, 2)), np.array([np.nan])
+        ),
     ):
         d = core.decide(bad, scan, NOW_NS, NOW_NS)
         assert (d.v_mps, d.w_radps, d.reason, d.action_index) == (0.0, 0.0, "invalid_input", -1)

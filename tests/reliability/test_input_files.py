@@ -264,7 +264,12 @@ CLI_CASES = [
     ("sim", sim_yaml(_set("robot.start", [1.0, 2.0])), ["sim", "--scenario"], "'robot.start'"),
     ("sim-unknown", sim_yaml(_set("colour", "red")), ["sim", "--scenario"], "colour"),
     ("sim-map", sim_yaml(_set("map", "/nonexistent/m.yaml")), ["sim", "--scenario"], "'map'"),
-    ("train", train_yaml(_set("optimizer", "rmsprop")), ["train", "--preset", "tb3", "--config"], "'rmsprop'"),
+    (
+        "train",
+        train_yaml(_set("optimizer", "rmsprop")),
+        ["train", "--preset", "tb3", "--config"],
+        "'rmsprop'",
+    ),
 ]
 
 
@@ -275,7 +280,9 @@ def test_cli_exits_2_with_one_line(tmp_path: Path, capsys, build, argv, part):
     err = capsys.readouterr().err
     assert code == 2
     lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: ") and str(path) in lines[0] and part in lines[0], err
+    assert (
+        len(lines) == 1 and lines[0].startswith("error: ") and str(path) in lines[0] and part in lines[0]
+    ), err
     assert "Traceback" not in err
 
 

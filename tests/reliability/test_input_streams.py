@@ -43,8 +43,16 @@ def ring(ranges, stamp_ns=NOW, angle_max=None, amin=-math.pi, inc=INC) -> ScanDa
 
 # ------------------------------------------------------------------ ranges
 @settings(max_examples=400, deadline=None, derandomize=True)
-@given(st.lists(st.one_of(st.floats(width=32), st.sampled_from([math.nan, math.inf, -math.inf, -1.0, 0.0, 0.05,
-                                                                3.5, 3.6, 1e30])), min_size=1, max_size=50))
+@given(
+    st.lists(
+        st.one_of(
+            st.floats(width=32),
+            st.sampled_from([math.nan, math.inf, -math.inf, -1.0, 0.0, 0.05, 3.5, 3.6, 1e30]),
+        ),
+        min_size=1,
+        max_size=50,
+    )
+)
 def test_bad_ranges_are_never_returns_and_every_beam_is_counted(ranges):
     s = ring(ranges)
     valid, st_ = classify_beams(s)
@@ -92,9 +100,17 @@ def test_wrong_beam_count_rejects_the_scan_and_stops_the_robot(n, amax, ok):
         assert f"beam count {n} != 36" in stats.rejected  # 360, or 361 for the full turn
 
 
-@pytest.mark.parametrize("field,value", [("angle_min_rad", math.nan), ("angle_increment_rad", math.inf),
-                                         ("angle_increment_rad", 0.0), ("range_max_m", -1.0),
-                                         ("range_max_m", math.nan), ("range_min_m", math.nan)])
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("angle_min_rad", math.nan),
+        ("angle_increment_rad", math.inf),
+        ("angle_increment_rad", 0.0),
+        ("range_max_m", -1.0),
+        ("range_max_m", math.nan),
+        ("range_min_m", math.nan),
+    ],
+)
 def test_broken_scan_header_rejects_the_scan(field, value):
     import dataclasses
 
@@ -105,11 +121,20 @@ def test_broken_scan_header_rejects_the_scan(field, value):
 
 
 def test_bus_scans_carry_angle_max_so_the_count_is_checked():
-    good = M.LaserScan(stamp_ns=NOW, angle_min_rad=0.0, angle_max_rad=359 * INC, angle_increment_rad=INC,
-                       range_min_m=0.12, range_max_m=3.5, ranges_m=np.full(360, 1.0, np.float32))
+    good = M.LaserScan(
+        stamp_ns=NOW,
+        angle_min_rad=0.0,
+        angle_max_rad=359 * INC,
+        angle_increment_rad=INC,
+        range_min_m=0.12,
+        range_max_m=3.5,
+        ranges_m=np.full(360, 1.0, np.float32),
+    )
     wire = M.decode(M.LaserScan, M.encode(good))  # float32 on the wire: the rounding must survive it
     assert implied_beams(scan_data(wire)) == 360 and not classify_beams(scan_data(wire))[1].rejected
-    short = M.decode(M.LaserScan, M.encode(M.LaserScan(**{**good.__dict__, "ranges_m": np.ones(300, np.float32)})))
+    short = M.decode(
+        M.LaserScan, M.encode(M.LaserScan(**{**good.__dict__, "ranges_m": np.ones(300, np.float32)}))
+    )
     assert "beam count 300 != 360" in classify_beams(scan_data(short))[1].rejected
 
 
@@ -124,8 +149,15 @@ def test_scan_guard_drops_and_counts_backwards_stamps_and_rejected_scans():
     s = np.full(360, 2.0)
     s[:3] = [np.nan, -1.0, np.inf]
     assert g.check(ring(s, stamp_ns=150)) == ""  # rejected scans do not advance the stamp
-    assert g.counts == {"accepted": 3, "rejected": 1, "stamp_backwards": 1, "beams_nan": 1, "beams_negative": 1,
-                        "beams_below_min": 0, "beams_no_return": 1}
+    assert g.counts == {
+        "accepted": 3,
+        "rejected": 1,
+        "stamp_backwards": 1,
+        "beams_nan": 1,
+        "beams_negative": 1,
+        "beams_below_min": 0,
+        "beams_no_return": 1,
+    }
     g.reset()
     assert g.check(ring(np.full(360, 2.0), stamp_ns=1)) == ""  # after a reset (new episode) time may restart
 
@@ -198,7 +230,9 @@ def _run_localizer(guard: OdomGuard | None) -> list[float]:
     start = _free_start(grid)
     loc.set_pose(start, np.diag([0.05**2, 0.05**2, 0.03**2]))
     if guard is None:
-        loc.odom_guard.check = lambda stamp_ns, xy_yaw: np.asarray(xy_yaw, dtype=np.float64)  # no guard at all
+        loc.odom_guard.check = lambda stamp_ns, xy_yaw: np.asarray(
+            xy_yaw, dtype=np.float64
+        )  # no guard at all
     errs = []
     for k in range(16):
         truth = start + np.array([0.05 * k, 0.0, 0.0])
@@ -208,9 +242,15 @@ def _run_localizer(guard: OdomGuard | None) -> list[float]:
         if guard is not None:
             odom = guard.check_record(odom)
         s = synthetic_scan(grid, truth, sensor_offset=(-0.032, 0.0, 0.0), stamp_ns=stamp)
-        scan = M.LaserScan(stamp_ns=stamp, angle_min_rad=s.angle_min_rad, angle_increment_rad=s.angle_increment_rad,
-                           angle_max_rad=s.angle_min_rad + (len(s.ranges) - 1) * s.angle_increment_rad,
-                           range_min_m=s.range_min_m, range_max_m=s.range_max_m, ranges_m=s.ranges)
+        scan = M.LaserScan(
+            stamp_ns=stamp,
+            angle_min_rad=s.angle_min_rad,
+            angle_increment_rad=s.angle_increment_rad,
+            angle_max_rad=s.angle_min_rad + (len(s.ranges) - 1) * s.angle_increment_rad,
+            range_min_m=s.range_min_m,
+            range_max_m=s.range_max_m,
+            ranges_m=s.ranges,
+        )
         out = dict(loc.step(scan, odom))
         p = out["amcl_pose"].pose.position_m
         errs.append(math.hypot(p.x - truth[0], p.y - truth[1]))
@@ -237,4 +277,6 @@ def test_odometry_teleport_does_not_corrupt_the_particle_filter():
     with_guard = _run_localizer(OdomGuard())
     without = _run_localizer(None)
     assert max(with_guard) < 0.3, with_guard
-    assert min(without[8:]) > 2.0, without  # the test can fail: unguarded, the estimate follows the jump (7 m)
+    assert min(without[8:]) > 2.0, (
+        without
+    )  # the test can fail: unguarded, the estimate follows the jump (7 m)

@@ -31,8 +31,11 @@ def test_sessions_map_no_shared_memory_segment_even_for_large_samples():
         deadline = time.monotonic() + 10
         i = 0
         while len(got) < 20 and time.monotonic() < deadline:
-            pub.publish(LaserScan(stamp_ns=i, frame_id="base_scan", range_max_m=3.5,
-                                  ranges_m=np.full(4000, 1.0, np.float32)))  # 16 kB: above the SHM threshold
+            pub.publish(
+                LaserScan(
+                    stamp_ns=i, frame_id="base_scan", range_max_m=3.5, ranges_m=np.full(4000, 1.0, np.float32)
+                )
+            )  # 16 kB: above the SHM threshold
             i += 1
             time.sleep(0.02)
         assert len(got) >= 20

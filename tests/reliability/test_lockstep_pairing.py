@@ -39,7 +39,11 @@ def _run(forge: bool, sim_args: tuple[str, ...] = (), answer: bool = True,
     ends: list[dict[str, str]] = []
     times: list[float] = []  # first scan, end status [s monotonic]
     done = threading.Event()
-    with Bus(hub_settings(port)) as _hub, Bus(node_settings(port)) as me, Bus(node_settings(port)) as stranger:
+    with (
+        Bus(hub_settings(port)) as _hub,
+        Bus(node_settings(port)) as me,
+        Bus(node_settings(port)) as stranger,
+    ):
         pub, forged = me.publisher("cmd_vel"), stranger.publisher("cmd_vel")
         stamps: list[int] = []
         lock = threading.Lock()
@@ -56,7 +60,9 @@ def _run(forge: bool, sim_args: tuple[str, ...] = (), answer: bool = True,
                     k = len(stamps)
                     stamps.append(scan.stamp_ns)
                 if forge:
-                    forged.publish(CmdVel(-0.2, 2.5, scan.stamp_ns))  # untagged (Humble Twist: no stamp at all)
+                    forged.publish(
+                        CmdVel(-0.2, 2.5, scan.stamp_ns)
+                    )  # untagged (Humble Twist: no stamp at all)
                     forged.publish(CmdVel(-0.2, -2.5), attachment=stamp_attachment(scan.stamp_ns + 1))
                     if k:  # a replay of the previous answer
                         pub.publish(CmdVel(*_command(k - 1)), attachment=stamp_attachment(stamps[k - 1]))
@@ -153,8 +159,10 @@ def test_lossy_lockstep_finishes_and_a_dead_pipeline_gives_up_with_the_reason(cl
     assert lossy.keys() == clean.keys() and all(lossy[k] == pytest.approx(clean[k], abs=1e-9) for k in clean)
     steps, resends = int(end["steps"]), int(end["resends"])
     assert steps == 30 and resends >= 3  # seeded drops: some answers were lost and resent
-    print(f"\nlockstep, 30 % cmd_vel loss: {steps} steps, {resends} resends, first scan to end {wall:.2f} s "
-          f"(loss-free {clean_wall:.2f} s)")
+    print(
+        f"\nlockstep, 30 % cmd_vel loss: {steps} steps, {resends} resends, first scan to end {wall:.2f} s "
+        f"(loss-free {clean_wall:.2f} s)"
+    )
     assert wall < clean_wall + 0.5 * resends  # a fixed 2 s resend timeout would take 2 s per resend
     # nobody answers: gives up after --max-resends resends of the first answered step, says why
     _, status, err = _run(forge=False, answer=False, rc=3, sim_args=("--max-resends", "3"))

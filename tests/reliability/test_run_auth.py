@@ -45,7 +45,10 @@ def test_files_are_private_and_the_password_is_never_shown(tmp_path):
     d = tmp_path / "zenoh"
     assert stat.S_IMODE(d.stat().st_mode) == 0o700
     assert {p.name: stat.S_IMODE(p.stat().st_mode) for p in d.iterdir()} == {
-        "users.txt": 0o600, "hub.json5": 0o600, **{f"{r}.json5": 0o600 for r in ROLES}}
+        "users.txt": 0o600,
+        "hub.json5": 0o600,
+        **{f"{r}.json5": 0o600 for r in ROLES},
+    }
     assert (d / "users.txt").read_text() == "".join(f"{cred.user(r)}:{cred.password(r)}\n" for r in ROLES)
     assert not [r for r in ROLES if cred.password(r) in repr(cred) + files["hub"].read_text()]
 
@@ -97,12 +100,16 @@ def test_a_strangers_cmd_vel_and_goal_pose_are_refused(tmp_path):
 
 
 def test_every_run_gets_credentials_per_role_and_robot_mode_keeps_the_users_config(tmp_path):
-    sim = StackRun(StackConfig(map="corridor", scenario="corridor", run_dir=tmp_path / "a"), log=lambda s: None)
+    sim = StackRun(
+        StackConfig(map="corridor", scenario="corridor", run_dir=tmp_path / "a"), log=lambda s: None
+    )
     assert sim.credentials is not None
     assert sim.client_settings().config_overlay == str(tmp_path / "a" / "zenoh" / "node.json5")
     argv = {s.name: s.argv() for s in sim.launcher.specs()}
     for name, role in (("policy", "policy"), ("sim", "sim"), ("planner", "node"), ("map", "node")):
-        assert argv[name][argv[name].index("--config-overlay") + 1] == str(tmp_path / "a" / "zenoh" / f"{role}.json5")
+        assert argv[name][argv[name].index("--config-overlay") + 1] == str(
+            tmp_path / "a" / "zenoh" / f"{role}.json5"
+        )
     profile = str(tmp_path / "profile.json5")
     robot = StackRun(StackConfig(map="corridor", scenario=None, run_dir=tmp_path / "b",
                                  zenoh=ZenohSettings(config_file=profile)), log=lambda s: None)  # fmt: skip
@@ -141,7 +148,9 @@ def test_only_the_owner_role_publishes_commands_and_pose_inputs(tmp_path, robot_
     got = Got()
     robot = None
     if robot_mode:
-        robot = zenoh.open(ZenohSettings(mode="router", listen=(f"tcp/127.0.0.1:{robot_port}",)).to_zenoh_config())
+        robot = zenoh.open(
+            ZenohSettings(mode="router", listen=(f"tcp/127.0.0.1:{robot_port}",)).to_zenoh_config()
+        )
         subs = [robot.declare_subscriber(k, got) for k in (*GUARDED, "scan")]
     hub = hub_settings(port, cred.hub_base(ZenohSettings(), tmp_path))
     if robot_mode:

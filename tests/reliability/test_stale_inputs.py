@@ -15,7 +15,9 @@ import numpy as np
 from mesa_deploy.bus import messages as M
 from mesa_deploy.nodes import policy
 
-_spec = importlib.util.spec_from_file_location("_fuzz_inputs", Path(__file__).with_name("test_fuzz_node_inputs.py"))
+_spec = importlib.util.spec_from_file_location(
+    "_fuzz_inputs", Path(__file__).with_name("test_fuzz_node_inputs.py")
+)
 _fuzz = importlib.util.module_from_spec(_spec)  # type: ignore[arg-type]
 _spec.loader.exec_module(_fuzz)  # type: ignore[union-attr]
 S = 1_000_000_000
@@ -40,9 +42,13 @@ def _last_cmd(session) -> M.CmdVel:
 
 
 def test_a_set_older_than_the_input_timeout_stops_the_robot():
-    ctx, session = _fuzz.node_context(policy, "policy", ["--checkpoint", "straight-line", "--warm-humans", "0"])
+    ctx, session = _fuzz.node_context(
+        policy, "policy", ["--checkpoint", "straight-line", "--warm-humans", "0"]
+    )
     for stamp, odom_s, moving in ((10 * S, 10.0, True), (11 * S, 11.7, False), (12 * S, 12.3, True)):
-        session.deliver("odom", M.encode(M.Odometry(stamp_ns=int(odom_s * S), pose=M.Pose.from_xy_yaw(3.0, 0.0, 0.0))))
+        session.deliver(
+            "odom", M.encode(M.Odometry(stamp_ns=int(odom_s * S), pose=M.Pose.from_xy_yaw(3.0, 0.0, 0.0)))
+        )
         for topic, payload in _set(stamp).items():
             session.deliver(topic, payload)
         cmd = _last_cmd(session)

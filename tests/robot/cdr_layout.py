@@ -26,7 +26,11 @@ def plain(msg: Any) -> Any:
     if hasattr(msg, "get_fields_and_field_types"):
         return {k: plain(getattr(msg, k)) for k in msg.get_fields_and_field_types()}
     if dataclasses.is_dataclass(msg):
-        return {f.name: plain(getattr(msg, f.name)) for f in dataclasses.fields(msg) if not f.name.startswith("__")}
+        return {
+            f.name: plain(getattr(msg, f.name))
+            for f in dataclasses.fields(msg)
+            if not f.name.startswith("__")
+        }
     if isinstance(msg, (np.ndarray, array.array)):
         return [plain(x) for x in msg.tolist()]
     if isinstance(msg, (list, tuple)):

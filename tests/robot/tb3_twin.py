@@ -97,7 +97,9 @@ class TB3Twin:
         self.session.declare_subscriber(self.key("mesa/cmd_vel"), self._on_cmd)
         self.session.declare_subscriber(self.key("cmd_vel"), self._on_direct)
         cdr = zenoh.Encoding.APPLICATION_CDR
-        self.pubs = {t: self.session.declare_publisher(self.key(t), encoding=cdr) for t in ("scan", "odom", "tf")}
+        self.pubs = {
+            t: self.session.declare_publisher(self.key(t), encoding=cdr) for t in ("scan", "odom", "tf")
+        }
         self.tf_static = zenoh.ext.declare_advanced_publisher(
             self.session, self.key("tf_static"), encoding=cdr, cache=zenoh.ext.CacheConfig(max_samples=1),
             publisher_detection=True,
@@ -127,7 +129,9 @@ class TB3Twin:
         with self._lock:
             if not self._link:
                 return
-            msg = deserialize_message(sample.payload.to_bytes(), TwistStamped if self.cfg.distro == "jazzy" else Twist)
+            msg = deserialize_message(
+                sample.payload.to_bytes(), TwistStamped if self.cfg.distro == "jazzy" else Twist
+            )
             tw = msg.twist if self.cfg.distro == "jazzy" else msg
             v, w = float(tw.linear.x), float(tw.angular.z)
             self.received.append((now, v, w))
@@ -151,7 +155,9 @@ class TB3Twin:
                 v, w = self.applied
                 sv = firmware_command("burger", self.shadow_cmd)[0]
                 self.pose = _integrate(self.pose, v, w, step)
-                self.odom = _integrate(self.odom, v * self.cfg.odom_v_scale, w + self.cfg.odom_w_bias_radps, step)
+                self.odom = _integrate(
+                    self.odom, v * self.cfg.odom_v_scale, w + self.cfg.odom_w_bias_radps, step
+                )
                 link = self._link
                 self.track.append(TrackPoint(now, float(self.pose[0]), float(self.pose[1]), v, sv, link))
             if link and k % 2 == 0:
@@ -168,7 +174,9 @@ class TB3Twin:
 
         x, y, yaw = self.pose
         ox, oy, _ = SCAN_IN_BASE_LINK_M
-        sensor = np.array([x + ox * math.cos(yaw) - oy * math.sin(yaw), y + ox * math.sin(yaw) + oy * math.cos(yaw), yaw])
+        sensor = np.array(
+            [x + ox * math.cos(yaw) - oy * math.sin(yaw), y + ox * math.sin(yaw) + oy * math.cos(yaw), yaw]
+        )
         m = LaserScan()
         m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, NS)
         m.header.frame_id = "base_scan"
@@ -208,7 +216,9 @@ class TB3Twin:
         m.twist.twist.linear.x, m.twist.twist.angular.z = v * self.cfg.odom_v_scale, w
         return bytes(serialize_message(m))
 
-    def _transform(self, stamp_ns: int, parent: str, child: str, xyz: tuple[float, ...], yaw: float) -> object:
+    def _transform(
+        self, stamp_ns: int, parent: str, child: str, xyz: tuple[float, ...], yaw: float
+    ) -> object:
         t = self._ts.types
         g = "geometry_msgs/msg/"
         sec, nsec = divmod(stamp_ns, NS)
@@ -265,7 +275,9 @@ class TB3Twin:
 def _integrate(pose: np.ndarray, v: float, w: float, dt: float) -> np.ndarray:
     x, y, yaw = pose
     mid = yaw + 0.5 * w * dt
-    return np.array([x + v * dt * math.cos(mid), y + v * dt * math.sin(mid), math.remainder(yaw + w * dt, 2 * math.pi)])
+    return np.array(
+        [x + v * dt * math.cos(mid), y + v * dt * math.sin(mid), math.remainder(yaw + w * dt, 2 * math.pi)]
+    )
 
 
 __all__ = ["TB3Twin", "TrackPoint", "TwinConfig", "limits_for"]

@@ -9,7 +9,10 @@ from pathlib import Path
 import zenoh
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
-BRIDGES = {"humble": CONFIGS / "zenoh-bridge-ros2dds.json5", "jazzy": CONFIGS / "zenoh-bridge-ros2dds-jazzy.json5"}
+BRIDGES = {
+    "humble": CONFIGS / "zenoh-bridge-ros2dds.json5",
+    "jazzy": CONFIGS / "zenoh-bridge-ros2dds-jazzy.json5",
+}
 
 
 def _get(path: Path, key: str):

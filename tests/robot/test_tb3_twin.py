@@ -61,7 +61,9 @@ def _wait(cond, timeout_s: float, proc: subprocess.Popen, what: str) -> None:
     deadline = time.monotonic() + timeout_s
     while not cond():
         if proc.poll() is not None:
-            pytest.fail(f"stack exited ({proc.returncode}) while waiting for {what}:\n{proc.stdout.read().decode()}")
+            pytest.fail(
+                f"stack exited ({proc.returncode}) while waiting for {what}:\n{proc.stdout.read().decode()}"
+            )
         if time.monotonic() > deadline:
             proc.kill()
             pytest.fail(f"timed out waiting for {what}:\n{proc.communicate()[0].decode()[-3000:]}")
@@ -98,8 +100,10 @@ def test_twin_drives_to_the_goal(rclpy_env, tmp_path, distro, lidar, offset_s):
     moving = [v for _, v, _ in twin.received if v != 0.0]
     assert len(moving) >= 20, out[-2000:]
     gaps = [b[0] - a[0] for a, b in zip(twin.received, twin.received[1:])]
-    print(f"{len(twin.received)} commands, gap p50 {sorted(gaps)[len(gaps) // 2]:.3f} s max {max(gaps):.3f} s; "
-          f"watchdog stops with the link up: {twin.wd.timeouts}")
+    print(
+        f"{len(twin.received)} commands, gap p50 {sorted(gaps)[len(gaps) // 2]:.3f} s max {max(gaps):.3f} s; "
+        f"watchdog stops with the link up: {twin.wd.timeouts}"
+    )
     # the policy re-sends its fresh decision every 0.1 s between scans (LDS-02 at 5-10 Hz, a loaded
     # computer): the robot-side watchdog's 0.3 s rule must not make the robot stutter with the link up
     assert sorted(gaps)[len(gaps) // 2] < 0.16, f"command gap p50 {sorted(gaps)[len(gaps) // 2]:.3f} s"
@@ -113,7 +117,9 @@ def test_twin_link_outage_and_policy_kill_stop_within_0_1_m(rclpy_env, tmp_path)
     with TB3Twin(cfg, load_map(resolve_map("corridor")), port) as twin:
         proc = _stack(port, cfg, goal, tmp_path / "run")
         _wait(lambda: twin.moving_time() > 1.5, 120, proc, "1.5 s of driving")
-        report.append(f"watchdog stops while the link was up: {twin.wd.timeouts} in {len(twin.received)} commands")
+        report.append(
+            f"watchdog stops while the link was up: {twin.wd.timeouts} in {len(twin.received)} commands"
+        )
         # WiFi outage of 2 s while driving
         _wait(lambda: twin.snapshot()[-1].v > 0.1, 30, proc, "driving at speed")
         t0 = time.monotonic()
@@ -122,7 +128,9 @@ def test_twin_link_outage_and_policy_kill_stop_within_0_1_m(rclpy_env, tmp_path)
         twin.link(True)
         blind, stop_s = twin.blind_travel(t0)
         bare = twin.shadow_blind_travel(t0, t0 + 2.0)
-        report.append(f"outage 2 s: blind travel {blind:.3f} m, stopped after {stop_s:.3f} s; bare firmware {bare:.3f} m")
+        report.append(
+            f"outage 2 s: blind travel {blind:.3f} m, stopped after {stop_s:.3f} s; bare firmware {bare:.3f} m"
+        )
         assert blind <= BLIND_MAX_M, report
         assert bare > 0.3, report  # the firmware alone keeps driving (the failure this guards against)
         # SIGKILL of the policy node while driving

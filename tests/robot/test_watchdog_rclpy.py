@@ -79,7 +79,9 @@ def test_watchdog_node_relays_clamps_and_stops(rclpy_env, stamped):
         assert stops, "no stop after the commands went quiet"
         # the first stop: not before the timeout, and within it plus one check period and delivery
         assert TIMEOUT_S - 0.02 < stops[0] < TIMEOUT_S + 0.1, stops
-        assert [t for t, v, _ in got if v != 0.0][-1] <= t_last + 0.05  # nothing moving after the last command
+        assert [t for t, v, _ in got if v != 0.0][
+            -1
+        ] <= t_last + 0.05  # nothing moving after the last command
         assert any(level == 1 for level, _, _ in diags), diags  # WARN while commands were being clamped
         level, msg, values = diags[-1]
         assert level == 3 and "robot stopped" in msg, diags[-1]  # STALE

@@ -1,6 +1,6 @@
 """CDR encode/decode cost per message record (single process, no network).
 
-    .venv/bin/python tools/bench/bus_codec.py
+.venv/bin/python tools/bench/bus_codec.py
 """
 
 from __future__ import annotations
@@ -26,7 +26,9 @@ def bench(label: str, rec, reps: int) -> None:
     for _ in range(reps):
         M.decode(cls, payload)
     t2 = time.perf_counter()
-    print(f"  {label:<34} {len(payload):>9} B   encode {1e6 * (t1 - t0) / reps:9.1f} us   decode {1e6 * (t2 - t1) / reps:9.1f} us")
+    print(
+        f"  {label:<34} {len(payload):>9} B   encode {1e6 * (t1 - t0) / reps:9.1f} us   decode {1e6 * (t2 - t1) / reps:9.1f} us"
+    )
 
 
 def main() -> int:
@@ -44,7 +46,9 @@ def main() -> int:
                    M.Marker("humans", 2 * i + 1, M.Marker.ARROW, pose=M.Pose.from_xy_yaw(x, y, yaw),
                             scale_m=M.Vec3(0.8, 0.05, 0.05), color_rgba=(1, 0, 0, 1))]  # fmt: skip
     bench("MarkerArray x31 (humans/markers)", M.MarkerArray(stamp_ns=5, markers=tuple(humans)), 1000)
-    bench("PoseArray x2000 (particle cloud)", M.PoseArray(poses=np.tile([0, 0, 0, 0, 0, 0, 1.0], (2000, 1))), 20)
+    bench(
+        "PoseArray x2000 (particle cloud)", M.PoseArray(poses=np.tile([0, 0, 0, 0, 0, 0, 1.0], (2000, 1))), 20
+    )
     bench("OccupancyGrid 384x384", M.OccupancyGrid(data=np.zeros((384, 384), np.int8)), 200)
     return 0
 

@@ -34,8 +34,20 @@ def receiver(port: int, quiet_s: float) -> int:
     recv: dict[str, dict[int, int]] = {"scan": {}, "cmd_vel": {}}
     last = [time.monotonic()]
     with Bus(node_settings(port)) as bus:
-        bus.subscribe("scan", lambda m: (recv["scan"].__setitem__(m.stamp_ns, time.monotonic_ns()), last.__setitem__(0, time.monotonic())))
-        bus.subscribe("cmd_vel", lambda m: (recv["cmd_vel"].__setitem__(int(m.v_mps), time.monotonic_ns()), last.__setitem__(0, time.monotonic())))
+        bus.subscribe(
+            "scan",
+            lambda m: (
+                recv["scan"].__setitem__(m.stamp_ns, time.monotonic_ns()),
+                last.__setitem__(0, time.monotonic()),
+            ),
+        )
+        bus.subscribe(
+            "cmd_vel",
+            lambda m: (
+                recv["cmd_vel"].__setitem__(int(m.v_mps), time.monotonic_ns()),
+                last.__setitem__(0, time.monotonic()),
+            ),
+        )
         bus.wait_for_peers(1, timeout_s=30)
         print("ready", flush=True)
         started = False
@@ -53,7 +65,9 @@ def main() -> int:
     p.add_argument("--count", type=int, default=1000, help="measured messages per topic")
     p.add_argument("--rate", type=float, default=100.0, help="publish rate [Hz]")
     p.add_argument("--beams", type=int, default=360)
-    p.add_argument("--via", choices=("hub", "direct"), default="hub", help="publisher: another node, or the hub")
+    p.add_argument(
+        "--via", choices=("hub", "direct"), default="hub", help="publisher: another node, or the hub"
+    )
     p.add_argument("--role", default="pub", help=argparse.SUPPRESS)
     p.add_argument("--port", type=int, default=0, help=argparse.SUPPRESS)
     args = p.parse_args()
@@ -89,10 +103,21 @@ def main() -> int:
     print(f"bus latency (via {args.via}), publish(record) -> decoded record in another process, loopback, {args.rate:.0f} Hz, "
           f"{args.count} messages per topic after {warmup} warm-up")  # fmt: skip
     for topic, label in (("scan", f"LaserScan {args.beams} beams"), ("cmd_vel", "Twist (cmd_vel)")):
-        lat = np.array([recv[topic][str(s)] - t for s, t in sent[topic].items() if s >= warmup and str(s) in recv[topic]]) * 1e-3
+        lat = (
+            np.array(
+                [
+                    recv[topic][str(s)] - t
+                    for s, t in sent[topic].items()
+                    if s >= warmup and str(s) in recv[topic]
+                ]
+            )
+            * 1e-3
+        )
         lost = args.count - lat.size
         p50, p90, p99 = np.percentile(lat, [50, 90, 99])
-        print(f"  {label:<24} p50 {p50:7.1f} us   p90 {p90:7.1f} us   p99 {p99:7.1f} us   max {lat.max():8.1f} us   lost {lost}")
+        print(
+            f"  {label:<24} p50 {p50:7.1f} us   p90 {p90:7.1f} us   p99 {p99:7.1f} us   max {lat.max():8.1f} us   lost {lost}"
+        )
     return 0
 
 

@@ -76,8 +76,13 @@ def measure(cfg: WorldConfig, n_humans: int, batch: int, steps: int, repeats: in
         wall_rates.append(batch * steps / (time.perf_counter() - w0))
         step_rates.append(batch * steps / t_step)
     cpu = statistics.median(cpu_rates)
-    return {"env_steps_s": cpu, "human_steps_s": cpu * n_humans, "step_only_env_steps_s": statistics.median(step_rates),
-            "wall_env_steps_s": statistics.median(wall_rates), "resets": auto.resets}
+    return {
+        "env_steps_s": cpu,
+        "human_steps_s": cpu * n_humans,
+        "step_only_env_steps_s": statistics.median(step_rates),
+        "wall_env_steps_s": statistics.median(wall_rates),
+        "resets": auto.resets,
+    }
 
 
 def gym_rate(steps: int) -> float:
@@ -139,24 +144,38 @@ def main() -> None:
     args = ap.parse_args()
     cfg = WorldConfig()
     budget = 2_000 if args.quick else 40_000  # env-steps per timed run
-    print(f"crowd world step, one core (NUMBA_NUM_THREADS={os.environ['NUMBA_NUM_THREADS']}), ORCA humans, "
-          f"holonomic robot straight to goal, finished episodes reset from a pool")
-    print("rates per second of this process's CPU time (the machine is shared; wall-clock rate in the last column)")
-    print(f"{'N':>3} {'B':>4} {'env-steps/s':>12} {'human-steps/s':>14} {'step() only':>12} {'wall env-st/s':>14} "
-          f"{'resets':>7}")
+    print(
+        f"crowd world step, one core (NUMBA_NUM_THREADS={os.environ['NUMBA_NUM_THREADS']}), ORCA humans, "
+        f"holonomic robot straight to goal, finished episodes reset from a pool"
+    )
+    print(
+        "rates per second of this process's CPU time (the machine is shared; wall-clock rate in the last column)"
+    )
+    print(
+        f"{'N':>3} {'B':>4} {'env-steps/s':>12} {'human-steps/s':>14} {'step() only':>12} {'wall env-st/s':>14} "
+        f"{'resets':>7}"
+    )
     for n in (5, 10, 15):
         for batch in (1, 64, 256):
             steps = max(10, budget // batch // (4 if batch == 1 else 1))
             r = measure(cfg, n, batch, steps, args.repeats)
-            print(f"{n:>3} {batch:>4} {r['env_steps_s']:>12,.0f} {r['human_steps_s']:>14,.0f} "
-                  f"{r['step_only_env_steps_s']:>12,.0f} {r['wall_env_steps_s']:>14,.0f} {r['resets']:>7}")
-    print(f"gymnasium CrowdNavEnv (grouped-10, B = 1, incl. observation): "
-          f"{gym_rate(500 if args.quick else 3000):,.0f} env-steps/s")
+            print(
+                f"{n:>3} {batch:>4} {r['env_steps_s']:>12,.0f} {r['human_steps_s']:>14,.0f} "
+                f"{r['step_only_env_steps_s']:>12,.0f} {r['wall_env_steps_s']:>14,.0f} {r['resets']:>7}"
+            )
+    print(
+        f"gymnasium CrowdNavEnv (grouped-10, B = 1, incl. observation): "
+        f"{gym_rate(500 if args.quick else 3000):,.0f} env-steps/s"
+    )
     for num_envs in (16, 256):
-        print(f"gymnasium CrowdNavVectorEnv (grouped-10, num_envs = {num_envs}, incl. observations): "
-              f"{vector_rate(num_envs, max(20, (500 if args.quick else 6000) // num_envs)):,.0f} env-steps/s")
-    print("reference: CrowdNav + Python-RVO2 at 10 humans: 853 (default build), 2 824 (-O3) env-steps/s; "
-          "target >= 3 000 single, >= 40 000 batched")
+        print(
+            f"gymnasium CrowdNavVectorEnv (grouped-10, num_envs = {num_envs}, incl. observations): "
+            f"{vector_rate(num_envs, max(20, (500 if args.quick else 6000) // num_envs)):,.0f} env-steps/s"
+        )
+    print(
+        "reference: CrowdNav + Python-RVO2 at 10 humans: 853 (default build), 2 824 (-O3) env-steps/s; "
+        "target >= 3 000 single, >= 40 000 batched"
+    )
     if args.profile:
         profile(cfg, 1, 2000)
         profile(cfg, 256, 40)

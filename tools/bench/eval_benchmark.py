@@ -60,25 +60,35 @@ def main() -> int:
         models = Path(tmp.name)
         untrained_models(models)
         print(f"no complete set of shipped models in {args.models}: using UNTRAINED fixed-seed networks")
-    print(f"{args.episodes} episodes x {len(METHODS)} methods, {args.workers} workers, chunks of {args.chunk_size}, "
-          f"os.cpu_count() = {os.cpu_count()}, load average {os.getloadavg()[0]:.1f}")
+    print(
+        f"{args.episodes} episodes x {len(METHODS)} methods, {args.workers} workers, chunks of {args.chunk_size}, "
+        f"os.cpu_count() = {os.cpu_count()}, load average {os.getloadavg()[0]:.1f}"
+    )
     total = total_cpu = 0.0
     for scen in args.scenarios.split(","):
         specs, _ = resolve_methods(METHODS, scen, models, {})
         spec = EvalSpec(ScenarioConfig(name=scen), tuple(specs), episodes=args.episodes)
         t0 = time.perf_counter()
         c0 = cpu_children()
-        r = evaluate(spec, backend="process", workers=args.workers, chunk_size=args.chunk_size, progress=False)
+        r = evaluate(
+            spec, backend="process", workers=args.workers, chunk_size=args.chunk_size, progress=False
+        )
         wall = time.perf_counter() - t0
         cpu = cpu_children() - c0
         total += wall
         total_cpu += cpu
-        print(f"{scen}: {wall:.1f} s wall, {cpu:.1f} CPU-s in the workers (/{args.workers} = {cpu / args.workers:.1f} s "
-              "on idle cores)")
+        print(
+            f"{scen}: {wall:.1f} s wall, {cpu:.1f} CPU-s in the workers (/{args.workers} = {cpu / args.workers:.1f} s "
+            "on idle cores)"
+        )
         for name, cols in r.columns.items():
-            print(f"  {name:<13} episode-steps {int(cols['steps'].sum()):>7}   SR {cols['success'].mean():.2f}")
-    print(f"total {total:.1f} s = {total / 60:.1f} min wall; {total_cpu:.1f} CPU-s -> {total_cpu / args.workers / 60:.1f} min "
-          f"on {args.workers} idle cores (load average now {os.getloadavg()[0]:.1f})")
+            print(
+                f"  {name:<13} episode-steps {int(cols['steps'].sum()):>7}   SR {cols['success'].mean():.2f}"
+            )
+    print(
+        f"total {total:.1f} s = {total / 60:.1f} min wall; {total_cpu:.1f} CPU-s -> {total_cpu / args.workers / 60:.1f} min "
+        f"on {args.workers} idle cores (load average now {os.getloadavg()[0]:.1f})"
+    )
     return 0
 
 

@@ -80,7 +80,11 @@ def matmul_share(net, target, opt, mem, rng, world, steps: int = 20) -> float:
     with profile(activities=[ProfilerActivity.CPU]) as prof:
         for _ in range(steps):
             train_step(net, target, opt, mem.sample(rng, 100), world.step_discount, 1.0)
-    us = sum(e.self_cpu_time_total for e in prof.key_averages() if e.key in ("aten::mm", "aten::addmm", "aten::bmm"))
+    us = sum(
+        e.self_cpu_time_total
+        for e in prof.key_averages()
+        if e.key in ("aten::mm", "aten::addmm", "aten::bmm")
+    )
     return us * 1e-6 / steps
 
 
@@ -102,7 +106,11 @@ def update_breakdown(net, mem, rng, world, repeats: int = 5, steps: int = 20) ->
 
     opt = torch.optim.SGD(net.parameters(), lr=0.01, momentum=0.9)
     b = mem.sample(rng, 100)
-    state, y, a = to_tensors(b.state), torch.from_numpy(b.reward.astype(np.float32)), torch.from_numpy(b.action)
+    state, y, a = (
+        to_tensors(b.state),
+        torch.from_numpy(b.reward.astype(np.float32)),
+        torch.from_numpy(b.action),
+    )
 
     def loss():
         v, logits = net.forward_with_policy(*state)
@@ -124,8 +132,13 @@ def update_breakdown(net, mem, rng, world, repeats: int = 5, steps: int = 20) ->
     def bigru():  # the network's bi-GRU alone, forward + backward, on the batch's humans
         gru(humans.requires_grad_(False)).sum().backward()
 
-    parts = {"update (1 thread)": (update, 1), "forward": (forward, 1), "forward + backward": (forward_backward, 1),
-             "bi-GRU forward + backward": (bigru, 1), "update (2 threads)": (update, 2)}
+    parts = {
+        "update (1 thread)": (update, 1),
+        "forward": (forward, 1),
+        "forward + backward": (forward_backward, 1),
+        "bi-GRU forward + backward": (bigru, 1),
+        "update (2 threads)": (update, 2),
+    }
     times: dict[str, list[float]] = {k: [] for k in parts}
     threads = torch.get_num_threads()
     for _ in range(repeats):
@@ -144,8 +157,10 @@ def print_breakdown(net, mem, rng, world) -> None:
     load0 = os.getloadavg()[0]
     parts = update_breakdown(net, mem, rng, world)
     whole = parts["update (1 thread)"]
-    print(f"\none imitation update (batch 100), parts side by side, interleaved (ratio to the whole update on "
-          f"1 thread, which took {whole * 1e3:.1f} ms here; load average {load0:.2f} -> {os.getloadavg()[0]:.2f}):")
+    print(
+        f"\none imitation update (batch 100), parts side by side, interleaved (ratio to the whole update on "
+        f"1 thread, which took {whole * 1e3:.1f} ms here; load average {load0:.2f} -> {os.getloadavg()[0]:.2f}):"
+    )
     for k, v in parts.items():
         print(f"  {k:<28} {v / whole:5.2f}")
 
@@ -165,12 +180,25 @@ def gemm_rate(n: int = 512, seconds: float = 0.5) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--no-malloc-tuning", action="store_true", help="keep glibc's defaults (mesa_deploy/malloc_tuning.py)")
+    ap.add_argument(
+        "--no-malloc-tuning", action="store_true", help="keep glibc's defaults (mesa_deploy/malloc_tuning.py)"
+    )
     ap.add_argument("--parallel", type=int, default=32)
-    ap.add_argument("--updates", type=float, default=10.0, help="mini-batches per RL episode in the estimate "
-                    "(the paper schedule's updates_per_episode)")
-    ap.add_argument("--run", type=Path, default=None, help="a training run folder: print its phases.json beside the estimate")
-    ap.add_argument("--breakdown-only", action="store_true", help="only the update breakdown (a few minutes less)")
+    ap.add_argument(
+        "--updates",
+        type=float,
+        default=10.0,
+        help="mini-batches per RL episode in the estimate (the paper schedule's updates_per_episode)",
+    )
+    ap.add_argument(
+        "--run",
+        type=Path,
+        default=None,
+        help="a training run folder: print its phases.json beside the estimate",
+    )
+    ap.add_argument(
+        "--breakdown-only", action="store_true", help="only the update breakdown (a few minutes less)"
+    )
     args = ap.parse_args()
     if not args.no_malloc_tuning:
         malloc_tuning.tune()
@@ -179,27 +207,41 @@ def main() -> None:
     net = make_network("mesa")
     if args.breakdown_only:
         space = action_space_for(world)
-        demo = collect(world, ScenarioConfig(name="grouped-10"), list(range(10**6, 10**6 + 30)), OrcaRobot(),
-                       lambda w, s, a: space.nearest(a, s.robot_pos, s.robot_goal))
+        demo = collect(
+            world,
+            ScenarioConfig(name="grouped-10"),
+            list(range(10**6, 10**6 + 30)),
+            OrcaRobot(),
+            lambda w, s, a: space.nearest(a, s.robot_pos, s.robot_goal),
+        )
         mem = ReplayMemory(len(demo.reward), 5, 10)
         mem.push(demo.state, demo.reward, demo.next_state, demo.terminal, demo.action)
         print_breakdown(net, mem, np.random.default_rng(0), world)
         return
     lat = decision_latency(net, world)
-    print(f"decision latency, grouped-15, {args.threads} thread(s), malloc tuning {'off' if args.no_malloc_tuning else 'on'}, "
-          f"load average {os.getloadavg()[0]:.2f}:")
+    print(
+        f"decision latency, grouped-15, {args.threads} thread(s), malloc tuning {'off' if args.no_malloc_tuning else 'on'}, "
+        f"load average {os.getloadavg()[0]:.2f}:"
+    )
     for k, v in lat.items():
         head = k.startswith("head")
         what = "1 x 15, traced" if head else "81 x 15, incl. env pricing"
         target = "target <= 0.5 ms" if head else "target <= 3 ms; CrowdNav SARL 237 ms"
-        print(f"  {k:<18} ({what}): median {np.median(v):.2f} ms, p90 {np.percentile(v, 90):.2f} ms   [{target}]")
+        print(
+            f"  {k:<18} ({what}): median {np.median(v):.2f} ms, p90 {np.percentile(v, 90):.2f} ms   [{target}]"
+        )
 
     scen = ScenarioConfig(name="grouped-10")
     space = action_space_for(world)
     # IL demonstrations
     t = time.perf_counter()
-    demo = collect(world, scen, list(range(10**6, 10**6 + 250)), OrcaRobot(),
-                   lambda w, s, a: space.nearest(a, s.robot_pos, s.robot_goal))
+    demo = collect(
+        world,
+        scen,
+        list(range(10**6, 10**6 + 250)),
+        OrcaRobot(),
+        lambda w, s, a: space.nearest(a, s.robot_pos, s.robot_goal),
+    )
     demo_s_per_ep = (time.perf_counter() - t) / 250
     rows_per_ep = len(demo.reward) / 250
     # update cost
@@ -217,15 +259,21 @@ def main() -> None:
     # RL collection
     pol = ValuePolicy(net, space, epsilon=0.3, rng=rng)
     t = time.perf_counter()
-    c = collect(world, scen, list(range(2 * 10**6, 2 * 10**6 + args.parallel)), pol, lambda w, s, a: pol.last.best)
+    c = collect(
+        world, scen, list(range(2 * 10**6, 2 * 10**6 + args.parallel)), pol, lambda w, s, a: pol.last.best
+    )
     rl_s = time.perf_counter() - t
     rl_s_per_ep = rl_s / args.parallel
     print(f"\nthroughput, grouped-10, {args.threads} thread(s):")
     print(f"  ORCA demonstrations: {1 / demo_s_per_ep:.1f} episodes/s ({rows_per_ep:.0f} steps/episode)")
-    print(f"  RL collection (B={args.parallel}, lookahead): {1 / rl_s_per_ep:.2f} episodes/s, "
-          f"{len(c.reward) / rl_s:.0f} decisions/s   [CrowdNav SARL: 0.31 episodes/s at 5 humans]")
-    print(f"  value update (batch 100, TD target): {upd_s * 1e3:.1f} ms, of which matrix products "
-          f"(aten::mm/addmm/bmm, profiler) {mm_s * 1e3:.1f} ms")
+    print(
+        f"  RL collection (B={args.parallel}, lookahead): {1 / rl_s_per_ep:.2f} episodes/s, "
+        f"{len(c.reward) / rl_s:.0f} decisions/s   [CrowdNav SARL: 0.31 episodes/s at 5 humans]"
+    )
+    print(
+        f"  value update (batch 100, TD target): {upd_s * 1e3:.1f} ms, of which matrix products "
+        f"(aten::mm/addmm/bmm, profiler) {mm_s * 1e3:.1f} ms"
+    )
     il_rows = 3000 * rows_per_ep
     est = {
         "IL demos (3000)": 3000 * demo_s_per_ep,
@@ -242,24 +290,32 @@ def main() -> None:
     floor = 400 * il_rows / 100 * mm_il_s / 2
     if args.run is not None:
         doc = json.loads((args.run / "phases.json").read_text())
-        print(f"\nreal run {args.run} ({doc.get('stopped') or 'complete'}; {doc['cpus']} CPUs, "
-              f"{doc['threads']} torch thread(s), collection {doc['collect_backend']} x {doc['collect_workers']}):")
+        print(
+            f"\nreal run {args.run} ({doc.get('stopped') or 'complete'}; {doc['cpus']} CPUs, "
+            f"{doc['threads']} torch thread(s), collection {doc['collect_backend']} x {doc['collect_workers']}):"
+        )
         for k, p in doc["phases"].items():
             if k == "total":
                 continue
             done = f"{p['done']} of {p['total']} {p['unit']}s" if "done" in p else ""
-            print(f"  {k:<36} {p['wall_s'] / 60:7.1f} min  {done:<28} load average mean {p['load1_mean']:.1f}, "
-                  f"max {p['load1_max']:.1f}")
+            print(
+                f"  {k:<36} {p['wall_s'] / 60:7.1f} min  {done:<28} load average mean {p['load1_mean']:.1f}, "
+                f"max {p['load1_max']:.1f}"
+            )
         print(f"  {'total':<36} {doc['wall_s'] / 60:7.1f} min")
     print_breakdown(net, mem, rng, world)
-    print(f"  {'matrix products (profiler)':<28} {mm_il_s / upd_s:5.2f}  (share of an update measured separately)")
+    print(
+        f"  {'matrix products (profiler)':<28} {mm_il_s / upd_s:5.2f}  (share of an update measured separately)"
+    )
     print(f"  floor: matrix products of the 400 IL epochs alone on 2 cores ~ {floor / 60:.1f} min")
     # and the arithmetic itself: the same products at this core's best (large-matrix) rate, both cores
     flops, rate = update_flops(net, opt, mem, rng, world), gemm_rate()
-    print(f"  arithmetic: {flops / 1e6:.0f} MFLOP of matrix products per IL update; at this core's large-GEMM rate "
-          f"({rate / 1e9:.0f} GFLOP/s) the 400 IL epochs alone take {400 * il_rows / 100 * flops / rate / 2 / 60:.1f} min "
-          f"on 2 cores (the update runs at {flops / mm_il_s / 1e9:.0f} GFLOP/s inside its products, "
-          f"{flops / upd_s / 1e9:.0f} GFLOP/s overall)")
+    print(
+        f"  arithmetic: {flops / 1e6:.0f} MFLOP of matrix products per IL update; at this core's large-GEMM rate "
+        f"({rate / 1e9:.0f} GFLOP/s) the 400 IL epochs alone take {400 * il_rows / 100 * flops / rate / 2 / 60:.1f} min "
+        f"on 2 cores (the update runs at {flops / mm_il_s / 1e9:.0f} GFLOP/s inside its products, "
+        f"{flops / upd_s / 1e9:.0f} GFLOP/s overall)"
+    )
 
 
 if __name__ == "__main__":

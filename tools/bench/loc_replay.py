@@ -40,9 +40,17 @@ from mesa_deploy.nodes.convert import cov3_from_ros, grid_from_record, odom_xy_y
 from mesa_deploy.nodes.localization import Localizer
 from mesa_deploy.se2 import wrap
 
-TOPICS = {"/map": msg.OccupancyGrid, "/initialpose": msg.PoseWithCovarianceStamped, "/scan": msg.LaserScan,
-          "/odom": msg.Odometry, "/humans": msg.TrackedHumans, "/ground_truth/pose": msg.Odometry,
-          "/amcl_pose": msg.PoseWithCovarianceStamped, "/ground_truth/humans": msg.TrackedHumans, "/diagnostics": msg.DiagnosticArray}
+TOPICS = {
+    "/map": msg.OccupancyGrid,
+    "/initialpose": msg.PoseWithCovarianceStamped,
+    "/scan": msg.LaserScan,
+    "/odom": msg.Odometry,
+    "/humans": msg.TrackedHumans,
+    "/ground_truth/pose": msg.Odometry,
+    "/amcl_pose": msg.PoseWithCovarianceStamped,
+    "/ground_truth/humans": msg.TrackedHumans,
+    "/diagnostics": msg.DiagnosticArray,
+}
 
 
 def read(path: Path) -> list[tuple[str, object]]:
@@ -70,10 +78,19 @@ def replay(path: Path, people: str, config: AmclConfig, trace: int | None = None
                 v = dict(s.values)
                 if s.name == "sim/episode" and v.get("event") == "start":
                     loc.episode_seed(r.stamp_ns, int(v["seed"]))
-                    base = {k: x for k, x in {**loc.health_values(), "updates": loc.updates}.items()
-                            if isinstance(x, int)}
-                    ep = {"seed": int(v["seed"]), "err": [], "yaw": [], "rec": [], "states": defaultdict(int),
-                          "base": base}
+                    base = {
+                        k: x
+                        for k, x in {**loc.health_values(), "updates": loc.updates}.items()
+                        if isinstance(x, int)
+                    }
+                    ep = {
+                        "seed": int(v["seed"]),
+                        "err": [],
+                        "yaw": [],
+                        "rec": [],
+                        "states": defaultdict(int),
+                        "base": base,
+                    }
                     episodes.append(ep)
         elif t == "/initialpose":
             loc.initial_pose(r.stamp_ns, pose_to_xy_yaw(r.pose), cov3_from_ros(r.covariance))
@@ -103,22 +120,36 @@ def replay(path: Path, people: str, config: AmclConfig, trace: int | None = None
             ep["stats"] = {k: x - ep["base"].get(k, 0) if isinstance(x, int) else x for k, x in now.items()}
             if trace == ep["seed"]:
                 hv = ep["stats"]
-                print(f"  {len(ep['err']):5d} err {ep['err'][-1]:6.3f} yaw {math.degrees(ep['yaw'][-1]):6.1f} "
-                      f"{hv['health']:8s} score {hv['score']:.2f} through {hv['through']:.2f} std {hv['std_xy_m']:.2f} "
-                      f"loc {hv['local_relocalisations']} glob {hv['global_relocalisations']} "
-                      f"people {hv['beams_people']} mix {loc.pf._mixture is not None}")
+                print(
+                    f"  {len(ep['err']):5d} err {ep['err'][-1]:6.3f} yaw {math.degrees(ep['yaw'][-1]):6.1f} "
+                    f"{hv['health']:8s} score {hv['score']:.2f} through {hv['through']:.2f} std {hv['std_xy_m']:.2f} "
+                    f"loc {hv['local_relocalisations']} glob {hv['global_relocalisations']} "
+                    f"people {hv['beams_people']} mix {loc.pf._mixture is not None}"
+                )
     return episodes
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("mcap", type=Path)
-    ap.add_argument("--people", choices=("tracks", "none", "truth"), default="tracks",
-                    help="beams rejected on: the detector's tracks (as the node), nothing, the true humans")
+    ap.add_argument(
+        "--people",
+        choices=("tracks", "none", "truth"),
+        default="tracks",
+        help="beams rejected on: the detector's tracks (as the node), nothing, the true humans",
+    )
     ap.add_argument("--max-particles", type=int, default=AmclConfig.max_particles)
-    ap.add_argument("--motion", type=float, nargs=4, default=None, metavar=("A1", "A2", "A3", "A4"),
-                    help="motion model alpha1..alpha4 (default: MotionModelConfig's)")
-    ap.add_argument("--trace", type=int, default=None, metavar="SEED", help="print every scan of this episode")
+    ap.add_argument(
+        "--motion",
+        type=float,
+        nargs=4,
+        default=None,
+        metavar=("A1", "A2", "A3", "A4"),
+        help="motion model alpha1..alpha4 (default: MotionModelConfig's)",
+    )
+    ap.add_argument(
+        "--trace", type=int, default=None, metavar="SEED", help="print every scan of this episode"
+    )
     a = ap.parse_args()
     if not a.mcap.is_file():
         print(f"error: {a.mcap}: no such file", file=sys.stderr)
@@ -130,11 +161,22 @@ def main() -> int:
     for e in replay(a.mcap, a.people, config, a.trace):
         err, rec = np.array(e["err"]), np.array(e["rec"] or [np.nan])
         st = e.get("stats", {})
-        keys = ("updates", "skipped", "local_relocalisations", "global_relocalisations", "beams_people",
-                "beams_unknown", "beams_unmapped")
-        print(f" {e['seed']:4d}  {err.mean():10.3f}  {err.max():6.3f}  {math.degrees(max(e['yaw'])):12.2f}  "
-              f"{np.nanmean(rec):9.3f} / {np.nanmax(rec):6.3f}  "
-              + " ".join(f"{k}={st.get(k)}" for k in keys) + " " + dict(e["states"]).__repr__())
+        keys = (
+            "updates",
+            "skipped",
+            "local_relocalisations",
+            "global_relocalisations",
+            "beams_people",
+            "beams_unknown",
+            "beams_unmapped",
+        )
+        print(
+            f" {e['seed']:4d}  {err.mean():10.3f}  {err.max():6.3f}  {math.degrees(max(e['yaw'])):12.2f}  "
+            f"{np.nanmean(rec):9.3f} / {np.nanmax(rec):6.3f}  "
+            + " ".join(f"{k}={st.get(k)}" for k in keys)
+            + " "
+            + dict(e["states"]).__repr__()
+        )
     return 0
 
 

@@ -49,7 +49,9 @@ def building(size_m: float, resolution_m: float, seed: int = 3) -> dict:
             for _ in range(3):
                 bx, by = x0 + rng.uniform(0.8, pitch - 2.0), y0 + rng.uniform(0.8, pitch - 2.0)
                 solid.append((bx, by, bx + rng.uniform(0.3, 1.2), by + rng.uniform(0.3, 0.8)))
-            circle.append((x0 + rng.uniform(1, pitch - 1), y0 + rng.uniform(1, pitch - 1), rng.uniform(0.15, 0.3)))
+            circle.append(
+                (x0 + rng.uniform(1, pitch - 1), y0 + rng.uniform(1, pitch - 1), rng.uniform(0.15, 0.3))
+            )
     extent = n * pitch
     return {
         "size_m": (extent + 1.0, extent + 1.0), "origin": (-0.5, -0.5), "resolution_m": resolution_m,

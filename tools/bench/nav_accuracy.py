@@ -52,17 +52,28 @@ from mesa_deploy.physics.world import PhysicsWorld
 from mesa_deploy.se2 import wrap
 
 ROOT = Path(__file__).resolve().parents[2]
-GLOBAL_PARTICLES = 0  # --global-particles: global_max_particles for the global-localisation runs (0 = default)
-BAD_ODOM = OdometryErrorConfig(radius_error_left=0.01, radius_error_right=0.005, separation_error=0.02,
-                               noise_k_sqrt_m=0.01)
+GLOBAL_PARTICLES = (
+    0  # --global-particles: global_max_particles for the global-localisation runs (0 = default)
+)
+BAD_ODOM = OdometryErrorConfig(
+    radius_error_left=0.01, radius_error_right=0.005, separation_error=0.02, noise_k_sqrt_m=0.01
+)
 
 
 def to_scan(s) -> ScanData:
-    return ScanData(angle_min_rad=s.angle_min_rad, angle_increment_rad=s.angle_increment_rad,
-                    range_min_m=s.range_min_m, range_max_m=s.range_max_m, ranges=s.ranges, stamp_ns=s.stamp_ns)
+    return ScanData(
+        angle_min_rad=s.angle_min_rad,
+        angle_increment_rad=s.angle_increment_rad,
+        range_min_m=s.range_min_m,
+        range_max_m=s.range_max_m,
+        ranges=s.ranges,
+        stamp_ns=s.stamp_ns,
+    )
 
 
-def pursuit(path: np.ndarray, cum: np.ndarray, pose: np.ndarray, progress: float) -> tuple[float, float, float]:
+def pursuit(
+    path: np.ndarray, cum: np.ndarray, pose: np.ndarray, progress: float
+) -> tuple[float, float, float]:
     """Pure pursuit on the true pose → (v, ω, progress)."""
     pr = project(path, pose[:2], progress, progress + 1.0, cum)
     target = point_at(path, pr.s_m + 0.5, cum)
@@ -141,8 +152,12 @@ def run(seed: int, odom_errors: OdometryErrorConfig, global_start: bool, with_hu
     out["yaw_rms_deg"] = float(math.degrees(math.sqrt((ye[settle] ** 2).mean())))
     out["loc_max_m"] = float(le[settle].max())
     if not global_start:
-        out.update(counts=counts, vel_rms=float(math.sqrt(np.mean(np.square(vel_err)))) if vel_err else None,
-                   spd_rms=float(math.sqrt(np.mean(np.square(spd_err)))) if spd_err else None, n_vel=len(vel_err))
+        out.update(
+            counts=counts,
+            vel_rms=float(math.sqrt(np.mean(np.square(vel_err)))) if vel_err else None,
+            spd_rms=float(math.sqrt(np.mean(np.square(spd_err)))) if spd_err else None,
+            n_vel=len(vel_err),
+        )
     return out
 
 
@@ -158,8 +173,9 @@ def _match(centers: np.ndarray, truth_xy: np.ndarray) -> tuple[np.ndarray, np.nd
     return r[ok], c[ok]
 
 
-def _score(centers: np.ndarray, hp: np.ndarray, robot_xy: np.ndarray, detectable: np.ndarray,
-           three_beams: np.ndarray) -> tuple[int, int, int, int, int]:
+def _score(
+    centers: np.ndarray, hp: np.ndarray, robot_xy: np.ndarray, detectable: np.ndarray, three_beams: np.ndarray
+) -> tuple[int, int, int, int, int]:
     """(tp, fp, fn, and tp, fn under the ≥ 3-beam definition) of (D, 2) centres against the humans."""
     centers = np.asarray(centers).reshape(-1, 2)
     di, _ = _match(centers, hp[detectable])
@@ -187,7 +203,9 @@ def score_detection(det, trk, confirmed_at, scan, est, offset, truth, res, t):
     ang = scan.angles()
     near = np.linalg.norm(hp - truth[:2], axis=1) <= 5.0 if len(hp) else np.zeros(0, bool)
     detectable = visible_humans(det.grid, sensor, ang, scan.range_max_m, hp, hr)
-    three = visible_humans(det.grid, sensor, ang, scan.range_max_m, hp, hr, VisibilityConfig(min_visible_fraction=0.0))
+    three = visible_humans(
+        det.grid, sensor, ang, scan.range_max_m, hp, hr, VisibilityConfig(min_visible_fraction=0.0)
+    )
     c_det = _score(d.centers_xy, hp, truth[:2], detectable, three)
     tracks = np.array([h.position_xy for h in humans]).reshape(-1, 2)
     c_trk = _score(tracks, hp, truth[:2], detectable, three)
@@ -213,7 +231,12 @@ def pr(c: np.ndarray) -> tuple[float, float, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=3)
-    ap.add_argument("--global-particles", type=int, default=0, help="global_max_particles for the global localisation runs (0: default)")
+    ap.add_argument(
+        "--global-particles",
+        type=int,
+        default=0,
+        help="global_max_particles for the global localisation runs (0: default)",
+    )
     args = ap.parse_args()
     global GLOBAL_PARTICLES
     GLOBAL_PARTICLES = args.global_particles
@@ -227,26 +250,36 @@ def main() -> None:
         rows.append((seed, a, b, g))
     for seed, a, b, g in rows:
         print(f"seed {seed}: traverse {a['duration_s']:.1f} s reached={a['reached']}")
-        print(f"  localisation RMS (perfect odom): {a['loc_rms_m'] * 100:.1f} cm, {a['yaw_rms_deg']:.2f} deg "
-              f"(max {a['loc_max_m'] * 100:.1f} cm)")
-        print(f"  localisation RMS (odom errors):  {b['loc_rms_m'] * 100:.1f} cm, {b['yaw_rms_deg']:.2f} deg "
-              f"(max {b['loc_max_m'] * 100:.1f} cm)")
-        print(f"  global localisation converged after {g['converged_s']} s of motion "
-              f"(global_init {AmclConfig().global_init}; slowest update {g['max_update_s']:.2f} s; "
-              f"wrong-convergence re-seedings: global run {g['relocalisations']}, tracking runs "
-              f"{a['relocalisations']} / {b['relocalisations']})")
+        print(
+            f"  localisation RMS (perfect odom): {a['loc_rms_m'] * 100:.1f} cm, {a['yaw_rms_deg']:.2f} deg "
+            f"(max {a['loc_max_m'] * 100:.1f} cm)"
+        )
+        print(
+            f"  localisation RMS (odom errors):  {b['loc_rms_m'] * 100:.1f} cm, {b['yaw_rms_deg']:.2f} deg "
+            f"(max {b['loc_max_m'] * 100:.1f} cm)"
+        )
+        print(
+            f"  global localisation converged after {g['converged_s']} s of motion "
+            f"(global_init {AmclConfig().global_init}; slowest update {g['max_update_s']:.2f} s; "
+            f"wrong-convergence re-seedings: global run {g['relocalisations']}, tracking runs "
+            f"{a['relocalisations']} / {b['relocalisations']})"
+        )
         for name, r in (("perfect odom", a), ("odom errors", b)):
             pd, rd, rd3 = pr(r["counts"][:5])
             pt, rt, rt3 = pr(r["counts"][5:])
             tp, fp, fn = r["counts"][:3]
-            print(f"  ({name}) detections within 5 m: precision {pd:.3f} recall {rd:.3f} (≥3-beam definition "
-                  f"{rd3:.3f}; tp {tp} fp {fp} fn {fn}); confirmed tracks: precision {pt:.3f} recall {rt:.3f} "
-                  f"({rt3:.3f}); track velocity RMS {r['vel_rms']:.3f} m/s, speed RMS {r['spd_rms']:.3f} m/s "
-                  f"over {r['n_vel']} track-scans")
+            print(
+                f"  ({name}) detections within 5 m: precision {pd:.3f} recall {rd:.3f} (≥3-beam definition "
+                f"{rd3:.3f}; tp {tp} fp {fp} fn {fn}); confirmed tracks: precision {pt:.3f} recall {rt:.3f} "
+                f"({rt3:.3f}); track velocity RMS {r['vel_rms']:.3f} m/s, speed RMS {r['spd_rms']:.3f} m/s "
+                f"over {r['n_vel']} track-scans"
+            )
     print(f"summary over {len(rows)} seeds:")
     conv = [g["converged_s"] for _, _, _, g in rows]
-    print(f"  global localisation within 10 s: {sum(c is not None and c <= 10.0 for c in conv)}/{len(rows)} "
-          f"({[None if c is None else round(c, 1) for c in conv]})")
+    print(
+        f"  global localisation within 10 s: {sum(c is not None and c <= 10.0 for c in conv)}/{len(rows)} "
+        f"({[None if c is None else round(c, 1) for c in conv]})"
+    )
     for name, k in (("perfect odom", 1), ("odom errors", 2)):
         tot = sum(r[k]["counts"] for r in rows)
         pd, rd, rd3 = pr(tot[:5])
@@ -255,10 +288,12 @@ def main() -> None:
         vel = [r[k]["vel_rms"] for r in rows]
         loc = [r[k]["loc_rms_m"] * 100 for r in rows]
         yaw = [r[k]["yaw_rms_deg"] for r in rows]
-        print(f"  ({name}) loc RMS {min(loc):.1f}-{max(loc):.1f} cm, {min(yaw):.2f}-{max(yaw):.2f} deg; detections "
-              f"P {pd:.3f} R {rd:.3f} (≥3-beam R {rd3:.3f}), per seed P {min(p[0] for p in per):.3f}-"
-              f"{max(p[0] for p in per):.3f} R {min(p[1] for p in per):.3f}-{max(p[1] for p in per):.3f}; "
-              f"tracks P {pt:.3f} R {rt:.3f}; track velocity RMS {min(vel):.3f}-{max(vel):.3f} m/s")
+        print(
+            f"  ({name}) loc RMS {min(loc):.1f}-{max(loc):.1f} cm, {min(yaw):.2f}-{max(yaw):.2f} deg; detections "
+            f"P {pd:.3f} R {rd:.3f} (≥3-beam R {rd3:.3f}), per seed P {min(p[0] for p in per):.3f}-"
+            f"{max(p[0] for p in per):.3f} R {min(p[1] for p in per):.3f}-{max(p[1] for p in per):.3f}; "
+            f"tracks P {pt:.3f} R {rt:.3f}; track velocity RMS {min(vel):.3f}-{max(vel):.3f} m/s"
+        )
 
 
 if __name__ == "__main__":

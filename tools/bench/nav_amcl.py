@@ -42,8 +42,16 @@ def time_update(grid: OccupancyMap, n: int, repeats: int = 200) -> tuple[float, 
     true = np.array([3.0, 2.0, 0.2])
     # the robot alternates between two poses 0.26 m apart (every call passes the gate) and each
     # scan is taken where the odometry says: a consistent tracking update
-    scans = [synthetic_scan(grid, true + [0.26 * j, 0.0, 0.0], sensor_offset=OFFSET, noise_std_m=0.01,
-                            rng=np.random.default_rng(j)) for j in (0, 1)]
+    scans = [
+        synthetic_scan(
+            grid,
+            true + [0.26 * j, 0.0, 0.0],
+            sensor_offset=OFFSET,
+            noise_std_m=0.01,
+            rng=np.random.default_rng(j),
+        )
+        for j in (0, 1)
+    ]
     pf = ParticleFilter(grid, AmclConfig(min_particles=n, max_particles=max(n, 2000)), seed=0)
     pf.set_pose(true, np.diag([0.02, 0.02, 0.02]))
     times = []
@@ -54,7 +62,9 @@ def time_update(grid: OccupancyMap, n: int, repeats: int = 200) -> tuple[float, 
         t0 = time.perf_counter()
         pf.update(odom, scans[k % 2])
         times.append(time.perf_counter() - t0)
-    assert pf.n_relocalisations == 0 and pf.health.value == "OK", "the timing loop must stay a tracking update"
+    assert pf.n_relocalisations == 0 and pf.health.value == "OK", (
+        "the timing loop must stay a tracking update"
+    )
     return float(np.median(times) * 1e3), float(np.percentile(times, 95) * 1e3)
 
 
@@ -68,8 +78,16 @@ def time_local(grid: OccupancyMap, repeats: int = 50) -> float:
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        pf.recovery.local_search(pf.field, pf._dfield, pf.coarse_table, pf.in_free_space, scan,
-                                 pf.estimate.pose_xy_yaw, np.zeros(3), pf.monitor.last)
+        pf.recovery.local_search(
+            pf.field,
+            pf._dfield,
+            pf.coarse_table,
+            pf.in_free_space,
+            scan,
+            pf.estimate.pose_xy_yaw,
+            np.zeros(3),
+            pf.monitor.last,
+        )
         times.append(time.perf_counter() - t0)
     return float(np.median(times) * 1e3)
 
@@ -88,7 +106,9 @@ def traverse(grid: OccupancyMap, seed: int, global_start: bool) -> tuple[float, 
     for k in range(350):  # 35 s at 0.22 m/s ≈ 7.7 m
         w = (0.4 * math.sin((k + 1) / 20) - 0.4 * math.sin(k / 20)) / dt
         true = compose(true, np.array([0.22 * dt, 0.0, w * dt]))
-        odom = compose(odom, np.array([0.22 * dt * (1 + rng.normal(0, 0.02)), 0.0, w * dt + rng.normal(0, 0.005)]))
+        odom = compose(
+            odom, np.array([0.22 * dt * (1 + rng.normal(0, 0.02)), 0.0, w * dt + rng.normal(0, 0.005)])
+        )
         pf.update(odom, synthetic_scan(grid, true, sensor_offset=OFFSET, noise_std_m=0.01, rng=rng))
         est = pf.pose_at(odom)
         e = (float(np.linalg.norm(est[:2] - true[:2])), abs(float(wrap(est[2] - true[2]))))
@@ -139,17 +159,23 @@ def main() -> None:
     grid = room()
     for n in (500, 2000):
         med, p95 = time_update(grid, n)
-        print(f"update time, {n} particles x 60 beams: median {med:.2f} ms, p95 {p95:.2f} ms (target ≤ 10 ms @500)")
+        print(
+            f"update time, {n} particles x 60 beams: median {med:.2f} ms, p95 {p95:.2f} ms (target ≤ 10 ms @500)"
+        )
     print(f"  the see-through check alone (90 beams at the estimate): median {time_check(grid):.2f} ms")
     print(f"  one local relocalisation search (while not OK): median {time_local(grid):.2f} ms")
     seed_ms, mix_ms = time_seeding(grid)
-    print(f"global localisation: first update (scan-matched seeding) median {seed_ms:.0f} ms, "
-          f"next (mixture phase) {mix_ms:.0f} ms")
+    print(
+        f"global localisation: first update (scan-matched seeding) median {seed_ms:.0f} ms, "
+        f"next (mixture phase) {mix_ms:.0f} ms"
+    )
     for seed in range(3):
         pos, yaw, _ = traverse(grid, seed, global_start=False)
         _, _, conv = traverse(grid, seed, global_start=True)
-        print(f"synthetic room seed {seed}: tracking RMS {pos * 100:.1f} cm, {yaw:.2f} deg; "
-              f"global localisation converged after {conv} s of motion")
+        print(
+            f"synthetic room seed {seed}: tracking RMS {pos * 100:.1f} cm, {yaw:.2f} deg; "
+            f"global localisation converged after {conv} s of motion"
+        )
 
 
 if __name__ == "__main__":

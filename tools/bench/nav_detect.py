@@ -55,8 +55,15 @@ def main() -> None:
         flip = (pos[:, 0] < 1.0) | (pos[:, 0] > 9.0)
         speed[flip] *= -1
         last_flip[flip] = k * dt
-        scan = synthetic_scan(grid, robot, range_max_m=5.6, circles_xyr=np.column_stack([pos, radius]),
-                              noise_std_m=0.01, rng=rng, stamp_ns=int(k * dt * 1e9))
+        scan = synthetic_scan(
+            grid,
+            robot,
+            range_max_m=5.6,
+            circles_xyr=np.column_stack([pos, radius]),
+            noise_std_m=0.01,
+            rng=rng,
+            stamp_ns=int(k * dt * 1e9),
+        )
         t0 = time.perf_counter()
         dets = det.detect(scan, robot)
         t1 = time.perf_counter()
@@ -79,7 +86,11 @@ def main() -> None:
                     continue
             fn += 1
         for j, c in enumerate(dets.centers_xy):
-            if j not in matched and np.linalg.norm(c - robot[:2]) <= 5.0 and np.linalg.norm(pos - c, axis=1).min() > 0.3:
+            if (
+                j not in matched
+                and np.linalg.norm(c - robot[:2]) <= 5.0
+                and np.linalg.norm(pos - c, axis=1).min() > 0.3
+            ):
                 fp += 1
         if k >= 20:
             for h in humans:
@@ -89,12 +100,16 @@ def main() -> None:
                     speed_err.append(np.linalg.norm(h.velocity_xy - np.array([speed[i], 0.0])))
     td = np.array(t_det) * 1e3
     tt = np.array(t_trk) * 1e3
-    print(f"15 humans, {len(td)} scans: detect median {np.median(td):.2f} ms (p95 {np.percentile(td, 95):.2f}), "
-          f"track median {np.median(tt):.2f} ms (p95 {np.percentile(tt, 95):.2f}), "
-          f"total median {np.median(td + tt):.2f} ms (target ≤ 5 ms); {np.mean(n_det):.1f} detections/scan")
-    print(f"synthetic: precision {tp / max(tp + fp, 1):.3f}, recall {tp / max(tp + fn, 1):.3f} within 5 m "
-          f"(tp {tp}, fp {fp}, fn {fn}); track velocity RMS error {math.sqrt(np.mean(np.square(speed_err))):.3f} m/s "
-          f"over {len(speed_err)} track-scans (> 2 s after a turn-around)")
+    print(
+        f"15 humans, {len(td)} scans: detect median {np.median(td):.2f} ms (p95 {np.percentile(td, 95):.2f}), "
+        f"track median {np.median(tt):.2f} ms (p95 {np.percentile(tt, 95):.2f}), "
+        f"total median {np.median(td + tt):.2f} ms (target ≤ 5 ms); {np.mean(n_det):.1f} detections/scan"
+    )
+    print(
+        f"synthetic: precision {tp / max(tp + fp, 1):.3f}, recall {tp / max(tp + fn, 1):.3f} within 5 m "
+        f"(tp {tp}, fp {fp}, fn {fn}); track velocity RMS error {math.sqrt(np.mean(np.square(speed_err))):.3f} m/s "
+        f"over {len(speed_err)} track-scans (> 2 s after a turn-around)"
+    )
 
 
 def pillar_room(mapped: bool, seed: int = 0, n_scans: int = 400) -> tuple[int, int, int, int]:
@@ -126,18 +141,31 @@ def pillar_room(mapped: bool, seed: int = 0, n_scans: int = 400) -> tuple[int, i
         out = (pos[:, 0] < 0.6) | (pos[:, 0] > 9.4)
         vel[out] *= -1
         circles = np.vstack([pillars, np.column_stack([pos, np.full(n, 0.25)])])
-        scan = synthetic_scan(walls, robot, range_max_m=5.6, circles_xyr=circles, noise_std_m=0.01, rng=rng,
-                              stamp_ns=round(t * 1e9))
+        scan = synthetic_scan(
+            walls,
+            robot,
+            range_max_m=5.6,
+            circles_xyr=circles,
+            noise_std_m=0.01,
+            rng=rng,
+            stamp_ns=round(t * 1e9),
+        )
         pose = robot + np.r_[rng.normal(0, 0.02, 2), rng.normal(0, math.radians(0.3))]
         tracks = trk.update(det.detect(scan, pose, pose_std_m=0.02))
-        vis = visible_humans(walls, robot, scan.angles(), 5.6, circles[:, :2], circles[:, 2])[len(pillars):]
+        vis = visible_humans(walls, robot, scan.angles(), 5.6, circles[:, :2], circles[:, 2])[len(pillars) :]
         xy = np.array([h.position_xy for h in tracks]).reshape(-1, 2)
         xy = xy[np.linalg.norm(xy - robot[:2], axis=1) <= 5.0]
         dd = np.linalg.norm(xy[:, None] - pos[None], axis=2)
         on_person = (dd <= 0.3).any(axis=1)
         fp += int((~on_person).sum())
-        fp_pillar += int(((np.linalg.norm(xy[:, None] - pillars[None, :, :2], axis=2) <= pillars[:, 2] + 0.3).any(axis=1)
-                          & ~on_person).sum())
+        fp_pillar += int(
+            (
+                (np.linalg.norm(xy[:, None] - pillars[None, :, :2], axis=2) <= pillars[:, 2] + 0.3).any(
+                    axis=1
+                )
+                & ~on_person
+            ).sum()
+        )
         seen = (dd <= 0.3).any(axis=0) if len(xy) else np.zeros(n, bool)
         tp += int((vis & seen).sum())
         fn += int((vis & ~seen).sum())
@@ -148,6 +176,8 @@ if __name__ == "__main__":
     main()
     for mapped in (True, False):
         tp, fp, fn, fpp = pillar_room(mapped)
-        print(f"round-pillar room ({'pillars in the map' if mapped else 'pillars absent from the map'}), confirmed "
-              f"tracks within 5 m: precision {tp / max(tp + fp, 1):.3f}, recall over visible humans "
-              f"{tp / max(tp + fn, 1):.3f} (tp {tp}, fp {fp} of which on pillars {fpp}, fn {fn})")
+        print(
+            f"round-pillar room ({'pillars in the map' if mapped else 'pillars absent from the map'}), confirmed "
+            f"tracks within 5 m: precision {tp / max(tp + fp, 1):.3f}, recall over visible humans "
+            f"{tp / max(tp + fn, 1):.3f} (tp {tp}, fp {fp} of which on pillars {fpp}, fn {fn})"
+        )

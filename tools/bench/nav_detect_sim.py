@@ -64,7 +64,9 @@ def run(scenario: str, seed: int, duration_s: float, tracker: TrackerConfig) -> 
                 tracks = trk.update(d)
                 hp = np.asarray(res.humans.positions, dtype=np.float64).reshape(-1, 2)
                 hr = np.asarray(res.humans.radii, dtype=np.float64).reshape(-1)
-                vis = visible_humans(world.map, compose(truth, offset), scan.angles(), scan.range_max_m, hp, hr)
+                vis = visible_humans(
+                    world.map, compose(truth, offset), scan.angles(), scan.range_max_m, hp, hr
+                )
                 txy = np.array([h.position_xy for h in tracks]).reshape(-1, 2)
                 for key, xy in (("trk", txy), ("det", d.centers_xy)):
                     tp_all, fp, _ = match_detections(xy, hp, truth[:2], RANGE_M, MATCH_M)
@@ -74,11 +76,16 @@ def run(scenario: str, seed: int, duration_s: float, tracker: TrackerConfig) -> 
                     if len(txy) and np.linalg.norm(txy - hp[i], axis=1).min() <= MATCH_M:
                         continue
                     s = trk.static_xyr
-                    if len(s) and (np.hypot(*(s[:, :2] - hp[i]).T) <= s[:, 2] + tracker.static_margin_m).any():
+                    if (
+                        len(s)
+                        and (np.hypot(*(s[:, :2] - hp[i]).T) <= s[:, 2] + tracker.static_margin_m).any()
+                    ):
                         why["static disc"] += 1
                     elif len(trk.x) and np.linalg.norm(trk.x[:, :2] - hp[i], axis=1).min() <= MATCH_M:
                         why["tentative track"] += 1
-                    elif not len(d.centers_xy) or np.linalg.norm(d.centers_xy - hp[i], axis=1).min() > MATCH_M:
+                    elif (
+                        not len(d.centers_xy) or np.linalg.norm(d.centers_xy - hp[i], axis=1).min() > MATCH_M
+                    ):
                         why["no detection"] += 1
                     else:
                         why["other"] += 1
@@ -95,17 +102,23 @@ def main() -> None:
     ap.add_argument("--scenario", default="pillars")
     ap.add_argument("--seed", type=int, default=1000)
     ap.add_argument("--duration", type=float, default=60.0, help="sim seconds (or until the goal) [s]")
-    ap.add_argument("--static-after", type=float, default=TrackerConfig.static_after_s,
-                    help="the tracker's static_after_s [s]")
+    ap.add_argument(
+        "--static-after",
+        type=float,
+        default=TrackerConfig.static_after_s,
+        help="the tracker's static_after_s [s]",
+    )
     args = ap.parse_args()
     r = run(args.scenario, args.seed, args.duration, TrackerConfig(static_after_s=args.static_after))
     c = r["counts"]
     for key, name in (("det", "detections"), ("trk", "confirmed tracks")):
         p = c[f"{key}_tp_all"] / max(c[f"{key}_tp_all"] + c[f"{key}_fp"], 1)
         rec = c[f"{key}_tp"] / max(c[f"{key}_tp"] + c[f"{key}_fn"], 1)
-        print(f"{args.scenario} seed {args.seed}, {r['t']:.1f} s, static_after_s {args.static_after:g}: {name} "
-              f"precision {p:.3f}, recall over visible humans {rec:.3f} (tp {c[f'{key}_tp']}, fn {c[f'{key}_fn']}, "
-              f"fp {c[f'{key}_fp']})")
+        print(
+            f"{args.scenario} seed {args.seed}, {r['t']:.1f} s, static_after_s {args.static_after:g}: {name} "
+            f"precision {p:.3f}, recall over visible humans {rec:.3f} (tp {c[f'{key}_tp']}, fn {c[f'{key}_fn']}, "
+            f"fp {c[f'{key}_fp']})"
+        )
     print("visible humans no track matched:", dict(r["why"]) or "none")
 
 

@@ -34,9 +34,15 @@ from mesa_deploy.bus.codec import get_codec
 from mesa_deploy.crowd.warning_zone import WarningZoneConfig, warning_zone_gap
 from mesa_deploy.se2 import wrap
 
-TOPICS = {"/cmd_vel": msg.CmdVel, "/ground_truth/pose": msg.Odometry, "/ground_truth/humans": msg.TrackedHumans,
-          "/diagnostics": msg.DiagnosticArray}
-ROBOT_RADIUS_M = 0.105  # the warning-zone test's robot disc (Nav2 burger robot_radius), as the episode metrics
+TOPICS = {
+    "/cmd_vel": msg.CmdVel,
+    "/ground_truth/pose": msg.Odometry,
+    "/ground_truth/humans": msg.TrackedHumans,
+    "/diagnostics": msg.DiagnosticArray,
+}
+ROBOT_RADIUS_M = (
+    0.105  # the warning-zone test's robot disc (Nav2 burger robot_radius), as the episode metrics
+)
 AHEAD_M = 1.0  # a human's surface this close ...
 AHEAD_RAD = math.radians(60.0)  # ... within this of the heading: "human ahead" [rad]
 
@@ -62,7 +68,9 @@ def read(path: Path) -> list[dict]:
                     if s.name == "sim/episode" and v.get("event") in ("start", "end"):
                         marks.append((rec.stamp_ns, v["event"], int(v.get("seed", -1))))
                 continue
-            if channel.topic == "/cmd_vel":  # a Twist has no stamp: the answer to the last step logged before it
+            if (
+                channel.topic == "/cmd_vel"
+            ):  # a Twist has no stamp: the answer to the last step logged before it
                 if last_gt is not None and last_gt not in cmd_at:
                     cmd_at[last_gt] = rec.v_mps
                 continue
@@ -100,20 +108,37 @@ def breakdown(steps: list) -> tuple[collections.Counter, list[tuple], tuple]:
             gap = np.hypot(rel[:, 0], rel[:, 1]) - h.radii_m - ROBOT_RADIUS_M
             bearing = wrap(np.arctan2(rel[:, 1], rel[:, 0]) - p[2])
             ahead = bool(np.any((gap < AHEAD_M) & (np.abs(bearing) <= AHEAD_RAD)))
-            k = warning_zone_gap(p[None, :2], np.array([ROBOT_RADIUS_M]), h.positions_m[None], h.velocities_mps[None],
-                                 h.radii_m[None], cfg)[0]
+            k = warning_zone_gap(
+                p[None, :2],
+                np.array([ROBOT_RADIUS_M]),
+                h.positions_m[None],
+                h.velocities_mps[None],
+                h.radii_m[None],
+                cfg,
+            )[0]
             now = set()
             for q in np.flatnonzero(k <= 0):
                 hid = int(h.ids[q])
                 now.add(hid)
                 if hid not in inside:
                     hv = h.velocities_mps[q]
-                    events.append((i / 10.0, v, float(np.hypot(*hv)), math.degrees(bearing[q]),
-                                   math.degrees(wrap(math.atan2(hv[1], hv[0]) - p[2])), float(gap[q])))
+                    events.append(
+                        (
+                            i / 10.0,
+                            v,
+                            float(np.hypot(*hv)),
+                            math.degrees(bearing[q]),
+                            math.degrees(wrap(math.atan2(hv[1], hv[0]) - p[2])),
+                            float(gap[q]),
+                        )
+                    )
             inside = now
             j = int(np.argmin(gap))
             if gap[j] < worst[0]:
-                worst = (float(gap[j]), (i / 10.0, v, math.degrees(bearing[j]), float(np.hypot(*h.velocities_mps[j]))))
+                worst = (
+                    float(gap[j]),
+                    (i / 10.0, v, math.degrees(bearing[j]), float(np.hypot(*h.velocities_mps[j]))),
+                )
         else:
             inside = set()
         where = "human ahead" if ahead else "other"
@@ -134,7 +159,11 @@ def main() -> int:
     names = ("full", "slow, human ahead", "slow, other", "stopped, human ahead", "stopped, other")
     total: collections.Counter = collections.Counter()
     n_events, head_on = 0, 0
-    print(" seed  time[s]  " + "  ".join(f"{n}[s]" for n in names) + "  wz entries (head-on)  min gap[m] (robot v, bearing)")
+    print(
+        " seed  time[s]  "
+        + "  ".join(f"{n}[s]" for n in names)
+        + "  wz entries (head-on)  min gap[m] (robot v, bearing)"
+    )
     for path in a.mcap:
         if not path.is_file():
             print(f"error: {path}: no such file", file=sys.stderr)
@@ -145,16 +174,24 @@ def main() -> int:
             ho = sum(1 for e in events if abs(e[4]) >= 135.0)
             n_events, head_on = n_events + len(events), head_on + ho
             w = worst[1] or (math.nan, math.nan, math.nan, math.nan)
-            print(f" {ep['seed']:4d}  {len(ep['steps']) / 10:7.1f}  " + "  ".join(f"{cats[n] / 10:{len(n) + 3}.1f}" for n in names)
-                  + f"  {len(events):10d} ({ho})  {worst[0]:8.3f} ({w[1]:.2f} m/s, {w[2]:.0f}°)")
+            print(
+                f" {ep['seed']:4d}  {len(ep['steps']) / 10:7.1f}  "
+                + "  ".join(f"{cats[n] / 10:{len(n) + 3}.1f}" for n in names)
+                + f"  {len(events):10d} ({ho})  {worst[0]:8.3f} ({w[1]:.2f} m/s, {w[2]:.0f}°)"
+            )
             if a.events:
                 for t, v, hs, b, hd, g in events:
-                    print(f"        t {t:6.1f} s  robot v {v:4.2f}  human {hs:4.2f} m/s  bearing {b:5.0f}°  "
-                          f"heading {hd:5.0f}°  gap {g:5.2f} m")
+                    print(
+                        f"        t {t:6.1f} s  robot v {v:4.2f}  human {hs:4.2f} m/s  bearing {b:5.0f}°  "
+                        f"heading {hd:5.0f}°  gap {g:5.2f} m"
+                    )
     steps = sum(total.values())
     if steps:
-        print("all: " + ", ".join(f"{n} {100 * total[n] / steps:.0f} %" for n in names)
-              + f"; warning-zone entries {n_events}, head-on (human heading within 45° of opposite) {head_on}")
+        print(
+            "all: "
+            + ", ".join(f"{n} {100 * total[n] / steps:.0f} %" for n in names)
+            + f"; warning-zone entries {n_events}, head-on (human heading within 45° of opposite) {head_on}"
+        )
     return 0
 
 

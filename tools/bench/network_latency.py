@@ -85,11 +85,15 @@ def main() -> None:
                 )
             )
         value = TracedCall(mesa)  # what the lookahead runs in evaluation and deployment
-        rows.append(("mesa value (traced)", "81 x 15", *_time_ms(lambda: value(*full), args.repeats, args.warmup)))
+        rows.append(
+            ("mesa value (traced)", "81 x 15", *_time_ms(lambda: value(*full), args.repeats, args.warmup))
+        )
         head = _time_ms(lambda: mesa.forward_with_policy(*one), args.repeats, args.warmup)
         rows.append(("mesa policy head", "1 x 15", *head))
         traced = TracedHead(mesa)  # what ValuePolicy(mode="head") runs (mesa_deploy/policy/traced.py)
-        rows.append(("mesa head (traced)", "1 x 15", *_time_ms(lambda: traced(*one), args.repeats, args.warmup)))
+        rows.append(
+            ("mesa head (traced)", "1 x 15", *_time_ms(lambda: traced(*one), args.repeats, args.warmup))
+        )
         print(f"traced/eager head cpu-time ratio: {rows[-1][4] / head[2]:.2f}")
     print(f"{'network':<20} {'batch':<12} {'median ms':>10} {'p90 ms':>10} {'cpu ms':>10}")
     for name, batch, med, p90, cpu in rows:

@@ -83,41 +83,60 @@ def quality(n_seeds: int = 40) -> None:
     for n, ring_m, steps in ((10, 6.0, 160), (20, 8.0, 240)):
         angle = 2 * np.pi * np.arange(n) / n
         ring = ring_m * np.stack([np.cos(angle), np.sin(angle)], -1)
-        pos = np.array([ring + np.random.default_rng(s).uniform(-0.05, 0.05, ring.shape) for s in range(n_seeds)])
+        pos = np.array(
+            [ring + np.random.default_rng(s).uniform(-0.05, 0.05, ring.shape) for s in range(n_seeds)]
+        )
         traj = simulate_orca(pos, -pos, RADIUS_M, VMAX_MPS, steps, DT_S)
         at_goal = np.linalg.norm(traj + pos[None], axis=-1) < 1e-9  # (T+1, B, N)
         arrived = at_goal[-1].all(axis=-1)
         last = at_goal.all(axis=-1).argmax(axis=0)  # first step with everyone at the goal
         ov = deepest_overlap_along_steps(traj, RADIUS_M)
-        print(f"{n} agents, ring {ring_m} m, {n_seeds} seeds: all arrived in {arrived.sum()} seeds, "
-              f"everyone at goal after {last.min() * DT_S:.1f}-{last.max() * DT_S:.1f} s; deepest overlap "
-              f"median {np.median(ov):.3f} m, p90 {np.quantile(ov, 0.9):.3f} m, max {ov.max():.3f} m "
-              f"(seed {ov.argmax()}); seeds <= 0.01 m: {(ov <= 0.01).sum()}, <= 0.15 m: {(ov <= 0.15).sum()}")
+        print(
+            f"{n} agents, ring {ring_m} m, {n_seeds} seeds: all arrived in {arrived.sum()} seeds, "
+            f"everyone at goal after {last.min() * DT_S:.1f}-{last.max() * DT_S:.1f} s; deepest overlap "
+            f"median {np.median(ov):.3f} m, p90 {np.quantile(ov, 0.9):.3f} m, max {ov.max():.3f} m "
+            f"(seed {ov.argmax()}); seeds <= 0.01 m: {(ov <= 0.01).sum()}, <= 0.15 m: {(ov <= 0.15).sum()}"
+        )
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=1.0, help="timed seconds per configuration")
-    parser.add_argument("--quality", action="store_true", help="also print circle-swap arrival/overlap figures")
+    parser.add_argument(
+        "--quality", action="store_true", help="also print circle-swap arrival/overlap figures"
+    )
     args = parser.parse_args()
 
     pos, _goals = make_crowd(1, 5, seed=0)
     ones = np.ones((1, 5))
     t0 = time.perf_counter()
-    orca_velocities(pos, np.zeros_like(pos), -pos, 0.3 * ones, ones, ones > 0, DT_S,
-                    walls=np.array([[-5.0, -5.0, 5.0, -5.0]]))
+    orca_velocities(
+        pos,
+        np.zeros_like(pos),
+        -pos,
+        0.3 * ones,
+        ones,
+        ones > 0,
+        DT_S,
+        walls=np.array([[-5.0, -5.0, 5.0, -5.0]]),
+    )
     print(f"numba compile (cold cache, first call): {time.perf_counter() - t0:.2f} s")
-    print(f"NUMBA_NUM_THREADS={os.environ['NUMBA_NUM_THREADS']}, dt={DT_S} s, r={RADIUS_M} m, "
-          f"v_max={VMAX_MPS} m/s, {OrcaConfig()}")
-    corridor = np.array([[-6.0, -4.5, 6.0, -4.5], [-6.0, 4.5, 6.0, 4.5],
-                         [-4.5, -6.0, -4.5, 6.0], [4.5, -6.0, 4.5, 6.0]])
+    print(
+        f"NUMBA_NUM_THREADS={os.environ['NUMBA_NUM_THREADS']}, dt={DT_S} s, r={RADIUS_M} m, "
+        f"v_max={VMAX_MPS} m/s, {OrcaConfig()}"
+    )
+    corridor = np.array(
+        [[-6.0, -4.5, 6.0, -4.5], [-6.0, 4.5, 6.0, 4.5], [-4.5, -6.0, -4.5, 6.0], [4.5, -6.0, 4.5, 6.0]]
+    )
     for label, walls in (("no walls", None), ("4 walls", corridor)):
         print(f"\n{label}:")
         print(f"{'N':>3} {'B':>4} {'human-steps/s':>14} {'us/human-step':>14} {'env-steps/s':>12}")
         for n_humans in (5, 10, 15):
             for n_batch in (1, 64, 256):
                 rate, _ = bench(n_batch, n_humans, args.seconds, walls)
-                print(f"{n_humans:>3} {n_batch:>4} {rate:>14,.0f} {1e6 / rate:>14.3f} {rate / n_humans:>12,.0f}")
+                print(
+                    f"{n_humans:>3} {n_batch:>4} {rate:>14,.0f} {1e6 / rate:>14.3f} {rate / n_humans:>12,.0f}"
+                )
     if args.quality:
         print()
         quality()

@@ -77,14 +77,20 @@ def main() -> int:
     block_sim = block * sim.physics.control_period_s
     world.close()
 
-    print(f"scenario      corridor, {args.humans} max humans (mean present {statistics.mean(counts):.1f}, "
-          f"min {min(counts)}), lidar {args.lidar} ({scans} sweeps), physics {args.physics_hz:.0f} Hz, "
-          f"human rays {args.human_rays}, pinned to cpu {args.cpu}")
-    print(f"simulated     {sim_s:.1f} s in {wall:.2f} s wall / {cpu:.2f} s CPU; steps with robot-human contact: {collisions}")
+    print(
+        f"scenario      corridor, {args.humans} max humans (mean present {statistics.mean(counts):.1f}, "
+        f"min {min(counts)}), lidar {args.lidar} ({scans} sweeps), physics {args.physics_hz:.0f} Hz, "
+        f"human rays {args.human_rays}, pinned to cpu {args.cpu}"
+    )
+    print(
+        f"simulated     {sim_s:.1f} s in {wall:.2f} s wall / {cpu:.2f} s CPU; steps with robot-human contact: {collisions}"
+    )
     print(f"RTF overall   wall {sim_s / wall:.1f}x   cpu {sim_s / cpu:.1f}x")
-    print(f"RTF per block best wall {block_sim / min(blocks_wall):.1f}x  median wall "
-          f"{block_sim / statistics.median(blocks_wall):.1f}x  best cpu {block_sim / min(blocks_cpu):.1f}x  "
-          f"median cpu {block_sim / statistics.median(blocks_cpu):.1f}x")
+    print(
+        f"RTF per block best wall {block_sim / min(blocks_wall):.1f}x  median wall "
+        f"{block_sim / statistics.median(blocks_wall):.1f}x  best cpu {block_sim / min(blocks_cpu):.1f}x  "
+        f"median cpu {block_sim / statistics.median(blocks_cpu):.1f}x"
+    )
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     print(f"machine       {os.cpu_count()} cpus, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
     return 0

@@ -35,8 +35,9 @@ def _arena_walls(n: int) -> np.ndarray | None:
     return np.resize(sides, (n, 4))
 
 
-def bench(B: int, N: int, cfg: SocialForceConfig, walls: np.ndarray | None, min_time_s: float,
-          seed: int = 0) -> float:
+def bench(
+    B: int, N: int, cfg: SocialForceConfig, walls: np.ndarray | None, min_time_s: float, seed: int = 0
+) -> float:
     """Return human-steps/s for B episodes of N humans."""
     rng = np.random.default_rng(seed)
     ang = rng.uniform(0, 2 * np.pi, (B, N))
@@ -70,14 +71,20 @@ def main() -> int:
     parser.add_argument("--humans", type=int, nargs="+", default=[5, 10, 15], help="N values")
     parser.add_argument("--batch", type=int, nargs="+", default=[1, 64, 256], help="B values")
     parser.add_argument("--walls", type=int, default=0, help="wall segments per episode (0-8)")
-    parser.add_argument("--iterations", type=int, default=SocialForceConfig.implicit_iterations,
-                        help="Newton iterations per step (cfg.implicit_iterations)")
+    parser.add_argument(
+        "--iterations",
+        type=int,
+        default=SocialForceConfig.implicit_iterations,
+        help="Newton iterations per step (cfg.implicit_iterations)",
+    )
     parser.add_argument("--min-time", type=float, default=1.0, help="seconds timed per configuration")
     args = parser.parse_args()
     cfg = dataclasses.replace(SocialForceConfig(), implicit_iterations=args.iterations)
     walls = _arena_walls(args.walls)
-    print(f"social force, dt = {DT_S} s, implicit_iterations = {cfg.implicit_iterations}, "
-          f"walls = {args.walls}, numpy {np.__version__}, 1 thread")
+    print(
+        f"social force, dt = {DT_S} s, implicit_iterations = {cfg.implicit_iterations}, "
+        f"walls = {args.walls}, numpy {np.__version__}, 1 thread"
+    )
     print(f"{'N':>4} {'B':>5} {'human-steps/s':>14} {'ms/call':>9}")
     for n in args.humans:
         for b in args.batch:

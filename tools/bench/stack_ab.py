@@ -47,7 +47,9 @@ def run_once(tree: Path, args: argparse.Namespace, extra_env: dict[str, str] | N
     rtf = re.search(r"real-time factor ([0-9.]+)x", proc.stdout)
     lat = re.search(r"latency per episode: p50 \[([^]]*)\] ms, p99 \[([^]]*)\] ms", proc.stdout)
     if not (rtf and lat):
-        raise SystemExit(f"{tree}: no figures from stack_rtf.py (exit {proc.returncode}):\n{proc.stderr[-2000:]}")
+        raise SystemExit(
+            f"{tree}: no figures from stack_rtf.py (exit {proc.returncode}):\n{proc.stderr[-2000:]}"
+        )
     load = re.search(r"load average ([0-9.]+)", proc.stdout)
     cpu = re.search(r"per control step \([^)]*\) \[ms\]: total ([0-9.]+)", proc.stdout)  # newer scripts only
     return {"exit_code": proc.returncode, "rtf": float(rtf.group(1)),
@@ -81,15 +83,25 @@ def main() -> int:
     p.add_argument("--episodes", type=int, default=2)
     p.add_argument("--mode", choices=("lockstep", "pipelined", "realtime"), default="lockstep")
     p.add_argument("--record", action="store_true", help="run the recorder too")
-    p.add_argument("--warmup", type=int, default=1,
-                   help="untimed runs per tree first (a fresh tree compiles its numba kernels in its first run)")
-    p.add_argument("--env-a", action="append", default=[], metavar="KEY=VALUE", help="environment for A's runs")
-    p.add_argument("--env-b", action="append", default=[], metavar="KEY=VALUE", help="environment for B's runs")
+    p.add_argument(
+        "--warmup",
+        type=int,
+        default=1,
+        help="untimed runs per tree first (a fresh tree compiles its numba kernels in its first run)",
+    )
+    p.add_argument(
+        "--env-a", action="append", default=[], metavar="KEY=VALUE", help="environment for A's runs"
+    )
+    p.add_argument(
+        "--env-b", action="append", default=[], metavar="KEY=VALUE", help="environment for B's runs"
+    )
     p.add_argument("--json", type=Path, default=None, help="append every timed run to this JSON-lines file")
     args = p.parse_args()
     envs = {"A": parse_env(args.env_a, "--env-a"), "B": parse_env(args.env_b, "--env-b")}
     if args.a is None or args.b is None:  # e.g. under `make bench`, which runs every script bare
-        print("stack_ab.py compares two code trees: stack_ab.py A_TREE B_TREE (nothing to compare without them)")
+        print(
+            "stack_ab.py compares two code trees: stack_ab.py A_TREE B_TREE (nothing to compare without them)"
+        )
         return 0
     trees = {"A": args.a.resolve(), "B": args.b.resolve()}
     for name, tree in trees.items():
@@ -105,12 +117,26 @@ def main() -> int:
             runs[side].append(r)
             if args.json is not None:
                 with args.json.open("a") as fh:
-                    fh.write(json.dumps({"side": side, "pair": k, "tree": str(trees[side]), "env": envs[side],
-                                         "mode": args.mode, "episodes": args.episodes, **r}) + "\n")
+                    fh.write(
+                        json.dumps(
+                            {
+                                "side": side,
+                                "pair": k,
+                                "tree": str(trees[side]),
+                                "env": envs[side],
+                                "mode": args.mode,
+                                "episodes": args.episodes,
+                                **r,
+                            }
+                        )
+                        + "\n"
+                    )
             cpu = f"  cpu {r['cpu_ms_per_step']:.2f} ms/step" if r["cpu_ms_per_step"] is not None else ""
             print(f"pair {k} {side}: RTF {r['rtf']:5.1f}x  p50 {r['latency_p50_ms']} ms  p99 {r['latency_p99_ms']} ms  "
                   f"exit {r['exit_code']}  load {r['load_average']:.2f}{cpu}", flush=True)  # fmt: skip
-    print(f"\n{args.pairs} pairs, mode {args.mode}{', recording' if args.record else ''}; A {trees['A']}, B {trees['B']}")
+    print(
+        f"\n{args.pairs} pairs, mode {args.mode}{', recording' if args.record else ''}; A {trees['A']}, B {trees['B']}"
+    )
     for side in "AB":
         if envs[side]:
             print(f"  {side} environment: {envs[side]}")
@@ -123,8 +149,10 @@ def main() -> int:
         per_run = {s: [float(np.mean(r[key])) for r in runs[s]] for s in runs}
         lower_is_better = key != "rtf"
         wins = sum((b < a) if lower_is_better else (b > a) for a, b in zip(per_run["A"], per_run["B"]))
-        print(f"  {label:16s} A {np.mean(per_run['A']):6.2f}  B {np.mean(per_run['B']):6.2f}  "
-              f"B better in {wins} of {args.pairs} pairs (sign test p = {sign_test_p(wins, args.pairs):.3f})")
+        print(
+            f"  {label:16s} A {np.mean(per_run['A']):6.2f}  B {np.mean(per_run['B']):6.2f}  "
+            f"B better in {wins} of {args.pairs} pairs (sign test p = {sign_test_p(wins, args.pairs):.3f})"
+        )
     return 0
 
 

@@ -185,7 +185,9 @@ def summarise(case: MapCase, recs: list[dict[str, Any]]) -> dict[str, Any]:
     loc = [r["loc_error_mean_m"] for r in recs if r.get("loc_error_mean_m") is not None]
     loc_max = [r["loc_error_max_m"] for r in recs if r.get("loc_error_max_m") is not None]
     tp, fp, fn = (sum(int(r.get(k) or 0) for r in recs) for k in ("det_tp", "det_fp", "det_fn"))
-    has_all = any("det_fn_all" in r for r in recs)  # recall over every human in range, where the summary has it
+    has_all = any(
+        "det_fn_all" in r for r in recs
+    )  # recall over every human in range, where the summary has it
     tp_all, fn_all = (sum(int(r.get(k) or 0) for r in recs) for k in ("det_tp_all", "det_fn_all"))
     gaps = [r["min_gap_m"] for r in recs if r.get("min_gap_m") is not None and math.isfinite(r["min_gap_m"])]
     floor_line = case.floor_s(case.straight_m)
@@ -262,7 +264,9 @@ def render(cases: list[MapCase], summaries: dict[str, dict[str, Any]], command: 
     for case in cases:
         s = summaries.get(case.name)
         if s is None or s["n"] == 0:
-            lines.append(f"| {case.name} | 0/{episodes} | – | – | – | – | – | – | – | – | – | – | – | – | – |")
+            lines.append(
+                f"| {case.name} | 0/{episodes} | – | – | – | – | – | – | – | – | – | – | – | – | – |"
+            )
             continue
         n = s["n"]
         lines.append(
@@ -290,7 +294,9 @@ def render(cases: list[MapCase], summaries: dict[str, dict[str, Any]], command: 
         s = summaries.get(case.name)
         if s and s["reasons"]:
             any_fail = True
-            lines.append(f"- **{case.name}**: " + "; ".join(f"{k} × {v}" for k, v in sorted(s["reasons"].items())))
+            lines.append(
+                f"- **{case.name}**: " + "; ".join(f"{k} × {v}" for k, v in sorted(s["reasons"].items()))
+            )
     if not any_fail:
         lines.append("- none")
     lines += ["", "Trajectories (green: success, red: failure, x: where it ended):", ""]
@@ -340,11 +346,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--maps", default=None, help="comma-separated map names or scenario files (default: every "
                     "map with a scenario in sim/)")  # fmt: skip
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "stack-benchmark.md")
-    ap.add_argument("--figures", type=Path, default=None, help="figure folder (default: figures/ beside --out)")
-    ap.add_argument("--work", type=Path, default=ROOT / "runs" / "stack-benchmark", help="per-episode results")
+    ap.add_argument(
+        "--figures", type=Path, default=None, help="figure folder (default: figures/ beside --out)"
+    )
+    ap.add_argument(
+        "--work", type=Path, default=ROOT / "runs" / "stack-benchmark", help="per-episode results"
+    )
     ap.add_argument("--fresh", action="store_true", help="discard saved results and run every episode")
-    ap.add_argument("--timeout-s", type=float, default=None, help="stop one map's run after this many seconds")
-    ap.add_argument("--sim-arg", action="append", default=[], help="extra flag for mesa-deploy sim (repeatable)")
+    ap.add_argument(
+        "--timeout-s", type=float, default=None, help="stop one map's run after this many seconds"
+    )
+    ap.add_argument(
+        "--sim-arg", action="append", default=[], help="extra flag for mesa-deploy sim (repeatable)"
+    )
     ap.add_argument("--code-version", default=None, help="label the results with this instead of the git commit "
                     "(saved results are reused only under the same label)")  # fmt: skip
     ap.add_argument("--report-only", action="store_true", help="run nothing: write the report from the saved "
@@ -381,13 +395,17 @@ def main(argv: list[str] | None = None) -> int:
         recs = sorted(all_recs[case.name], key=lambda r: r["seed"])
         summaries[case.name] = summarise(case, recs)
         plot_map(case, recs, figures / f"stack-{case.name}.png")
-        write_report(args.out, render(cases, summaries, command, version, args.episodes, args.seed, figures_rel))
+        write_report(
+            args.out, render(cases, summaries, command, version, args.episodes, args.seed, figures_rel)
+        )
 
     for case in cases:
         res_file = args.work / f"{case.name}.jsonl"
         if args.fresh:
             res_file.unlink(missing_ok=True)
-        recs = [r for r in read_records(res_file, None if args.report_only else version) if r["seed"] in seeds]
+        recs = [
+            r for r in read_records(res_file, None if args.report_only else version) if r["seed"] in seeds
+        ]
         all_recs[case.name] = list({r["seed"]: r for r in recs}.values())
         summaries[case.name] = summarise(case, all_recs[case.name])
     if args.report_only:
@@ -408,7 +426,10 @@ def main(argv: list[str] | None = None) -> int:
             recs = [r for r in read_records(res_file, version) if r["seed"] in seeds]
             all_recs[case.name] = list({r["seed"]: r for r in recs}.values())
             if code not in (0, 1):
-                print(f"[{case.name}] mesa-deploy sim exited {code}; rerun to resume the missing seeds", flush=True)
+                print(
+                    f"[{case.name}] mesa-deploy sim exited {code}; rerun to resume the missing seeds",
+                    flush=True,
+                )
             refresh(case)
         refresh(case)
     done = sum(s["n"] for s in summaries.values())

@@ -67,10 +67,14 @@ def hop_breakdown(mcap_path: Path, by_window: bool = False) -> dict[str, np.ndar
             if topic == "cmd_vel":
                 cmd.append(message.log_time)
             elif topic in recv:
-                sec, nsec = struct.unpack_from("<iI", message.data, 4)  # std_msgs/Header stamp after the CDR header
+                sec, nsec = struct.unpack_from(
+                    "<iI", message.data, 4
+                )  # std_msgs/Header stamp after the CDR header
                 recv[topic].setdefault(sec * 1_000_000_000 + nsec, message.log_time)
     scans = sorted(recv["scan"].items())
-    if by_window:  # realtime: scan i's command is the first one received before scan i + 1 (see the sim's CommandLog)
+    if (
+        by_window
+    ):  # realtime: scan i's command is the first one received before scan i + 1 (see the sim's CommandLog)
         times = np.asarray(cmd, dtype=np.int64)
         j, ok = first_in_window(times, np.asarray([t for _, t in scans], dtype=np.int64))
         scans = [sc for sc, keep in zip(scans, ok) if keep]
@@ -145,11 +149,19 @@ def main() -> int:
     )
     p.add_argument("--head", action="store_true")
     p.add_argument("--record", action="store_true", help="also run the recorder")
-    p.add_argument("--hops", action="store_true", help="record and print the per-stage breakdown (implies --record)")
+    p.add_argument(
+        "--hops", action="store_true", help="record and print the per-stage breakdown (implies --record)"
+    )
     p.add_argument("--mode", choices=("lockstep", "pipelined", "realtime"), default="lockstep")
-    p.add_argument("--realtime-factor", type=float, default=1.0,
-                   help="realtime mode: sim seconds per wall second (latency then measured per scan window)")
-    p.add_argument("--policy-threads", type=int, default=1, help="the policy node's torch threads (--threads)")
+    p.add_argument(
+        "--realtime-factor",
+        type=float,
+        default=1.0,
+        help="realtime mode: sim seconds per wall second (latency then measured per scan window)",
+    )
+    p.add_argument(
+        "--policy-threads", type=int, default=1, help="the policy node's torch threads (--threads)"
+    )
     args = p.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         scen = Path(tmp) / "crowded.yaml"
@@ -190,7 +202,9 @@ def main() -> int:
           f"{sum(cpu.values()) / steps * 1e3:.2f}; " + ", ".join(f"{k} {v / steps * 1e3:.2f}" for k, v in
           sorted(cpu.items(), key=lambda kv: -kv[1])))  # fmt: skip
     if hops:
-        print(f"per stage over {len(next(iter(hops.values())))} scans (recorder receive times) [ms]: p50 / p99")
+        print(
+            f"per stage over {len(next(iter(hops.values())))} scans (recorder receive times) [ms]: p50 / p99"
+        )
         for name, v in hops.items():
             v = v[np.isfinite(v)]
             print(f"  {name:36s} {np.percentile(v, 50):7.2f} {np.percentile(v, 99):7.2f}")
@@ -199,7 +213,10 @@ def main() -> int:
         short = ("loc", "plan", "det", "policy", "total", "sim")
         print("the 12 slowest scans (index in the run) [ms]: " + " ".join(f"{n:>7s}" for n in short))
         for i in order:
-            print(f"  scan {i:4d}                                  " + " ".join(f"{hops[n][i]:7.2f}" for n in hops))
+            print(
+                f"  scan {i:4d}                                  "
+                + " ".join(f"{hops[n][i]:7.2f}" for n in hops)
+            )
     return code
 
 

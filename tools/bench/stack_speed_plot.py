@@ -50,11 +50,15 @@ def main() -> int:
     p.add_argument("--out", type=Path, default=Path("stack_speed.png"))
     args = p.parse_args()
     if not args.files:  # e.g. under `make bench`, which runs every script bare
-        print("stack_speed_plot.py draws stack_ab.py --json files: stack_speed_plot.py RUNS.jsonl --out FIG.png")
+        print(
+            "stack_speed_plot.py draws stack_ab.py --json files: stack_speed_plot.py RUNS.jsonl --out FIG.png"
+        )
         return 0
     runs = load_runs(args.files)
     if len(runs) < 3:
-        raise SystemExit(f"{', '.join(map(str, args.files))}: {len(runs)} runs with a CPU figure; need at least 3")
+        raise SystemExit(
+            f"{', '.join(map(str, args.files))}: {len(runs)} runs with a CPU figure; need at least 3"
+        )
     cpu = np.array([r["cpu_ms_per_step"] for r in runs])
     rtf = np.array([r["rtf"] for r in runs])
     ep_cpu = np.concatenate([[r["cpu_ms_per_step"]] * len(r["latency_p99_ms"]) for r in runs])
@@ -62,10 +66,14 @@ def main() -> int:
     a1, b1, x1 = crossing(ep_cpu, ep_p99, P99_TARGET_MS)
     a2, b2, x2 = crossing(cpu, rtf, RTF_TARGET)
     print(f"{len(runs)} runs, {len(ep_p99)} episodes; CPU per step {cpu.min():.2f}-{cpu.max():.2f} ms")
-    print(f"  p99 per episode = {a1:.2f} + {b1:.3f} x CPU ms/step; reaches {P99_TARGET_MS:g} ms at {x1:.2f} ms/step; "
-          f"{int((ep_p99 <= P99_TARGET_MS).sum())} of {len(ep_p99)} episodes at or below it")
-    print(f"  RTF = {a2:.2f} + {b2:.3f} x CPU ms/step; reaches {RTF_TARGET:g}x at {x2:.2f} ms/step; "
-          f"{int((rtf >= RTF_TARGET).sum())} of {len(rtf)} runs at or above it")
+    print(
+        f"  p99 per episode = {a1:.2f} + {b1:.3f} x CPU ms/step; reaches {P99_TARGET_MS:g} ms at {x1:.2f} ms/step; "
+        f"{int((ep_p99 <= P99_TARGET_MS).sum())} of {len(ep_p99)} episodes at or below it"
+    )
+    print(
+        f"  RTF = {a2:.2f} + {b2:.3f} x CPU ms/step; reaches {RTF_TARGET:g}x at {x2:.2f} ms/step; "
+        f"{int((rtf >= RTF_TARGET).sum())} of {len(rtf)} runs at or above it"
+    )
 
     import matplotlib
 
@@ -80,7 +88,9 @@ def main() -> int:
     for label, sel in sorted(groups.items()):
         xs = [r["cpu_ms_per_step"] for r in sel for _ in r["latency_p99_ms"]]
         ax1.scatter(xs, [v for r in sel for v in r["latency_p99_ms"]], s=18, label=label, alpha=0.8)
-        ax2.scatter([r["cpu_ms_per_step"] for r in sel], [r["rtf"] for r in sel], s=18, label=label, alpha=0.8)
+        ax2.scatter(
+            [r["cpu_ms_per_step"] for r in sel], [r["rtf"] for r in sel], s=18, label=label, alpha=0.8
+        )
     grid = np.linspace(cpu.min(), cpu.max(), 2)
     ax1.plot(grid, a1 + b1 * grid, "k--", lw=1, label="least squares")
     ax2.plot(grid, a2 + b2 * grid, "k--", lw=1, label="least squares")

@@ -44,7 +44,11 @@ def legs(traces: dict[str, list[tuple]]) -> tuple[dict[str, list[float]], collec
         return out
 
     scan, odom = sent("sim", "scan"), sent("sim", "odom")
-    loc_scan, loc_odom, loc_pose = got("localization", "scan"), got("localization", "odom"), sent("localization", "amcl_pose")
+    loc_scan, loc_odom, loc_pose = (
+        got("localization", "scan"),
+        got("localization", "odom"),
+        sent("localization", "amcl_pose"),
+    )
     det_pose, det_hum = got("detector", "amcl_pose"), sent("detector", "humans")
     plan_pose, plan_sub = got("planner", "amcl_pose"), sent("planner", "subgoal")
     inputs = {t: got("policy", t) for t in ("amcl_pose", "humans", "subgoal", "scan")}
@@ -62,7 +66,8 @@ def legs(traces: dict[str, list[tuple]]) -> tuple[dict[str, list[float]], collec
                 "sim: encode + send scan": scan[s][2] - scan[s][0],
                 "leg sim -> localization (odom)": loc_odom[s][0] - odom[s][2],
                 "leg sim -> localization (scan)": loc_scan[s][0] - scan[s][2],
-                "localization: last input -> amcl_pose sent": loc_pose[s][2] - max(loc_scan[s][0], loc_odom[s][0]),
+                "localization: last input -> amcl_pose sent": loc_pose[s][2]
+                - max(loc_scan[s][0], loc_odom[s][0]),
                 "leg localization -> detector": det_pose[s][0] - loc_pose[s][2],
                 "detector: amcl_pose -> humans sent": det_hum[s][2] - det_pose[s][0],
                 "leg detector -> policy": ins["humans"] - det_hum[s][2],
@@ -81,8 +86,9 @@ def legs(traces: dict[str, list[tuple]]) -> tuple[dict[str, list[float]], collec
     return rows, last
 
 
-def durations(traces: dict[str, list[tuple]], kind: str, unit_ns: float,
-              min_count: int = 1) -> list[tuple[str, str, np.ndarray]]:
+def durations(
+    traces: dict[str, list[tuple]], kind: str, unit_ns: float, min_count: int = 1
+) -> list[tuple[str, str, np.ndarray]]:
     """Per process and topic (``rx``: receive → callback returned) or generation (``gc``: one
     collection): the events' durations in ``unit_ns`` units, where there are at least ``min_count``."""
     out = []

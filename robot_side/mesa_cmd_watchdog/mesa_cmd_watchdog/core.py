@@ -56,7 +56,9 @@ class WatchdogConfig:
     stop_repeats: int = 3
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.timeout_s, (int, float)) and math.isfinite(self.timeout_s) and self.timeout_s > 0):
+        if not (
+            isinstance(self.timeout_s, (int, float)) and math.isfinite(self.timeout_s) and self.timeout_s > 0
+        ):
             raise ValueError(f"timeout_s must be a finite number > 0, got {self.timeout_s!r}")
         if not (isinstance(self.stop_repeats, int) and self.stop_repeats >= 1):
             raise ValueError(f"stop_repeats must be an integer >= 1, got {self.stop_repeats!r}")
@@ -147,7 +149,10 @@ class CmdWatchdog:
         if age is None:
             level, msg = Level.STALE, "no command received yet"
         elif age > self.cfg.timeout_s:
-            level, msg = Level.STALE, f"no command for {age:.2f} s (timeout {self.cfg.timeout_s:g} s): robot stopped"
+            level, msg = (
+                Level.STALE,
+                f"no command for {age:.2f} s (timeout {self.cfg.timeout_s:g} s): robot stopped",
+            )
         elif self._warn_since_report:
             level, msg = Level.WARN, "commands relayed; some clamped to the limits or rejected (non-finite)"
         else:

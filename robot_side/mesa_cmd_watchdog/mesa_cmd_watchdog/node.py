@@ -59,8 +59,10 @@ class WatchdogNode:
             if numeric and not isinstance(p[name], (int, float)):
                 raise ValueError(f"parameter {name} must be a number, got {p[name]!r}")
         limits = limits_for(p["model"])
-        limits = Limits(float(p["max_linear_mps"] or limits.max_linear_mps),
-                        float(p["max_angular_radps"] or limits.max_angular_radps))
+        limits = Limits(
+            float(p["max_linear_mps"] or limits.max_linear_mps),
+            float(p["max_angular_radps"] or limits.max_angular_radps),
+        )
         self.wd = CmdWatchdog(WatchdogConfig(float(p["timeout_s"]), limits, int(p["stop_repeats"])))
         self.params = p
         self._lock = threading.Lock()
