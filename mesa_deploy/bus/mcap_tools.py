@@ -14,6 +14,7 @@ import mmap
 import os
 import struct
 import tempfile
+from collections import defaultdict
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +27,7 @@ from mcap.stream_reader import breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from ..errors import MesaError
+from .messages import CmdVel, DiagnosticArray, decode
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -139,6 +141,25 @@ def iter_valid_records(path: str | Path, state: McapSummary | None = None) -> It
         finally:
             if isinstance(data, mmap.mmap):
                 data.close()
+
+
+def commands_and_status(path: str | Path) -> tuple[list[CmdVel], dict[str, dict[str, str]]]:
+    """(every ``/cmd_vel`` record, the newest ``/diagnostics`` values per status name) of a recording.
+
+    Reads what :func:`iter_valid_records` reads, so a file without its footer works too.
+    """
+    channels: dict[int, str] = {}
+    cmds: list[CmdVel] = []
+    status: dict[str, dict[str, str]] = defaultdict(dict)
+    for rec in iter_valid_records(path):
+        if isinstance(rec, Channel):
+            channels[rec.id] = rec.topic
+        elif isinstance(rec, Message) and channels.get(rec.channel_id) == "/cmd_vel":
+            cmds.append(decode(CmdVel, bytes(rec.data)))
+        elif isinstance(rec, Message) and channels.get(rec.channel_id) == "/diagnostics":
+            for st in decode(DiagnosticArray, bytes(rec.data)).statuses:
+                status[st.name].update(dict(st.values))
+    return cmds, dict(status)
 
 
 def _parse(data: bytes | mmap.mmap, pos: int) -> tuple[int, list[object]]:

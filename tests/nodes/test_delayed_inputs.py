@@ -11,36 +11,19 @@ older than the freshest of its topic is dropped and counted (``late/<topic>`` in
 from __future__ import annotations
 
 import math
-from collections import defaultdict
 from pathlib import Path
 
 import pytest
 
 from mesa_deploy.bus import ZenohSettings
 from mesa_deploy.bus.faults import FaultConfig
-from mesa_deploy.bus.mcap_tools import iter_valid_records
-from mesa_deploy.bus.messages import CmdVel, DiagnosticArray, decode
+from mesa_deploy.bus.mcap_tools import commands_and_status
 from mesa_deploy.nodes.runtime import fault_argv
 from mesa_deploy.nodes.stack import EXIT_EPISODE_FAILED, EXIT_OK, PIPELINE, StackConfig, StackRun
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 
 SCENARIO = Path(__file__).with_name("short_corridor.yaml")
-
-
-def recorded(path: Path) -> tuple[list[CmdVel], dict[str, dict[str, str]]]:
-    """(cmd_vel records, the newest diagnostics values per status name) of an MCAP file."""
-    channels, cmds, diag = {}, [], defaultdict(dict)
-    for rec in iter_valid_records(path):
-        kind = type(rec).__name__
-        if kind == "Channel":
-            channels[rec.id] = rec.topic
-        elif kind == "Message" and channels[rec.channel_id] == "/cmd_vel":
-            cmds.append(decode(CmdVel, bytes(rec.data)))
-        elif kind == "Message" and channels[rec.channel_id] == "/diagnostics":
-            for st in decode(DiagnosticArray, bytes(rec.data)).statuses:
-                diag[st.name].update(dict(st.values))
-    return cmds, diag
 
 
 def test_a_delayed_jittered_link_stops_the_robot(tmp_path):
@@ -53,7 +36,7 @@ def test_a_delayed_jittered_link_stops_the_robot(tmp_path):
     code = run.run()
     assert code in (EXIT_OK, EXIT_EPISODE_FAILED), run.node_status
     (res,) = run.results
-    cmds, diag = recorded(run.recordings[0])
+    cmds, diag = commands_and_status(run.recordings[0])
     policy = diag["policy"]
     stale = int(policy.get("safety/stale_input", 0))
     decisions = int(policy.get("decisions", 0))

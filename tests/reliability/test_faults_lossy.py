@@ -5,13 +5,11 @@ limits (every recorded one is checked)."""
 from __future__ import annotations
 
 import math
-from collections import defaultdict
 
 import pytest
 
 from mesa_deploy.bus.faults import FaultConfig
-from mesa_deploy.bus.mcap_tools import inspect, iter_valid_records
-from mesa_deploy.bus.messages import CmdVel, DiagnosticArray, decode
+from mesa_deploy.bus.mcap_tools import commands_and_status, inspect
 from mesa_deploy.nodes.runtime import fault_argv
 from mesa_deploy.nodes.stack import EXIT_EPISODE_FAILED, EXIT_OK, PIPELINE, StackRun
 
@@ -20,21 +18,6 @@ from .conftest import V_MAX_MPS, W_MAX_RADPS, Listener, realtime_config, write_s
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
 
 LOC_ERROR_BOUND_M = 0.5  # "degrades gracefully": the fault-free run stays near 0.1 m
-
-
-def recorded(path):
-    """(cmd_vel records, last diagnostics values per node name) of an MCAP file."""
-    channels, cmds, diag = {}, [], defaultdict(dict)
-    for rec in iter_valid_records(path):
-        kind = type(rec).__name__
-        if kind == "Channel":
-            channels[rec.id] = rec.topic
-        elif kind == "Message" and channels[rec.channel_id] == "/cmd_vel":
-            cmds.append(decode(CmdVel, bytes(rec.data)))
-        elif kind == "Message" and channels[rec.channel_id] == "/diagnostics":
-            for st in decode(DiagnosticArray, bytes(rec.data)).statuses:
-                diag[st.name].update(dict(st.values))
-    return cmds, diag
 
 
 # (drop probability, delay, jitter, distance to drive): at 30 % the pipeline decides ~1 step in 8
@@ -57,7 +40,7 @@ def test_dropped_and_delayed_samples_degrade_gracefully_within_limits(tmp_path, 
     assert res.outcome in ("success", "timeout") and res.collisions == 0, res  # completes, or stops safely
     assert math.isfinite(res.loc_error_max_m) and res.loc_error_max_m < LOC_ERROR_BOUND_M, res
 
-    cmds, diag = recorded(run.recordings[0])
+    cmds, diag = commands_and_status(run.recordings[0])
     assert inspect(run.recordings[0]).complete and len(cmds) > 50
     heard = [(s.v, s.w) for s in listener.get("cmd_vel")]
     for v, w in [(c.v_mps, c.w_radps) for c in cmds] + heard:
