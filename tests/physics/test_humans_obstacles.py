@@ -28,17 +28,23 @@ def box_distance(p: np.ndarray, centres: np.ndarray, half: np.ndarray) -> np.nda
     return np.hypot(d[..., 0], d[..., 1])
 
 
-def test_wall_boxes_become_counter_clockwise_convex_polygons() -> None:
+def crowd_in_room_with_block():
+    """(map, its wall boxes in cells, the boxes in the world (centres, half extents, yaw), a one-human crowd)."""
     occ = room_with_block()
     _, built = wall_boxes(occ)
-    centres, half, yaw = boxes_to_world(occ, built)
+    world_boxes = boxes_to_world(occ, built)
     crowd = HumanCrowd(
         HumansConfig(max_humans=1),
         occ,
         outline_segments(occ),
         np.random.default_rng(0),
-        wall_boxes=(centres, half, yaw),
+        wall_boxes=world_boxes,
     )
+    return occ, built, world_boxes, crowd
+
+
+def test_wall_boxes_become_counter_clockwise_convex_polygons() -> None:
+    _occ, built, (centres, half, yaw), crowd = crowd_in_room_with_block()
     edges = crowd.obstacles
     assert edges.shape == (4 * len(built), 12)
     np.testing.assert_array_equal(edges, obstacle_edges(box_polygons(centres, half, yaw)))
@@ -53,16 +59,7 @@ def test_a_human_walks_around_the_block_without_touching_it() -> None:
     """Routed past the block over a waypoint beside it, so the straight legs cut both of the block's
     upper corners: the human rounds them on ORCA alone, never closer than its radius to any wall
     box, no push-out. (Walking straight at a flat face, ORCA only brakes, as in RVO2.)"""
-    occ = room_with_block()
-    _, built = wall_boxes(occ)
-    centres, half, yaw = boxes_to_world(occ, built)
-    crowd = HumanCrowd(
-        HumansConfig(max_humans=1),
-        occ,
-        outline_segments(occ),
-        np.random.default_rng(0),
-        wall_boxes=(centres, half, yaw),
-    )
+    _occ, _built, (centres, half, _yaw), crowd = crowd_in_room_with_block()
     start, via, goal = np.array([1.0, 2.1]), np.array([3.0, 2.8]), np.array([5.0, 2.1])
     crowd.active[0] = True
     crowd.pos[0] = crowd.next_pos[0] = start
