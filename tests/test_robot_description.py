@@ -102,12 +102,12 @@ def test_every_node_takes_robot(node):
     "node,call",
     [
         ("localization", "robot_description(a.robot)"),
-        ("detector", "robot_description(ctx.args.robot)"),
+        ("detector", "robot_description(self.args.robot)"),
         ("policy", "safety_limits(a.robot)"),
     ],
 )
 def test_node_setup_builds_its_config_from_robot(node, call):
-    """The node's setup passes its --robot into the config it builds (AmclConfig, detector offset,
+    """The node class's setup passes its --robot into the config it builds (AmclConfig, detector offset,
     SafetyConfig); with the description tested above, waffle_pi's −0.064 m reaches the filter, the detector
     and the safety filter."""
     import mesa_deploy.nodes
@@ -115,7 +115,8 @@ def test_node_setup_builds_its_config_from_robot(node, call):
     tree = ast.parse(
         (Path(mesa_deploy.nodes.__file__).parent / f"{node}.py").read_text()
     )  # no import (torch)
-    setup = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "setup")
+    # the node class's setup (nodes on the node base: ``setup, main = XNode.start, XNode.main``)
+    setup = next(n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef) and n.name == "setup")
     calls = {ast.unparse(n) for n in ast.walk(setup) if isinstance(n, ast.Call)}
     assert call in calls
 
