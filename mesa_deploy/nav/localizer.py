@@ -114,7 +114,8 @@ class Localizer:
                 "std_xy_m": round(last.std_xy_m, 3), "local_relocalisations": pf.n_local_relocalisations,
                 "global_relocalisations": pf.n_relocalisations, "skipped": pf.n_skipped,
                 "beams_people": pf.beams_on_people, "beams_unknown": pf.beams_on_unknown,
-                "beams_unmapped": pf.beams_unmapped,
+                "beams_unmapped": pf.beams_unmapped, "coasted": pf.n_coasted,
+                "track_resets": pf.recovery.n_track_resets,
                 "humans_missing": self.humans_missing}  # fmt: skip
 
     def global_localise(self) -> None:
