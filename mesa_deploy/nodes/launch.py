@@ -125,8 +125,15 @@ class Launcher:
         if cfg.record is not None:
             names = list(PIPELINE) + (["sim"] if cfg.scenario is not None else [])
             expect = [a for n in names for a in ("--expect", n)]
-            specs.append(spec("recorder", lambda: _module("recorder") + ["--out", str(self.next_recording())]
-                              + expect + ["--ready-file", str(self.ready_dir / "recorder")] + bus_argv))  # fmt: skip
+            starts = [0]
+
+            def recorder_argv() -> list[str]:  # from its second start on, a restart: it joins as a standby
+                starts[0] += 1
+                again = ["--restarted"] if starts[0] > 1 else []
+                return (_module("recorder") + ["--out", str(self.next_recording())] + expect + again
+                        + ["--ready-file", str(self.ready_dir / "recorder")] + bus_argv)  # fmt: skip
+
+            specs.append(spec("recorder", recorder_argv))
             # a warm standby beside it: takes over (from its held samples) when the active one dies;
             # its file exists only once it has taken over (nodes/recorder.py)
             specs.append(spec("recorder_standby", lambda: _module("recorder") + ["--standby", "--out",

@@ -215,6 +215,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "until the active recorder's heartbeat stops, then take over",
     )
     p.add_argument(
+        "--restarted",
+        action="store_true",
+        help="a restart of the active recorder: start as a standby (as --standby, keeping the name "
+        "'recorder'), so the standby that holds the samples since the kill takes over, not this process",
+    )
+    p.add_argument(
         "--standby-window",
         type=float,
         default=STANDBY_WINDOW_S,
@@ -231,7 +237,9 @@ def setup(ctx: NodeContext) -> Any:
         raise MesaError(f"{out}: directory {out.parent} does not exist")
     config = RecorderConfig(flush_period_s=ctx.args.flush_period)
     watch = ActiveWatch(ctx.bus, str(ctx.bus.session.zid()))
-    standby = ctx.args.standby or watch.others()
+    # a restart never writes first: the warm standby holds the samples since the kill and takes over once
+    # the bus moves again; were this process to go active while the bus is stalled, those would be lost
+    standby = ctx.args.standby or ctx.args.restarted or watch.others()
     rec = None if standby else McapRecorder(out, ctx.bus.codec, config)
     sink = LatchedOnceRecorder(ctx.bus, rec, hold_s=ctx.args.standby_window)
     if rec is not None:

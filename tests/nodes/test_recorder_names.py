@@ -18,3 +18,8 @@ def test_each_recorder_spec_reports_under_its_supervisor_name(tmp_path):
         assert recorder.node_name(s.argv()[3:]) == s.name, s.name
     # the restarted recorder, which stays a standby while another one is active, is still "recorder"
     assert recorder.node_name(["--out", "x.mcap"]) == "recorder"
+    # the launcher restarts the active recorder as a standby that keeps its name
+    active = next(s for s in specs if s.name == "recorder")
+    again = active.argv()
+    assert "--restarted" in again and "--standby" not in again
+    assert recorder.node_name(again[3:]) == "recorder"
