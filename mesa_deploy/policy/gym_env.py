@@ -29,16 +29,17 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from ..crowd.reward import RewardTerms
 from ..crowd.scenarios import ScenarioConfig, make_episode
 from ..crowd.world import COLLISION, OUTCOME_NAMES, SUCCESS, TIMEOUT, CrowdState, WorldConfig, reset, step
 from ..errors import ConfigError, ScenarioError
 from .actions import ActionSpace
-from .joint_state import HUMAN_DIM, robot_dim
-from .lookahead import current_joint_state
+from .joint_state import HUMAN_DIM, observation, robot_dim
 
 ENV_ID = "MesaDeploy/CrowdNav-v0"
 OBS_BOUND = 1.0e3  # |feature| bound of the observation Boxes (m, m/s) [-]
 SEED_HIGH = 2**31 - 1  # scenario seeds drawn by reset() without a seed lie in [0, SEED_HIGH)
+_TERM_NAMES = RewardTerms._fields
 
 
 class CrowdNavEnv(gymnasium.Env):
@@ -94,18 +95,24 @@ class CrowdNavEnv(gymnasium.Env):
     # ----------------------------------------------------------------------------------------------
 
     def _observation(self) -> dict[str, np.ndarray]:
-        assert self.state is not None
-        js = current_joint_state(self.world, self.state)
-        n = js.humans.shape[1]
-        humans = np.zeros((self.max_humans, HUMAN_DIM), dtype=np.float32)
-        mask = np.zeros(self.max_humans, dtype=np.int8)
-        humans[:n] = js.humans[0]
-        mask[:n] = js.mask[0]
-        return {
-            "robot": np.clip(js.robot[0], -OBS_BOUND, OBS_BOUND).astype(np.float32),
-            "humans": np.clip(humans, -OBS_BOUND, OBS_BOUND),
-            "mask": mask,
-        }
+        """The observation of the current state (one numba pass)."""
+        s = self.state
+        assert s is not None
+        rc = self.world.robot
+        robot, humans, mask, _ = observation(
+            s.robot_pos, s.robot_vel, s.robot_theta, s.robot_goal, rc.radius_m, rc.v_pref_mps, s.human_pos,
+            s.human_vel, s.human_radius, s.human_active, rc.kinematics, self.max_humans, OBS_BOUND,
+        )  # fmt: skip
+        return {"robot": robot[0], "humans": humans[0], "mask": mask[0]}
+
+    def _env_action(self, a: int) -> np.ndarray:
+        """``ActionSpace.to_env`` of the one action ``a`` (the same numpy operations, so the same numbers)."""
+        speed, angle = self.actions.table[a]
+        if self.actions.kinematics == "unicycle":
+            return np.array([[speed, angle]])
+        d = self.state.robot_goal - self.state.robot_pos
+        ang = np.arctan2(d[..., 1], d[..., 0]) + angle
+        return np.array([[speed * np.cos(ang)[0], speed * np.sin(ang)[0]]])
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start episode ``make_episode(scenario, seed)`` (seed drawn from ``np_random`` when None).
@@ -145,11 +152,10 @@ class CrowdNavEnv(gymnasium.Env):
         a = int(action)
         if not 0 <= a < self.actions.n:
             raise ConfigError(f"action {action!r} is outside Discrete({self.actions.n})")
-        env_action = self.actions.to_env(np.array([a]), self.state.robot_pos, self.state.robot_goal)
-        self.state, info = step(self.world, self.state, env_action)
+        self.state, info = step(self.world, self.state, self._env_action(a))
         self._path.append(self.state.robot_pos[0].copy())
         outcome = int(self.state.outcome[0])
-        terms = {name: float(value[0]) for name, value in info.terms._asdict().items()}
+        terms = {name: float(value[0]) for name, value in zip(_TERM_NAMES, info.terms)}
         out_info = {
             "outcome": OUTCOME_NAMES[outcome],
             "time_s": float(self.state.t_s[0]),
