@@ -176,3 +176,96 @@ def transition_kernel(
         d_before[b] = math.hypot(robot_goal[b, 0] - p0x, robot_goal[b, 1] - p0y)
         d_after[b] = math.hypot(robot_goal[b, 0] - p1x, robot_goal[b, 1] - p1y)
         reached[b] = d_after[b] < goal_radius and not hit
+
+
+# indices into the ``params`` vector of :func:`running_step_kernel` (see :func:`running_step_params`)
+(P_V_PREF, P_DT, P_ROBOT_RADIUS, P_GOAL_RADIUS, P_WZ_T_STEP, P_WZ_K_STEP, P_WZ_MIN_EXTENT, P_WZ_ANGLE_WIDE,
+ P_WZ_ANGLE_DECAY, P_WZ_ANGLE_NARROW, P_ROUTE_GAIN, P_ROUTE_ONLY_OUTSIDE_WZ, P_DISCOMFORT_DIST,
+ P_DISCOMFORT_GAIN, P_GOAL_REWARD, P_COLLISION_PENALTY, P_TIMEOUT_PENALTY, N_PARAMS) = range(18)  # fmt: skip
+
+
+def running_step_params(cfg) -> np.ndarray:
+    """The float constants of a :class:`~mesa_deploy.crowd.world.WorldConfig` that
+    :func:`running_step_kernel` reads, as one float64 vector."""
+    wz, rw = cfg.warning_zone, cfg.reward
+    p = np.empty(N_PARAMS)
+    p[P_V_PREF], p[P_DT] = cfg.robot.v_pref_mps, cfg.dt_s
+    p[P_ROBOT_RADIUS], p[P_GOAL_RADIUS] = cfg.robot.radius_m, cfg.goal_radius_m
+    p[P_WZ_T_STEP], p[P_WZ_K_STEP], p[P_WZ_MIN_EXTENT] = wz.t_step_s, wz.k_step, wz.min_extent_m
+    p[P_WZ_ANGLE_WIDE], p[P_WZ_ANGLE_DECAY], p[P_WZ_ANGLE_NARROW] = (
+        wz.angle_wide_rad, wz.angle_decay_spm, wz.angle_narrow_rad,
+    )  # fmt: skip
+    p[P_ROUTE_GAIN], p[P_ROUTE_ONLY_OUTSIDE_WZ] = rw.route_gain, float(rw.route_only_outside_wz)
+    p[P_DISCOMFORT_DIST], p[P_DISCOMFORT_GAIN] = rw.discomfort_dist_m, rw.discomfort_gain
+    p[P_GOAL_REWARD], p[P_COLLISION_PENALTY], p[P_TIMEOUT_PENALTY] = (
+        rw.goal_reward, rw.collision_penalty, rw.timeout_penalty,
+    )  # fmt: skip
+    return p
+
+
+@numba.njit(cache=True)
+def running_step_kernel(
+    action, holonomic, robot_pos, robot_goal, human_pos, human_new, human_vel, human_radius, human_active, walls,
+    t_s, time_limit, outcome, params, r_vel, moving, r_new, t_new, min_gap, min_wz, collided, reached,
+    d_before, d_after, terms, total, path_increment,
+):  # pragma: no cover - numba  # fmt: skip
+    """The robot's part of ``world.step`` for B episodes that all run: kinematics (holonomic: ``r_vel`` out,
+    its heading left to the caller via ``moving``; unicycle: ``r_vel`` in), the transition, the time limit,
+    the outcome (``outcome`` updated in place) and the reward terms (``terms`` (5, B) in
+    ``RewardTerms`` order, ``total``) with the same operations in the same order, so the same numbers.
+
+    The warning-zone term needs ``exp`` as numpy rounds it: where the robot intrudes (``min_wz <= 0``) the
+    kernel leaves ``terms[0]`` and ``total`` for the caller to fill.
+    """
+    n_batch = robot_pos.shape[0]
+    dt = params[P_DT]
+    v_pref = params[P_V_PREF]
+    for b in range(n_batch):
+        if holonomic:  # world.robot_kinematics: non-finite → 0, norm clipped to v_pref
+            ax = action[b, 0] if math.isfinite(action[b, 0]) else 0.0
+            ay = action[b, 1] if math.isfinite(action[b, 1]) else 0.0
+            speed = math.hypot(ax, ay)
+            scale = min(1.0, v_pref / max(speed, 1e-12))
+            r_vel[b, 0] = ax * scale
+            r_vel[b, 1] = ay * scale
+            moving[b] = speed > 1e-9
+        r_new[b, 0] = robot_pos[b, 0] + r_vel[b, 0] * dt
+        r_new[b, 1] = robot_pos[b, 1] + r_vel[b, 1] * dt
+    transition_kernel(
+        robot_pos, r_new, robot_goal, human_pos, human_new, human_vel, human_radius, human_active, walls,
+        params[P_ROBOT_RADIUS], params[P_GOAL_RADIUS], params[P_WZ_T_STEP], params[P_WZ_K_STEP],
+        params[P_WZ_MIN_EXTENT], params[P_WZ_ANGLE_WIDE], params[P_WZ_ANGLE_DECAY], params[P_WZ_ANGLE_NARROW],
+        min_gap, min_wz, collided, reached, d_before, d_after,
+    )  # fmt: skip
+    for b in range(n_batch):
+        t_new[b] = t_s[b] + dt
+        timed_out = (t_new[b] + dt > time_limit[b] + 1e-9) and not collided[b] and not reached[b]
+        # reward.reward_terms
+        intruding = min_wz[b] <= 0.0
+        route = params[P_ROUTE_GAIN] * (d_before[b] - d_after[b])
+        if params[P_ROUTE_ONLY_OUTSIDE_WZ] != 0.0 and intruding:
+            route = 0.0
+        discomfort = 0.0
+        if min_gap[b] < params[P_DISCOMFORT_DIST]:
+            gap = max(min_gap[b], 0.0)
+            discomfort = params[P_DISCOMFORT_GAIN] * (gap - params[P_DISCOMFORT_DIST])
+        navigation = (params[P_GOAL_REWARD] if reached[b] else 0.0) + (
+            params[P_COLLISION_PENALTY] if collided[b] else 0.0
+        )
+        timeout = params[P_TIMEOUT_PENALTY] if timed_out else 0.0
+        terms[1, b] = route
+        terms[2, b] = discomfort
+        terms[3, b] = navigation
+        terms[4, b] = timeout
+        if not intruding:
+            terms[0, b] = 0.0
+            total[b] = 0.0 + route + discomfort + navigation + timeout
+        if collided[b]:
+            outcome[b] = 2  # world.COLLISION
+        if reached[b]:
+            outcome[b] = 1  # world.SUCCESS
+        if timed_out:
+            outcome[b] = 3  # world.TIMEOUT
+        sx = r_new[b, 0] - robot_pos[b, 0]
+        sy = r_new[b, 1] - robot_pos[b, 1]
+        path_increment[b] = math.hypot(sx, sy) * 1.0

@@ -23,7 +23,7 @@ Registered as ``gymnasium.make("MesaDeploy/CrowdNav-v0", scenario="grouped-10")`
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import gymnasium
 import numpy as np
@@ -31,7 +31,19 @@ from gymnasium import spaces
 
 from ..crowd.reward import RewardTerms
 from ..crowd.scenarios import ScenarioConfig, make_episode
-from ..crowd.world import COLLISION, OUTCOME_NAMES, SUCCESS, TIMEOUT, CrowdState, WorldConfig, reset, step
+from ..crowd.world import (
+    COLLISION,
+    OUTCOME_NAMES,
+    SUCCESS,
+    TIMEOUT,
+    CrowdState,
+    WorldConfig,
+    human_velocities,
+    reset,
+    robot_kinematics,
+    step,
+)
+from ..crowd.world_kernels import running_step_kernel, running_step_params
 from ..errors import ConfigError, ScenarioError
 from .actions import ActionSpace
 from .joint_state import HUMAN_DIM, observation, robot_dim
@@ -40,6 +52,57 @@ ENV_ID = "MesaDeploy/CrowdNav-v0"
 OBS_BOUND = 1.0e3  # |feature| bound of the observation Boxes (m, m/s) [-]
 SEED_HIGH = 2**31 - 1  # scenario seeds drawn by reset() without a seed lie in [0, SEED_HIGH)
 _TERM_NAMES = RewardTerms._fields
+
+
+class _Step(NamedTuple):
+    """What ``CrowdNavEnv.step`` reads of one world step (fields of ``world.StepInfo``)."""
+
+    reward: np.ndarray
+    terms: np.ndarray  # (5, 1) in RewardTerms order
+    min_gap: np.ndarray
+    min_wz_gap: np.ndarray
+    path_increment: np.ndarray
+
+
+def _step_running(cfg: WorldConfig, params: np.ndarray, state: CrowdState, action: np.ndarray):
+    """``world.step`` for episodes that all still run, with the robot's part in one numba pass
+    (:func:`~mesa_deploy.crowd.world_kernels.running_step_kernel`) and only numpy's arctan2 / exp beside it:
+    the same operations in the same order, so the same state and reward bit for bit
+    (tests/policy/test_gym_env_exact.py runs it against ``world.step``)."""
+    dt = cfg.dt_s
+    h_vel = human_velocities(cfg, state)
+    h_new = state.human_pos + h_vel * dt
+    B = state.batch_size
+    holonomic = cfg.robot.kinematics == "holonomic"
+    if holonomic:
+        r_vel, r_theta = np.empty((B, 2)), None
+    else:
+        r_vel, r_theta = robot_kinematics(cfg, state.robot_theta, action)
+    moving, r_new, t_new = np.empty(B, dtype=bool), np.empty((B, 2)), np.empty(B)
+    min_gap, min_wz, d_before, d_after = np.empty(B), np.empty(B), np.empty(B), np.empty(B)
+    collided, reached = np.empty(B, dtype=bool), np.empty(B, dtype=bool)
+    terms, total, path_increment = np.empty((5, B)), np.empty(B), np.empty(B)
+    outcome = state.outcome.copy()
+    running_step_kernel(
+        action, holonomic, state.robot_pos, state.robot_goal, state.human_pos, h_new, h_vel, state.human_radius,
+        state.human_active, state.walls, state.t_s, state.time_limit_s, outcome, params, r_vel, moving, r_new,
+        t_new, min_gap, min_wz, collided, reached, d_before, d_after, terms, total, path_increment,
+    )  # fmt: skip
+    if holonomic:  # world.robot_kinematics: the heading follows the velocity, kept when stopped
+        r_theta = np.where(moving, np.arctan2(r_vel[..., 1], r_vel[..., 0]), state.robot_theta)
+    intruding = min_wz <= 0.0
+    if intruding.any():  # reward.reward_terms' warning-zone term (eq. 5) and the total, with numpy's exp
+        rw = cfg.reward
+        wz_pen = rw.wz_gain * (np.exp(np.minimum(min_wz, 0.0)) - rw.wz_offset)
+        terms[0] = np.where(intruding, wz_pen, 0.0)
+        total = terms[0] + terms[1] + terms[2] + terms[3] + terms[4]
+    new_state = object.__new__(CrowdState)
+    new_state.__dict__.update(state.__dict__)
+    new_state.__dict__.update(
+        t_s=t_new, robot_pos=r_new, robot_vel=r_vel, robot_theta=r_theta, human_pos=h_new, human_vel=h_vel,
+        outcome=outcome,
+    )  # fmt: skip
+    return new_state, _Step(total, terms, min_gap, min_wz, path_increment)
 
 
 class CrowdNavEnv(gymnasium.Env):
@@ -89,6 +152,7 @@ class CrowdNavEnv(gymnasium.Env):
         )
         self.metadata = {**self.metadata, "render_fps": 1.0 / self.world.dt_s}
         self.state: CrowdState | None = None
+        self._params = running_step_params(self.world)
         self._path: list[np.ndarray] = []
         self._extent: tuple[float, float, float, float] | None = None
 
@@ -152,7 +216,10 @@ class CrowdNavEnv(gymnasium.Env):
         a = int(action)
         if not 0 <= a < self.actions.n:
             raise ConfigError(f"action {action!r} is outside Discrete({self.actions.n})")
-        self.state, info = step(self.world, self.state, self._env_action(a))
+        if self.state.outcome[0]:  # ended: world.step keeps it frozen (reward 0, same flags)
+            self.state, info = step(self.world, self.state, self._env_action(a))
+        else:
+            self.state, info = _step_running(self.world, self._params, self.state, self._env_action(a))
         self._path.append(self.state.robot_pos[0].copy())
         outcome = int(self.state.outcome[0])
         terms = {name: float(value[0]) for name, value in zip(_TERM_NAMES, info.terms)}

@@ -93,7 +93,7 @@ def _same_info(got: dict, want: dict) -> bool:
         ("grouped-10", "holonomic"),
         ("grouped-15", "unicycle"),
         ("corridor", "holonomic"),
-        ("empty", "unicycle"),
+        ("empty", "holonomic"),
     ],
 )
 def test_random_steps_equal_the_reference(scenario, kinematics):
@@ -102,19 +102,23 @@ def test_random_steps_equal_the_reference(scenario, kinematics):
     env = CrowdNavEnv(sc, world=cfg, max_humans=max(1, make_episode(sc, 0).n_humans) + 2)
     ref = Reference(sc, cfg, env.max_humans)
     rng = np.random.default_rng(11)
-    steps = ends = 0
-    for seed in range(6):
+    steps, outcomes = 0, []
+    for seed in range(8):
         obs, _ = env.reset(seed=seed)
         _assert_obs_identical(obs, ref.reset(seed))
+        p_random = 0.5 if seed % 2 else 0.03  # any action, else full speed at most 1/8 turn off the goal
         for t in range(400):
-            # mostly towards the goal (episodes end in success, collision or timeout), sometimes anything
-            a = int(rng.integers(81)) if rng.random() < 0.5 else int(1 + 4 * 16 + rng.integers(-2, 3))
+            a = int(rng.integers(81)) if rng.random() < p_random else int(1 + 4 * 16 + rng.integers(-2, 3))
             got, want = env.step(a), ref.step(a)
             _assert_obs_identical(got[0], want[0])
             assert got[1:4] == want[1:4], f"seed {seed} step {t}: {got[1:4]} != {want[1:4]}"
             assert _same_info(got[4], want[4]), f"seed {seed} step {t}:\n{got[4]}\n{want[4]}"
             steps += 1
             if got[2] or got[3]:
-                ends += 1
+                outcomes.append(got[4]["outcome"])
                 break
-    assert steps > 100 and ends >= 3
+    assert steps > 100 and len(outcomes) >= 6 and len(set(outcomes)) >= 2, outcomes
+    stepped_past_the_end = env.step(0), ref.step(0)  # frozen after the end: world.step's masked path
+    _assert_obs_identical(stepped_past_the_end[0][0], stepped_past_the_end[1][0])
+    assert stepped_past_the_end[0][1:4] == stepped_past_the_end[1][1:4]
+    assert _same_info(stepped_past_the_end[0][4], stepped_past_the_end[1][4])

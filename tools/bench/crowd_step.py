@@ -9,6 +9,10 @@ with other jobs' load; the wall-clock rate is printed too).
 
     NUMBA_NUM_THREADS=1 .venv/bin/python tools/bench/crowd_step.py [--quick] [--profile]
 
+``--gym-only`` times just the gymnasium adapter; ``--baseline DIR`` times it side by side with the code in DIR
+(e.g. a ``git worktree`` of another commit): one fresh process per timed run, the two versions alternating,
+medians and their ratio printed, because the shared machine's speed drifts within minutes.
+
 Reference (measured on the same machine kind): CrowdNav + Python-RVO2, 10 humans: 853 env-steps/s (default build),
 2 824 (-O3). Target: >= 40 000 env-steps/s batched and >= 3 000 single at 10 humans.
 """
@@ -22,6 +26,8 @@ for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLA
 
 import argparse
 import statistics
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -118,6 +124,34 @@ def vector_rate(num_envs: int, steps: int) -> float:
     return steps * num_envs / (time.process_time() - t0)
 
 
+def compare_gym(baseline: str, steps: int, repeats: int) -> None:
+    """Gym adapter rate of this tree against the package in ``baseline``, one process per run, alternating."""
+    here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    cmd = [sys.executable, os.path.abspath(__file__), "--gym-only", "--repeats", "1"]
+    if steps < 3000:
+        cmd.append("--quick")
+    rates: dict[str, list[float]] = {"baseline": [], "this tree": []}
+    for _ in range(max(repeats, 1)):
+        for label, root in (("baseline", os.path.abspath(baseline)), ("this tree", here)):
+            env = {**os.environ, "PYTHONPATH": root}
+            out = subprocess.run(cmd, check=False, env=env, cwd=root, capture_output=True, text=True)
+            if out.returncode:
+                raise SystemExit(f"error: the {label} run failed:\n{out.stderr}")
+            rates[label].append(float(out.stdout.split()[-2].replace(",", "")))
+    base, new = statistics.median(rates["baseline"]), statistics.median(rates["this tree"])
+    print(
+        f"gymnasium CrowdNavEnv (grouped-10, B = 1), {len(rates['baseline'])} alternating runs of {steps} steps"
+    )
+    for label, values in rates.items():
+        print(
+            f"  {label:>9}: median {statistics.median(values):6,.0f} env-steps/s  runs {[round(v) for v in values]}"
+        )
+    ratios = [n / b for n, b in zip(rates["this tree"], rates["baseline"])]
+    print(
+        f"  ratio this tree / baseline: {new / base:.2f} (medians), per pair {[round(r, 2) for r in ratios]}"
+    )
+
+
 def profile(cfg: WorldConfig, batch: int, steps: int) -> None:
     import cProfile
     import pstats
@@ -141,7 +175,19 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="fewer steps (smoke run)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--profile", action="store_true", help="also print cProfile tables for B = 1 and 256")
+    ap.add_argument("--gym-only", action="store_true", help="time only the gymnasium adapter (B = 1)")
+    ap.add_argument(
+        "--baseline", metavar="DIR", help="time the adapter against the package in DIR, alternating"
+    )
     args = ap.parse_args()
+    gym_steps = 500 if args.quick else 3000
+    if args.baseline:
+        compare_gym(args.baseline, gym_steps, args.repeats)
+        return
+    if args.gym_only:
+        rates = [gym_rate(gym_steps) for _ in range(args.repeats)]
+        print(f"gymnasium CrowdNavEnv (grouped-10, B = 1): {statistics.median(rates):,.0f} env-steps/s")
+        return
     cfg = WorldConfig()
     budget = 2_000 if args.quick else 40_000  # env-steps per timed run
     print(
@@ -165,7 +211,7 @@ def main() -> None:
             )
     print(
         f"gymnasium CrowdNavEnv (grouped-10, B = 1, incl. observation): "
-        f"{gym_rate(500 if args.quick else 3000):,.0f} env-steps/s"
+        f"{gym_rate(gym_steps):,.0f} env-steps/s"
     )
     for num_envs in (16, 256):
         print(
