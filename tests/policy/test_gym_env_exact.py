@@ -88,16 +88,17 @@ def _same_info(got: dict, want: dict) -> bool:
 
 
 @pytest.mark.parametrize(
-    "scenario, kinematics",
+    "scenario, kinematics, human_model, visible",
     [
-        ("grouped-10", "holonomic"),
-        ("grouped-15", "unicycle"),
-        ("corridor", "holonomic"),
-        ("empty", "holonomic"),
+        ("grouped-10", "holonomic", "orca", False),
+        ("grouped-15", "unicycle", "orca", False),
+        ("corridor", "holonomic", "orca", False),
+        ("empty", "holonomic", "orca", False),
+        ("circle-crossing", "holonomic", "social_force", True),
     ],
 )
-def test_random_steps_equal_the_reference(scenario, kinematics):
-    cfg = WorldConfig(robot=RobotConfig(kinematics=kinematics))
+def test_random_steps_equal_the_reference(scenario, kinematics, human_model, visible):
+    cfg = WorldConfig(robot=RobotConfig(kinematics=kinematics, visible=visible), human_model=human_model)
     sc = ScenarioConfig(scenario)
     env = CrowdNavEnv(sc, world=cfg, max_humans=max(1, make_episode(sc, 0).n_humans) + 2)
     ref = Reference(sc, cfg, env.max_humans)
