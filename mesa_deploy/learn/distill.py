@@ -1,78 +1,214 @@
 """Distil MeSA's one-pass policy head from its own lookahead (paper §III-B: a softmax policy output).
 
-Greedy lookahead episodes (ε = 0) label every visited state with the lookahead's argmax; only the policy head
-(the last linear layer after ϑ) is trained, by cross-entropy, so the value — and therefore the lookahead
-policy — is bit-for-bit unchanged. Reports how often the head then agrees with the lookahead on held-out
-validation episodes.
+The lookahead (paper eq. 4) scores every one of the 81 actions with ``Q(s, a) = R(s, a) + γ̄ V(s'_a)``; the
+head must pick the lookahead's choice from the current joint state in one pass of a network. Only the policy
+head's parameters are trained, so the value — and therefore the lookahead policy — is bit-for-bit unchanged
+(checked before the student is returned).
 
-States visited by the lookahead are not the states the head meets when it drives: one wrong choice leads
-to states the lookahead never visits, and the errors compound (a head agreeing 86 % of the time on the
-lookahead's states can still time out in half its episodes). ``--dagger R`` adds R rounds of DAgger
-(Ross et al. 2011): the current head drives ``--episodes`` new episodes, the lookahead labels every state
-it visits, the labels join the data set and the head is retrained on all of it.
+Head (``--hidden``, ``--encoder``; fields ``head_hidden`` / ``head_encoder`` of
+:class:`~mesa_deploy.policy.networks.mesa.MesaConfig`): one linear layer on the value's frozen features ``q``
+(the paper's head), hidden layers on ``q``, or its own copy of the trunk (bi-GRU, attention, ϑ), initialised
+from the value's and trained with the head, so the head is free to encode what the choice needs.
 
-``python -m mesa_deploy.learn.distill IN.pt OUT.pt [--episodes 500] [--epochs 5] [--dagger R]``
+Targets (``--temperature T``): ``T = 0`` is the cross-entropy to the lookahead's argmax; ``T > 0`` is the
+cross-entropy to ``softmax(Q(s, ·) / T)``, so near-ties cost little and an action that loses much value
+costs much.
+
+States: greedy lookahead episodes (ε = 0) first; the states the lookahead visits are not the ones the head
+meets when it drives (one wrong choice leads where the lookahead never goes, and the errors compound), so
+``--dagger R`` adds R rounds of DAgger (Ross et al. 2011): the current head drives ``--episodes`` new
+episodes, the lookahead labels every state the head reaches, the labels join the data set and the head is
+trained further on all of it. ``--humans LO-HI`` draws each episode's crowd size from [LO, HI] (training
+seeds only; the benchmark's test seeds and the validation seeds are never used for training).
+
+``python -m mesa_deploy.learn.distill IN.pt OUT.pt [--episodes 500] [--epochs 5] [--dagger R]
+[--hidden 256,256] [--encoder] [--temperature T] [--humans 10-15]``
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
+import dataclasses
+import time
 from typing import Any
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
-from ..crowd.scenarios import ScenarioConfig
-from ..crowd.world import WorldConfig
+from ..crowd.presets import VAL_SEED_BASE
+from ..crowd.scenarios import ScenarioConfig, make_episode
+from ..crowd.world import WorldConfig, reset, step
 from ..policy.checkpoint import load_checkpoint, save_checkpoint
-from ..policy.value_policy import ValuePolicy, action_space_for
-from .collect import collect
+from ..policy.lookahead import current_joint_state
+from ..policy.value_policy import ValuePolicy, action_space_for, to_tensors
+from .collect import outcome_rates
 from .config import TrainConfig
 
-
-class _HeadDriver:
-    """The policy head as a robot policy, eager (its weights change between rounds; batch sizes vary)."""
-
-    def __init__(self, net: torch.nn.Module, space) -> None:
-        self.net, self.space = net, space
-
-    def __call__(self, cfg: WorldConfig, state) -> np.ndarray:
-        from ..policy.lookahead import current_joint_state
-        from ..policy.value_policy import to_tensors
-
-        with torch.inference_mode():
-            logits = self.net.policy_logits(*to_tensors(current_joint_state(cfg, state)))
-        return self.space.to_env(logits.argmax(-1).numpy(), state.robot_pos, state.robot_goal)
+HEAD_PREFIXES = ("policy_head.", "policy_encoder.")  # parameter names distillation may change
 
 
-def _labelled(
+def is_head_param(name: str) -> bool:
+    return name.startswith(HEAD_PREFIXES)
+
+
+def make_student(net: torch.nn.Module, head_hidden: tuple[int, ...], head_encoder: bool) -> torch.nn.Module:
+    """A copy of MeSA network ``net`` with the requested policy head; the value's weights copied unchanged.
+
+    A new head encoder starts from the value's trunk; a head of the same shape as ``net``'s keeps its weights,
+    any other head starts fresh. Only head parameters require gradients.
+    """
+    if not hasattr(net, "policy_head"):
+        raise ValueError(f"{type(net).__name__} has no policy head to distil")
+    cfg = dataclasses.replace(net.config, head_hidden=tuple(head_hidden), head_encoder=bool(head_encoder))
+    if cfg == net.config:
+        student = copy.deepcopy(net)
+    else:
+        student = type(net)(cfg)
+        src = net.state_dict()
+        keep = {k: v for k, v in src.items() if not is_head_param(k)}
+        if cfg.head_hidden == net.config.head_hidden:
+            keep.update({k: v for k, v in src.items() if k.startswith("policy_head.")})
+        if cfg.head_encoder:
+            trunk = net.policy_encoder if net.config.head_encoder else net
+            enc = student.policy_encoder.state_dict()
+            keep.update({f"policy_encoder.{k}": trunk.state_dict()[k] for k in enc})
+        student.load_state_dict(keep, strict=False)
+    for name, p in student.named_parameters():
+        p.requires_grad_(is_head_param(name))
+    return student
+
+
+def value_unchanged(a: torch.nn.Module, b: torch.nn.Module) -> list[str]:
+    """Names of the value's tensors (everything but the policy head) that differ between ``a`` and ``b``."""
+    sa, sb = a.state_dict(), b.state_dict()
+    names = sorted({k for k in (*sa, *sb) if not is_head_param(k)})
+    return [k for k in names if k not in sa or k not in sb or not torch.equal(sa[k], sb[k])]
+
+
+class Rows:
+    """Labelled states: trunk inputs padded to a common crowd size, and the lookahead's scores over actions."""
+
+    def __init__(self) -> None:
+        self.parts: list[tuple[np.ndarray, ...]] = []
+
+    def add(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray, scores: np.ndarray) -> None:
+        self.parts.append((robot, humans, mask, scores.astype(np.float32)))
+
+    def __len__(self) -> int:
+        return sum(len(p[0]) for p in self.parts)
+
+    def tensors(self) -> tuple[torch.Tensor, ...]:
+        n = max(p[1].shape[1] for p in self.parts)
+        pad = lambda a: np.pad(a, [(0, 0), (0, n - a.shape[1])] + [(0, 0)] * (a.ndim - 2))
+        robot = np.concatenate([p[0] for p in self.parts])
+        humans = np.concatenate([pad(p[1]) for p in self.parts])
+        mask = np.concatenate([pad(p[2]) for p in self.parts])
+        scores = np.concatenate([p[3] for p in self.parts])
+        return tuple(torch.from_numpy(np.ascontiguousarray(a)) for a in (robot, humans, mask, scores))
+
+
+def drive(
     world: WorldConfig,
     scenario: ScenarioConfig,
     seeds: list[int],
-    driver,
     teacher: ValuePolicy,
-    chunk: int,
-    desc: str,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """(trunk inputs, lookahead labels) of every state ``driver`` visits on ``seeds``."""
-    if driver is teacher:  # the lookahead drives: its own choice is the label
-        label = lambda w, s, a: teacher.last.best
-    else:  # the lookahead's choice in the state the driver reached
-        label = lambda w, s, a: teacher.select(w, s)
-    parts = []
-    for k in tqdm(range(0, len(seeds), chunk), desc=desc, unit="chunk", leave=False):
-        parts.append(collect(world, scenario, seeds[k : k + chunk], driver, label))
-    n = max(p.state.humans.shape[1] for p in parts)  # chunks may differ in their largest crowd: pad
-    pad = lambda a: np.pad(a, [(0, 0), (0, n - a.shape[1])] + [(0, 0)] * (a.ndim - 2))
-    robot = np.concatenate([p.state.robot for p in parts])
-    humans = np.concatenate([pad(p.state.humans) for p in parts])
-    mask = np.concatenate([pad(p.state.mask) for p in parts])
-    labels = np.concatenate([p.action for p in parts])
-    return (torch.from_numpy(robot), torch.from_numpy(humans), torch.from_numpy(mask)), torch.from_numpy(
-        labels
-    )
+    head: torch.nn.Module | None,
+    rows: Rows | None = None,
+    chunk: int = 50,
+) -> dict[str, Any]:
+    """Run ``seeds``' episodes driven by the lookahead (``head=None``) or by ``head``'s argmax; with ``rows``,
+    label every visited state with the lookahead's scores. Returns the outcome rates, ``agreement`` (how
+    often the head's choice is the lookahead's; labelled runs only) and ``time_s`` of successes."""
+    space = teacher.space
+    outcomes, times, agree, total = [], [], 0, 0
+    for k in range(0, len(seeds), chunk):
+        state = reset(world, [make_episode(scenario, s) for s in seeds[k : k + chunk]])
+        while not state.done.all():
+            live = np.nonzero(~state.done)[0]
+            sub = state if live.size == state.batch_size else state.take(live)
+            js = current_joint_state(world, sub)
+            best = None
+            if rows is not None or head is None:
+                best = teacher.select(world, sub)
+            if head is None:
+                idx = best
+            else:
+                with torch.inference_mode():
+                    idx = head.policy_logits(*to_tensors(js)).argmax(-1).numpy()
+            if rows is not None:
+                rows.add(js.robot, js.humans, js.mask, teacher.last.scores)
+                agree += int(np.sum(idx == best))
+                total += len(idx)
+            action = np.zeros((state.batch_size, 2))
+            action[live] = space.to_env(idx, sub.robot_pos, sub.robot_goal)
+            state, _ = step(world, state, action)
+        outcomes.append(state.outcome.copy())
+        times.append(state.t_s.copy())
+    out, t = np.concatenate(outcomes), np.concatenate(times)
+    rates = outcome_rates(out)
+    succ = out == 1
+    return {
+        "sr": rates["sr"],
+        "cr": rates["cr"],
+        "to": rates["to"],
+        "time_s": float(t[succ].mean()) if succ.any() else float("nan"),
+        "agreement": agree / total if total else float("nan"),
+        "states": total,
+    }
+
+
+def head_loss(logits: torch.Tensor, scores: torch.Tensor, temperature: float) -> torch.Tensor:
+    """Cross-entropy of the head's logits to the lookahead's argmax (``temperature = 0``) or to
+    ``softmax(scores / temperature)``."""
+    logp = torch.log_softmax(logits, -1)
+    if temperature <= 0:
+        return torch.nn.functional.nll_loss(logp, scores.argmax(-1))
+    target = torch.softmax(scores / temperature, -1)
+    return -(target * logp).sum(-1).mean()
+
+
+def fit(
+    student: torch.nn.Module,
+    data: tuple[torch.Tensor, ...],
+    opt: torch.optim.Optimizer,
+    *,
+    epochs: int,
+    batch_size: int,
+    temperature: float,
+    gen: torch.Generator,
+) -> float:
+    """``epochs`` passes over ``data`` (robot, humans, mask, scores); returns the last epoch's mean loss.
+    With the value's trunk shared (no head encoder) its features are computed once."""
+    robot, humans, mask, scores = data
+    shared = student.policy_encoder is None
+    if shared:
+        with torch.no_grad():
+            feats = torch.cat(
+                [student._trunk(robot[i : i + 4096], humans[i : i + 4096], mask[i : i + 4096])[0]
+                 for i in range(0, len(robot), 4096)]
+            )
+    student.train()
+    mean = float("nan")
+    for _ in range(epochs):
+        perm = torch.randperm(len(robot), generator=gen)
+        total, n = 0.0, 0
+        for i in range(0, len(perm), batch_size):
+            idx = perm[i : i + batch_size]
+            if shared:
+                logits = student.policy_head(feats[idx])
+            else:
+                logits = student.policy_logits(robot[idx], humans[idx], mask[idx])
+            loss = head_loss(logits, scores[idx], temperature)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += float(loss.detach()) * len(idx)
+            n += len(idx)
+        mean = total / max(n, 1)
+    student.eval()
+    return mean
 
 
 def distill_head(
@@ -85,57 +221,93 @@ def distill_head(
     batch_size: int = 128,
     lr: float = 1e-3,
     seed: int = 0,
-    chunk: int = 32,
+    chunk: int = 50,
     dagger_seeds: list[list[int]] = (),
+    head_hidden: tuple[int, ...] = (),
+    head_encoder: bool = False,
+    temperature: float = 0.0,
+    log: list[dict[str, Any]] | None = None,
 ) -> torch.nn.Module:
-    """Return a copy of ``net`` whose ``policy_head`` imitates the lookahead on ``seeds``' greedy episodes,
-    then on the states the head itself visits on each list of ``dagger_seeds`` (one DAgger round each)."""
-    if not hasattr(net, "policy_head"):
-        raise ValueError(f"{type(net).__name__} has no policy head to distil")
-    student = copy.deepcopy(net)
-    space = action_space_for(world)
-    teacher = ValuePolicy(net, space)
-    head = student.policy_head
-    feats: list[torch.Tensor] = []
-    labels: list[torch.Tensor] = []
+    """Return a copy of ``net`` whose policy head imitates the lookahead on ``seeds``' greedy episodes, then
+    on the states the head itself visits on each list of ``dagger_seeds`` (one DAgger round each).
+
+    The optimiser and the head carry over between rounds; each round trains ``epochs`` passes over all labels
+    so far. ``log`` (if given) receives one dict per round: the driving rates of that round's episodes, the
+    head's agreement with the lookahead on them (before that round's training), the loss, the wall time.
+    """
+    torch.manual_seed(seed)
+    student = make_student(net, head_hidden, head_encoder)
+    teacher = ValuePolicy(net, action_space_for(world))
+    opt = torch.optim.Adam([p for p in student.parameters() if p.requires_grad], lr=lr)
     gen = torch.Generator().manual_seed(seed)
-    rounds = [(seeds, teacher, "lookahead labels")]
-    rounds += [(s, None, f"DAgger round {r + 1}") for r, s in enumerate(dagger_seeds)]
-    for round_seeds, driver, desc in rounds:
-        driver = driver or _HeadDriver(student, space)  # the head as trained so far drives
-        x, y = _labelled(world, scenario, list(round_seeds), driver, teacher, chunk, desc)
-        with torch.no_grad():  # the trunk is frozen: compute its features once
-            feats.append(student._trunk(*x)[0])  # q, the input of both heads
-        labels.append(y)
-        f_all, y_all = torch.cat(feats), torch.cat(labels)
-        opt = torch.optim.Adam(head.parameters(), lr=lr)
-        for _ in range(epochs):
-            perm = torch.randperm(len(y_all), generator=gen)
-            for i in range(0, len(y_all), batch_size):
-                idx = perm[i : i + batch_size]
-                loss = torch.nn.functional.cross_entropy(head(f_all[idx]), y_all[idx])
-                opt.zero_grad()
-                loss.backward()
-                opt.step()
+    rows = Rows()
+    rounds = [(list(seeds), None, "lookahead labels")]
+    rounds += [(list(s), student, f"DAgger round {r + 1}") for r, s in enumerate(dagger_seeds)]
+    for r, (round_seeds, head, desc) in enumerate(tqdm(rounds, desc="distil", unit="round", leave=False)):
+        t0 = time.time()
+        rates = drive(world, scenario, round_seeds, teacher, head, rows, chunk)
+        t1 = time.time()
+        loss = fit(
+            student, rows.tensors(), opt, epochs=epochs, batch_size=batch_size, temperature=temperature, gen=gen
+        )
+        entry = {"round": r, "driver": "lookahead" if head is None else "head", **rates, "rows": len(rows)}
+        entry.update(loss=loss, collect_s=t1 - t0, fit_s=time.time() - t1)
+        if log is not None:
+            log.append(entry)
+        print(
+            f"{desc}: {entry['driver']} drove SR {rates['sr']:.3f} CR {rates['cr']:.3f}, agreement "
+            f"{rates['agreement']:.3f}, {len(rows)} rows, loss {loss:.4f}, "
+            f"{entry['collect_s']:.0f} s + {entry['fit_s']:.0f} s",
+            flush=True,
+        )
+    bad = value_unchanged(net, student)
+    if bad:
+        raise AssertionError(f"distillation changed the value's tensors {bad[:5]}")
     return student
+
+
+def _ints(text: str) -> tuple[int, ...]:
+    return tuple(int(v) for v in text.split(",") if v.strip()) if text.strip() else ()
+
+
+def _humans(text: str) -> tuple[int, int] | None:
+    if not text:
+        return None
+    lo, _, hi = text.partition("-")
+    lo, hi = int(lo), int(hi or lo)
+    if not 0 <= lo <= hi:
+        raise ValueError(f"need 0 <= LO <= HI, got {text!r}")
+    return lo, hi
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("src")
     ap.add_argument("dst")
-    ap.add_argument("--episodes", type=int, default=500)
-    ap.add_argument("--epochs", type=int, default=5)
+    ap.add_argument("--episodes", type=int, default=500, help="episodes per round")
+    ap.add_argument("--epochs", type=int, default=5, help="passes over all labels after each round")
     ap.add_argument(
         "--dagger",
         type=int,
         default=0,
         help="DAgger rounds after the first fit (head drives, lookahead labels)",
     )
+    ap.add_argument("--hidden", default="", help="head hidden layer sizes, e.g. 256,256 (default: linear)")
+    ap.add_argument("--encoder", action="store_true", help="the head gets its own trunk (from the value's)")
+    ap.add_argument("--temperature", type=float, default=0.0, help="soft targets softmax(Q/T); 0: argmax")
+    ap.add_argument("--humans", default="", help="crowd size per training episode drawn from LO-HI")
+    ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument("--batch-size", type=int, default=128)
+    ap.add_argument("--val-episodes", type=int, default=200, help="head-driven validation episodes per size")
     a = ap.parse_args(argv)
-    if a.episodes < 1 or a.epochs < 1 or a.dagger < 0:
+    try:
+        hidden, humans = _ints(a.hidden), _humans(a.humans)
+    except ValueError as exc:
+        ap.error(f"--hidden {a.hidden!r} / --humans {a.humans!r}: {exc}")
+    if a.episodes < 1 or a.epochs < 1 or a.dagger < 0 or a.temperature < 0 or a.val_episodes < 0:
         ap.error(
-            f"need --episodes >= 1, --epochs >= 1, --dagger >= 0; got {a.episodes}, {a.epochs}, {a.dagger}"
+            f"need --episodes >= 1, --epochs >= 1, --dagger >= 0, --temperature >= 0, --val-episodes >= 0; "
+            f"got {a.episodes}, {a.epochs}, {a.dagger}, {a.temperature}, {a.val_episodes}"
         )
     torch.set_num_threads(1)
     net, meta = load_checkpoint(a.src)
@@ -144,21 +316,59 @@ def main(argv: list[str] | None = None) -> int:
     from .cli import _merge
 
     cfg = _merge(cfg, {k: v for k, v in train.items() if k in ("world", "scenario")}, a.src)
+    # the lookahead the head imitates is the evaluated one: the paper's reward, not a training-time price
+    world = dataclasses.replace(cfg.world, reward=type(cfg.world.reward)())
+    scenario = cfg.scenario
+    if humans is not None:
+        scenario = dataclasses.replace(scenario, n_humans_min=humans[0], n_humans=humans[1])
     # a stream disjoint from IL/RL/val/test: rl_seed(900 000 + ...) lies beyond any RL run's episodes
     seeds = [cfg.rl_seed(900_000 + i) for i in range(a.episodes)]
     dagger = [
         [cfg.rl_seed(900_000 + (r + 1) * a.episodes + i) for i in range(a.episodes)] for r in range(a.dagger)
     ]
-    student = distill_head(net, cfg.world, cfg.scenario, seeds, epochs=a.epochs, dagger_seeds=dagger)
+    log: list[dict[str, Any]] = []
+    t0 = time.time()
+    student = distill_head(
+        net,
+        world,
+        scenario,
+        seeds,
+        epochs=a.epochs,
+        dagger_seeds=dagger,
+        head_hidden=hidden,
+        head_encoder=a.encoder,
+        temperature=a.temperature,
+        lr=a.lr,
+        batch_size=a.batch_size,
+        log=log,
+    )
+    wall = time.time() - t0
     from .trainer import validate
 
-    v = validate(cfg.world, cfg, student)
+    v = validate(world, cfg, student)
+    val: dict[str, Any] = {}
+    teacher = ValuePolicy(net, action_space_for(world))
+    sizes = sorted({cfg.scenario.n_humans or 10, *(humans or ())}) if a.val_episodes else []
+    for n in sizes:  # the head driving alone on validation seeds, per crowd size
+        sc = dataclasses.replace(cfg.scenario, n_humans=n, n_humans_min=None)
+        r = drive(world, sc, [VAL_SEED_BASE + i for i in range(a.val_episodes)], teacher, student)
+        val[str(n)] = {k: r[k] for k in ("sr", "cr", "to", "time_s")}
+        print(f"head driving, {a.val_episodes} validation episodes with {n} humans: {val[str(n)]}")
     info: dict[str, Any] = dict(meta.config)
     info.update(v)
     info["head_distilled"] = {
         "episodes": a.episodes,
         "epochs": a.epochs,
         "dagger_rounds": a.dagger,
+        "head_hidden": list(hidden),
+        "head_encoder": a.encoder,
+        "temperature": a.temperature,
+        "humans": list(humans) if humans else None,
+        "lr": a.lr,
+        "batch_size": a.batch_size,
+        "wall_s": wall,
+        "rounds": log,
+        "validation_head_driving": val,
         "from": meta.weights_sha256,
     }
     save_checkpoint(a.dst, student, policy_name=meta.policy_name, config=info, extra=meta.extra)

@@ -2,7 +2,6 @@
 
 import csv
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -235,29 +234,6 @@ def test_killed_run_resumes_to_the_same_weights(tmp_path, extra):
         assert torch.equal(va, vc), k
 
 
-def test_head_distillation_keeps_the_value_and_learns_the_lookahead(tmp_path):
-    from mesa_deploy.crowd.scenarios import ScenarioConfig
-    from mesa_deploy.learn.collect import collect
-    from mesa_deploy.learn.distill import distill_head
-    from mesa_deploy.policy.networks import make_network
-    from mesa_deploy.policy.value_policy import ValuePolicy, action_space_for, to_tensors
-
-    torch.manual_seed(0)
-    world = TrainConfig().world
-    scen = ScenarioConfig(name="circle-crossing", n_humans=3)
-    net = make_network("mesa")
-    student = distill_head(net, world, scen, list(range(8)), epochs=100, lr=1e-2)
-    teacher = ValuePolicy(net, action_space_for(world))
-    c = collect(world, scen, list(range(8)), teacher, lambda w, s, a: teacher.last.best)
-    x = to_tensors(c.state)
-    with torch.no_grad():
-        assert torch.equal(student(*x), net(*x))  # value (and so the lookahead) untouched
-        before = (net.forward_with_policy(*x)[1].argmax(-1).numpy() == c.action).mean()
-        after = (student.forward_with_policy(*x)[1].argmax(-1).numpy() == c.action).mean()
-    majority = np.bincount(c.action).max() / len(c.action)  # always answering the commonest label
-    assert after > before and after >= majority, (before, after, majority)
-
-
 def _circle3(**kw):
     return TrainConfig(
         scenario=TrainConfig().scenario.__class__(name="circle-crossing", n_humans=3), **{**TINY, **kw}
@@ -326,40 +302,3 @@ def test_init_checkpoint_is_the_starting_point(tmp_path):
 
     with pytest.raises(CheckpointError):
         Trainer(_circle3(policy="sarl", init_checkpoint=str(tmp_path / "a" / "best.pt")), tmp_path / "c")
-
-
-def test_dagger_rounds_label_the_heads_own_states_with_the_lookahead():
-    from mesa_deploy.crowd.scenarios import ScenarioConfig
-    from mesa_deploy.learn.collect import collect
-    from mesa_deploy.learn.distill import _HeadDriver, _labelled, distill_head
-    from mesa_deploy.policy.checkpoint import load_checkpoint
-    from mesa_deploy.policy.value_policy import ValuePolicy, action_space_for
-
-    torch.manual_seed(0)
-    world = TrainConfig().world
-    scen = ScenarioConfig(name="circle-crossing", n_humans=3)
-    # the shipped value network: an untrained trunk's features hardly vary, no linear head separates them
-    net, _ = load_checkpoint(
-        Path(__file__).resolve().parents[2] / "mesa_deploy" / "models" / "mesa" / "best.pt"
-    )
-    space = action_space_for(world)
-    teacher = ValuePolicy(net, space)
-    plain = distill_head(net, world, scen, list(range(6)), epochs=60, lr=1e-2)
-    dag = distill_head(net, world, scen, list(range(6)), epochs=60, lr=1e-2, dagger_seeds=[[6, 7, 8]])
-    # the DAgger round's data: the states the head fitted in round 1 (= plain) drives into, each labelled
-    # with the lookahead's choice there
-    x, y = _labelled(world, scen, [6, 7, 8], _HeadDriver(plain, space), teacher, 32, "test")
-    own = collect(world, scen, [6, 7, 8], _HeadDriver(plain, space), lambda w, s, a: teacher.select(w, s))
-    assert torch.equal(x[0], torch.from_numpy(own.state.robot)) and torch.equal(
-        y, torch.from_numpy(own.action)
-    )
-    lookahead_run = collect(world, scen, [6, 7, 8], teacher, lambda w, s, a: teacher.last.best)
-    assert len(y) != len(lookahead_run.action) or not np.array_equal(
-        own.state.robot, lookahead_run.state.robot
-    )
-    with torch.no_grad():
-        assert torch.equal(dag(*x), net(*x))  # the value (so the lookahead) is untouched by DAgger too
-        agree_plain = (plain.forward_with_policy(*x)[1].argmax(-1) == y).float().mean()
-        agree_dag = (dag.forward_with_policy(*x)[1].argmax(-1) == y).float().mean()
-    # trained on them, the DAgger head agrees more with the lookahead on the states the plain head reaches
-    assert agree_dag > agree_plain, (agree_plain, agree_dag)

@@ -18,6 +18,11 @@ Data flow, shapes for a batch of ``B`` joint states with ``N`` (padded) humans:
 6. ``V = Linear(100, 1)(q)`` (value, eq. 2) and ``logits = Linear(100, n_actions)(q)``; the paper's
    "softmax layer" gives ``π = softmax(logits)``. :meth:`MesaNetwork.forward_with_policy` returns the
    logits (apply ``softmax``/``log_softmax`` or ``argmax`` as needed; numerically safer for training).
+   Two config fields widen the policy head only (the value path and its parameter names stay as above, so
+   checkpoints without these fields load as before): ``head_hidden`` gives the head hidden layers (ReLU)
+   instead of one linear layer, and ``head_encoder`` gives it its own copy of steps 1-5 (``policy_encoder``,
+   the same layers as the value's trunk), so the one-pass head can be trained whole while the value, and
+   with it the lookahead, stays fixed (:mod:`mesa_deploy.learn.distill`).
 
 Order: humans arrive sorted by decreasing distance (farthest first, nearest last); the bi-GRU reads
 that sequence, so the output depends on the order. "MeSA is invariant once sorted": any permutation
@@ -61,6 +66,8 @@ class MesaConfig:
     phi_f: tuple[int, ...] = (150, 100)  # φ_f: interaction vector f_i
     phi_tau: tuple[int, ...] = (100, 100)  # φ_τ hidden layers (a final 1-unit layer gives τ_i)
     vartheta: tuple[int, ...] = (150, 100, 100)  # ϑ: q
+    head_hidden: tuple[int, ...] = ()  # policy head's hidden layers; () = one linear layer (the paper's)
+    head_encoder: bool = False  # the policy head reads its own trunk copy instead of the value's q
 
     def __post_init__(self) -> None:
         check_robot_dim("MesaConfig", self.robot_dim)
@@ -73,6 +80,8 @@ class MesaConfig:
             phi_tau=self.phi_tau,
             vartheta=self.vartheta,
         )
+        if self.head_hidden:
+            check_positive_sizes("MesaConfig", head_hidden=self.head_hidden)
 
 
 class MesaNetwork(CrowdValueNetwork):
@@ -97,7 +106,11 @@ class MesaNetwork(CrowdValueNetwork):
         self.phi_tau = mlp(pair, (*c.phi_tau, 1), last_relu=False)
         self.vartheta = mlp(c.phi_f[-1] + c.robot_hidden, c.vartheta, last_relu=True)
         self.value_head = nn.Linear(c.vartheta[-1], 1)
-        self.policy_head = nn.Linear(c.vartheta[-1], c.n_actions)
+        if c.head_hidden:
+            self.policy_head = mlp(c.vartheta[-1], (*c.head_hidden, c.n_actions), last_relu=False)
+        else:
+            self.policy_head = nn.Linear(c.vartheta[-1], c.n_actions)
+        self.policy_encoder = _HeadEncoder(c) if c.head_encoder else None
 
     @property
     def n_actions(self) -> int:
@@ -141,11 +154,14 @@ class MesaNetwork(CrowdValueNetwork):
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Value ``(B,)`` and policy logits ``(B, n_actions)``; ``π = softmax(logits, -1)``."""
         q, _, _ = self._trunk(robot, humans, mask)
+        if self.policy_encoder is not None:
+            return self.value_head(q).squeeze(-1), self.policy_logits(robot, humans, mask)
         return self.value_head(q).squeeze(-1), self.policy_head(q)
 
     def policy_logits(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """Policy logits ``(B, n_actions)`` alone (the one-pass mode needs no value)."""
-        q, _, _ = self._trunk(robot, humans, mask)
+        trunk = self._trunk if self.policy_encoder is None else self.policy_encoder._trunk
+        q, _, _ = trunk(robot, humans, mask)
         return self.policy_head(q)
 
     def attention_weights(
@@ -154,3 +170,22 @@ class MesaNetwork(CrowdValueNetwork):
         """Softmax attention ``(B, N)`` per input human (0 for padding), e.g. for visualisation."""
         _, weights, _ = self._trunk(robot, humans, mask)
         return scatter_back(weights, mask)
+
+
+class _HeadEncoder(nn.Module):
+    """The policy head's own trunk (``head_encoder``): the layers of steps 1-5, run by MeSA's trunk code."""
+
+    name = MesaNetwork.name
+
+    def __init__(self, c: MesaConfig) -> None:
+        super().__init__()
+        self.robot_dim = int(c.robot_dim)
+        self.human_gru = BiGRU(HUMAN_DIM, c.human_hidden)
+        self.robot_gru = nn.GRUCell(c.robot_dim, c.robot_hidden)
+        pair = c.robot_hidden + 2 * c.human_hidden
+        self.phi_f = mlp(pair, c.phi_f, last_relu=False)
+        self.phi_tau = mlp(pair, (*c.phi_tau, 1), last_relu=False)
+        self.vartheta = mlp(c.phi_f[-1] + c.robot_hidden, c.vartheta, last_relu=True)
+
+    encode_humans = MesaNetwork.encode_humans
+    _trunk = MesaNetwork._trunk
