@@ -16,12 +16,13 @@ Logging and persistence
 -----------------------
 ``out_dir/log.csv`` (one row per RL round / IL epoch, with the machine's 1-minute load average),
 ``phases.json`` (wall time, units done and load average of each phase: demonstrations, imitation,
-reinforcement, validation; summed over resumed runs), ``curves.png``, ``best.pt`` / ``last.pt`` (model
-checkpoints with the full config; with ``keep_validated`` also ``val_<episode>.pt`` per validation), ``train_state.pt`` (everything needed to resume: networks, optimiser,
-replay memory, RNG states, counters; written atomically every ``il_checkpoint_epochs`` imitation epochs
-and every ``checkpoint_interval_episodes`` RL episodes). A wall-time budget (``run(max_wall_s=…)``) stops the
-run cleanly at the next epoch or round: state saved, the current network validated and saved as ``last.pt``
-(and ``best.pt`` if best), ``stopped`` and ``summary.json`` say where.
+reinforcement, validation; summed over resumed runs; :mod:`.phase_log`), ``curves.png``, ``best.pt`` /
+``last.pt`` (model checkpoints with the full config; with ``keep_validated`` also ``val_<episode>.pt`` per
+validation), ``train_state.pt`` (everything needed to resume: networks, optimiser, replay memory, RNG
+states, counters; written atomically every ``il_checkpoint_epochs`` imitation epochs and every
+``checkpoint_interval_episodes`` RL episodes). A wall-time budget (``run(max_wall_s=…)``,
+:mod:`.wall_budget`) stops the run cleanly at the next epoch or round: state saved, the current network
+validated and saved as ``last.pt`` (and ``best.pt`` if best), ``stopped`` and ``summary.json`` say where.
 
 RL episodes are collected in chunks on a :class:`~.parallel.Collector` (this process, a process pool or Ray);
 the results do not depend on where the chunks run (see :mod:`.parallel`).
@@ -55,6 +56,8 @@ from .collect import collect, monte_carlo_returns, n_step_transitions, outcome_r
 from .config import TrainConfig
 from .memory import Batch, ReplayMemory, concat_batches
 from .parallel import ChunkTask, Collector, round_chunks
+from .phase_log import PhaseLog
+from .wall_budget import WallBudget
 
 LOG_FIELDS = [
     "phase",
@@ -235,11 +238,9 @@ class Trainer:
         self.rl_episode = 0
         self.collector = Collector(backend, workers, address)
         self.stopped: str | None = None  # where a wall-time budget stopped the run
-        self.deadline: float | None = None  # time.time() at which the budget ends
-        self.phases: dict[str, dict[str, Any]] = {}
+        self.phase_log = PhaseLog(self.out / "phases.json")
         self.best_key: tuple | None = None
-        self.wall_offset = 0.0
-        self.t0 = time.time()
+        self.budget = WallBudget()  # the run's wall time and this call's budget
 
     # ---------------------------------------------------------------- helpers
     def _load_init(self, path: str) -> None:
@@ -295,7 +296,7 @@ class Trainer:
         return max(make_episode(full, self.cfg.il_seed(i)).n_humans for i in range(5))
 
     def wall(self) -> float:
-        return self.wall_offset + time.time() - self.t0
+        return self.budget.elapsed()
 
     def log(self, row: dict[str, Any]) -> None:
         path = self.out / "log.csv"
@@ -310,34 +311,20 @@ class Trainer:
         self, name: str, seconds: float, done: int | None = None, total: int | None = None, unit: str = ""
     ) -> None:
         """Add ``seconds`` of wall time to phase ``name`` (with units done so far) and rewrite phases.json."""
-        p = self.phases.setdefault(
-            name, {"wall_s": 0.0, "unit": unit, "load1_samples": 0, "load1_mean": 0.0, "load1_max": 0.0}
-        )
-        p["wall_s"] = float(p["wall_s"]) + seconds
-        if done is not None:
-            p["done"], p["total"] = done, total
-        load = os.getloadavg()[0]
-        k = int(p["load1_samples"])
-        p["load1_mean"] = (float(p["load1_mean"]) * k + load) / (k + 1)
-        p["load1_samples"], p["load1_max"] = k + 1, max(float(p["load1_max"]), load)
+        self.phase_log.add(name, seconds, done, total, unit)
         self.write_phases()
 
     def write_phases(self) -> None:
-        doc = {
-            "phases": self.phases,
-            "wall_s": self.wall(),
-            "cpus": os.cpu_count(),
-            "threads": self.cfg.threads,
-            "collect_backend": self.collector.backend,
-            "collect_workers": self.collector.workers,
-            "stopped": self.stopped,
-        }
-        tmp = self.out / "phases.json.tmp"
-        tmp.write_text(json.dumps(doc, indent=1))
-        os.replace(tmp, self.out / "phases.json")
+        self.phase_log.write(
+            self.wall(),
+            threads=self.cfg.threads,
+            collect_backend=self.collector.backend,
+            collect_workers=self.collector.workers,
+            stopped=self.stopped,
+        )
 
     def _out_of_time(self) -> bool:
-        return self.deadline is not None and time.time() >= self.deadline
+        return self.budget.out_of_time()
 
     def validate(self) -> dict[str, float]:
         t = time.time()
@@ -374,7 +361,7 @@ class Trainer:
             "il_epoch": self.il_epoch,
             "rl_episode": self.rl_episode,
             "wall_s": self.wall(),
-            "phases": json.dumps(self.phases),
+            "phases": json.dumps(self.phase_log.phases),
             "best_key": json.dumps(self.best_key),
             "config": json.dumps(to_dict(self.cfg)),
             "log_bytes": (self.out / "log.csv").stat().st_size if (self.out / "log.csv").exists() else 0,
@@ -405,10 +392,10 @@ class Trainer:
         torch.set_rng_state(s["torch_rng"])
         self.il_done, self.rl_episode = bool(s["il_done"]), int(s["rl_episode"])
         self.il_epoch = int(s.get("il_epoch", self.cfg.il_epochs if self.il_done else 0))
-        self.phases = json.loads(s["phases"]) if "phases" in s else {}
+        self.phase_log.phases = json.loads(s["phases"]) if "phases" in s else {}
         bk = json.loads(s["best_key"])
         self.best_key = tuple(bk) if bk is not None else None
-        self.wall_offset, self.t0 = float(s["wall_s"]), time.time()
+        self.budget.resume(s["wall_s"])
         log = self.out / "log.csv"
         if log.exists() and "log_bytes" in s:  # drop rows logged after this checkpoint: they are redone now
             with log.open("r+b") as f:
@@ -603,7 +590,7 @@ class Trainer:
     ) -> Path:
         """Imitation then RL (resuming from ``train_state.pt`` with ``resume``); ``max_wall_s`` is a wall-time
         budget for this call: the run stops cleanly at the next epoch or round after it (``self.stopped``)."""
-        self.deadline = None if max_wall_s is None else time.time() + max_wall_s
+        self.budget.start(max_wall_s)
         try:
             return self._run(resume, max_rounds)
         finally:
