@@ -7,17 +7,17 @@ sampling Table 8.4), organised like ROS/Nav2 AMCL:
    ``update_min_a_rad`` since the last update (or on the first scan after an (re)initialisation).
 2. **Motion** — every particle is moved by the odometry increment through the sampled diff-drive
    model (:mod:`.motion_model`).
-3. **Sensor** — weights are multiplied by the likelihood-field score (:mod:`.laser_model`) and
-   normalised. The mean score ``w_avg = Σ w_prior · p`` drives two exponential filters
-   ``w_slow`` (rate ``recovery_alpha_slow``) and ``w_fast`` (``recovery_alpha_fast``). With the
-   ``product`` laser model ``p`` spans hundreds of orders of magnitude between scans, so there the
-   filters run on the per-beam geometric mean ``w_avg^(1/B)`` (B beams used) — the scale of AMCL's
-   per-beam score — otherwise a kidnapping would take hundreds of updates to show. By default
-   ``w_avg`` uses the beams kept by beam skipping (as AMCL): people in the scan then do not trigger
-   random particles, at the price of a weak kidnap signal (a wrong pose that explains the beams it
-   keeps looks fine). Options, both measured worse for tracking in a crowd (docs/navigation.md):
-   ``recovery_on_all_beams`` (w_avg over all beams) and ``beam_skip_max_random_fraction`` (suspend
-   beam skipping while the recovery probability is above it).
+3. **Sensor** — weights are multiplied by the likelihood-field score (:mod:`.laser_model`, the cloud
+   scored by :mod:`.beam_model`) and normalised. The mean score ``w_avg = Σ w_prior · p`` drives two
+   exponential filters ``w_slow`` (rate ``recovery_alpha_slow``) and ``w_fast``
+   (``recovery_alpha_fast``). With the ``product`` laser model ``p`` spans hundreds of orders of
+   magnitude between scans, so there the filters run on the per-beam geometric mean ``w_avg^(1/B)`` (B
+   beams used) — the scale of AMCL's per-beam score — otherwise a kidnapping would take hundreds of
+   updates to show. By default ``w_avg`` uses the beams kept by beam skipping (as AMCL): people in the
+   scan then do not trigger random particles, at the price of a weak kidnap signal (a wrong pose that
+   explains the beams it keeps looks fine). Options, both measured worse for tracking in a crowd
+   (docs/navigation.md): ``recovery_on_all_beams`` (w_avg over all beams) and
+   ``beam_skip_max_random_fraction`` (suspend beam skipping while the recovery probability is above it).
 4. **Resampling** (every ``resample_interval`` updates) — *low-variance* (systematic) resampling;
    while the health is not OK each new particle is replaced by a random pose with probability
    ``max(0, 1 - w_fast / w_slow)`` (recovery from kidnapping / bad convergence; see below). The number of
@@ -85,8 +85,9 @@ from scipy.sparse.csgraph import connected_components
 from ..errors import ConfigError
 from ..robot_description import BURGER
 from ..se2 import compose, inverse, wrap
+from .beam_model import recovery_average, score_cloud, track_averages
 from .global_loc import GlobalLocConfig, coarse_table, see_through
-from .laser_model import BeamScore, LaserModelConfig, LikelihoodField
+from .laser_model import LaserModelConfig, LikelihoodField
 from .loc_health import Health, HealthConfig, HealthMonitor, HealthSample, hit_score, reject_beams
 from .loc_recovery import DivergenceRecovery, RecoveryConfig
 from .map_file import OccupancyMap
@@ -531,51 +532,28 @@ class ParticleFilter(MixturePhase):
 
     def _sensor_update(self, scan: ScanData) -> None:
         allow_skip = self.random_fraction <= self.config.beam_skip_max_random_fraction
-        n = len(self.particles)
+        off = self.config.sensor_offset_xy_yaw
         if self._mixture is None:
-            sc = self.field.score(self.particles, scan, self.config.sensor_offset_xy_yaw, allow_skip)
+            cloud = score_cloud(self.field, self.particles, scan, off, allow_skip)
         else:  # score the refined hypothesis poses with the particles: same beams kept for both
             hyp_pose, hyp_label = self._refined_hypotheses(scan)
-            full = self.field.score(
-                np.vstack([self.particles, hyp_pose]),
-                scan,
-                self.config.sensor_offset_xy_yaw,
-                allow_skip,
-                np.concatenate([self._mixture.labels, hyp_label]),
+            cloud = score_cloud(
+                self.field, self.particles, scan, off, allow_skip, self._mixture.labels, hyp_pose, hyp_label
             )
-            sc = BeamScore(full.loglik[:n], full.n_used, full.loglik_all[:n], full.n_all)
-            hyp_ll = np.full(int(self._mixture.labels.max()) + 1, -np.inf)
-            hyp_ll[hyp_label] = full.loglik[n:]
-            hyp_all = np.zeros((len(hyp_ll), 3))
-            hyp_all[hyp_label] = hyp_pose
+        sc = cloud.particles
         logprior = np.log(np.maximum(self.weights, 1e-300))
         logw = logprior + self._anneal * sc.loglik
         if self.config.non_free_weight < 1.0:
             logw = logw + math.log(self.config.non_free_weight) * ~self.in_free_space(self.particles)
         if self._mixture is not None:
-            logw = self._mixture_weights(logprior, logw, hyp_ll, hyp_all, scan)
+            logw = self._mixture_weights(logprior, logw, cloud.hyp_loglik, cloud.hyp_pose, scan)
         self._anneal = min(1.0, self._anneal * self.config.global_anneal_growth)
         w = np.exp(logw - logw.max())
         self.weights = w / w.sum()
-        all_beams = self.config.recovery_on_all_beams
-        lcfg = self.config.laser
-        kept = (
-            sc.loglik / lcfg.beam_exponent
-            if lcfg.combine == "product" and lcfg.beam_exponent > 0
-            else sc.loglik
+        w_avg = recovery_average(logprior, sc, self.config.laser, self.config.recovery_on_all_beams)
+        self.w_slow, self.w_fast = track_averages(
+            self.w_slow, self.w_fast, w_avg, self.config.recovery_alpha_slow, self.config.recovery_alpha_fast
         )
-        raw = logprior + (sc.loglik_all if all_beams else kept)
-        n_beams = sc.n_all if all_beams else sc.n_used
-        m = raw.max()
-        log_avg = m + math.log(np.exp(raw - m).sum())  # log Σ w_prior · p  (w_prior sums to 1)
-        if self.config.laser.combine == "product" and n_beams > 0:
-            log_avg /= n_beams  # per-beam geometric mean: keeps w_fast/w_slow on a per-beam scale
-        w_avg = math.exp(log_avg)
-        if self.w_slow == 0.0:
-            self.w_slow = self.w_fast = w_avg
-        else:
-            self.w_slow += self.config.recovery_alpha_slow * (w_avg - self.w_slow)
-            self.w_fast += self.config.recovery_alpha_fast * (w_avg - self.w_fast)
 
     def _bin_keys(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N, 3) int64 histogram bin indices and (N,) int64 scalar keys."""
