@@ -14,6 +14,8 @@ __all__ = [
     "distill",
     "memory",
     "model_card",
+    "phase_log",
     "select",
     "trainer",
+    "wall_budget",
 ]

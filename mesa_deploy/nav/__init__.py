@@ -9,6 +9,7 @@ these to the bus. See ``docs/navigation.md``.
 
 __all__ = [
     "amcl",
+    "beam_model",
     "behavior",
     "costmap",
     "detection",
