@@ -47,6 +47,8 @@ from ..errors import ConfigError
 
 Mode = Literal["peer", "client", "router"]
 MODES: tuple[str, ...] = ("peer", "client", "router")
+DISTROS: tuple[str, ...] = ("humble", "jazzy")  # ROS 2 message definitions the codec has (bus/codec.py)
+RMWS: tuple[str, ...] = ("bridge", "zenoh")  # key schemes: zenoh-bridge-ros2dds, rmw_zenoh_cpp (rmw_zenoh.py)
 LOOPBACK_ANY_PORT = "tcp/127.0.0.1:0"
 # Protocols whose address is a host:port; anything else must be local-only (unix sockets).
 _IP_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
@@ -111,10 +113,10 @@ class ZenohSettings:
     def __post_init__(self) -> None:
         if self.mode is not None and self.mode not in MODES:
             raise ConfigError(f"zenoh mode {self.mode!r} is not one of {list(MODES)}")
-        if self.distro not in ("humble", "jazzy"):
-            raise ConfigError(f"distro {self.distro!r} is not one of ['humble', 'jazzy']")
-        if self.rmw not in ("bridge", "zenoh"):
-            raise ConfigError(f"rmw {self.rmw!r} is not one of ['bridge', 'zenoh']")
+        if self.distro not in DISTROS:
+            raise ConfigError(f"distro {self.distro!r} is not one of {list(DISTROS)}")
+        if self.rmw not in RMWS:
+            raise ConfigError(f"rmw {self.rmw!r} is not one of {list(RMWS)}")
         if not isinstance(self.domain_id, int) or not 0 <= self.domain_id <= 232:
             raise ConfigError(f"domain_id {self.domain_id!r} must be an integer in [0, 232] (ROS_DOMAIN_ID)")
         object.__setattr__(self, "connect", tuple(self.connect))
@@ -274,7 +276,8 @@ def node_settings(port: int, base: ZenohSettings | None = None) -> ZenohSettings
 
 
 def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add ``--connect/--listen/--config/--namespace/--mode/--distro/--multicast-scouting``."""
+    """Add ``--connect/--listen/--config/--config-overlay/--namespace/--mode/--multicast-scouting`` and
+    :func:`add_robot_ros_arguments` (``--distro/--rmw/--domain``)."""
     g = parser.add_argument_group("bus (zenoh)")
     g.add_argument(
         "--connect",
@@ -313,24 +316,37 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
         help="zenoh mode (default: the --config file's, else peer)",
     )
     g.add_argument(
-        "--distro",
-        choices=("humble", "jazzy"),
-        default="humble",
-        help="ROS 2 message definitions (jazzy: cmd_vel is TwistStamped)",
-    )
-    g.add_argument(
         "--multicast-scouting",
         action="store_true",
         help="enable UDP multicast discovery on the LAN (off by default)",
     )
-    g.add_argument(
-        "--rmw",
-        choices=("bridge", "zenoh"),
-        default="bridge",
-        help="robot-side key scheme: zenoh-bridge-ros2dds (default) or rmw_zenoh_cpp",
+    add_robot_ros_arguments(g)
+
+
+def add_robot_ros_arguments(parser: argparse._ActionsContainer, distro_flag: str = "--distro") -> None:
+    """Add the robot side's ROS 2 flags, the :class:`ZenohSettings` fields ``distro``, ``rmw`` and
+    ``domain_id``: ``distro_flag`` (dest ``distro``), ``--rmw`` and ``--domain`` (dest ``domain_id``)."""
+    parser.add_argument(
+        distro_flag,
+        dest="distro",
+        choices=DISTROS,
+        default="humble",
+        help="the robot's ROS 2 distro: its message definitions (jazzy: cmd_vel is TwistStamped)",
     )
-    g.add_argument("--domain", dest="domain_id", type=int, default=0,
-                   help="ROS_DOMAIN_ID of the robot (with --rmw zenoh)")  # fmt: skip
+    parser.add_argument(
+        "--rmw",
+        choices=RMWS,
+        default="bridge",
+        help="how the robot's ROS 2 speaks zenoh, the key scheme: zenoh-bridge-ros2dds (default) or "
+        "rmw_zenoh_cpp",
+    )
+    parser.add_argument(
+        "--domain",
+        dest="domain_id",
+        type=int,
+        default=0,
+        help="the robot's ROS_DOMAIN_ID (with --rmw zenoh)",
+    )
 
 
 def settings_from_args(args: argparse.Namespace) -> ZenohSettings:

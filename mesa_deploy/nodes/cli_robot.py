@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 from ..bus import ZenohSettings
+from ..bus.config import add_robot_ros_arguments
 from ..bus.live_view import check_available
 from ..errors import ConfigError
 from ..robot_description import ROBOT_NAMES
@@ -42,19 +43,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="burger",
         help="TurtleBot3 model: LiDAR pose and firmware speed limits from its URDF (default burger)",
     )
-    p.add_argument(
-        "--ros-distro",
-        choices=("humble", "jazzy"),
-        default="humble",
-        help="the robot's ROS 2 distro (jazzy: cmd_vel is TwistStamped)",
-    )
-    p.add_argument(
-        "--rmw",
-        choices=("bridge", "zenoh"),
-        default="bridge",
-        help="how the robot's ROS 2 speaks zenoh: zenoh-bridge-ros2dds (default) or rmw_zenoh_cpp",
-    )
-    p.add_argument("--domain", type=int, default=0, help="the robot's ROS_DOMAIN_ID (with --rmw zenoh)")
+    add_robot_ros_arguments(p, "--ros-distro")
     p.add_argument(
         "--zenoh-config", default=None, help="zenoh JSON5 config (TLS, user/password, access control)"
     )
@@ -74,9 +63,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> StackConfig:
-    settings = ZenohSettings(connect=tuple(args.connect), namespace=args.namespace, distro=args.ros_distro,
+    settings = ZenohSettings(connect=tuple(args.connect), namespace=args.namespace, distro=args.distro,
                              config_file=args.zenoh_config, allow_non_loopback=True, rmw=args.rmw,
-                             domain_id=args.domain)  # fmt: skip
+                             domain_id=args.domain_id)  # fmt: skip
     if args.record:
         Path(args.record).parent.mkdir(parents=True, exist_ok=True)
     if args.start is None and args.goal is not None:
