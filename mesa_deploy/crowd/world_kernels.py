@@ -7,6 +7,10 @@ does not pay numpy's per-call overhead dozens of times. :func:`~mesa_deploy.crow
 uses them; the policies' lookahead keeps the broadcasting numpy :func:`transition` (many robot
 moves per state). Both agree to rounding (tests/crowd/test_world_kernels.py).
 
+:func:`running_step_kernel` is the robot's whole part of a step (kinematics, transition, time limit, outcome,
+reward terms) for episodes that all run, bit for bit ``world.step``'s numbers; the gymnasium adapter
+``policy.gym_env.CrowdNavEnv`` steps its one episode with it.
+
 Numba caches each function on disk (``cache=True``).
 """
 

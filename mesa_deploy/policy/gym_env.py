@@ -16,6 +16,10 @@ on an explicit :class:`~mesa_deploy.crowd.world.CrowdState`); this class only ho
   ``truncated`` on timeout, and ``info`` with the outcome name, the reward terms, the closest surface gap
   along the step and the warning-zone gap.
 
+A step of a running episode and the observation each run as one numba pass
+(:func:`~mesa_deploy.crowd.world_kernels.running_step_kernel`, :func:`~mesa_deploy.policy.joint_state.observation`),
+bit for bit what ``world.step`` and ``joint_state`` give (tests/policy/test_gym_env_exact.py).
+
 Registered as ``gymnasium.make("MesaDeploy/CrowdNav-v0", scenario="grouped-10")``; the batched
 :class:`~mesa_deploy.policy.vector_env.CrowdNavVectorEnv` is its vector entry point
 (``gymnasium.make_vec(ENV_ID, num_envs=B, vectorization_mode="vector_entry_point")``).
