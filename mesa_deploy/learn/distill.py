@@ -117,11 +117,16 @@ def drive(
     head: torch.nn.Module | None,
     rows: Rows | None = None,
     chunk: int = 50,
+    label_fraction: float = 1.0,
+    rng: np.random.Generator | None = None,
 ) -> dict[str, Any]:
     """Run ``seeds``' episodes driven by the lookahead (``head=None``) or by ``head``'s argmax; with ``rows``,
-    label every visited state with the lookahead's scores. Returns the outcome rates, ``agreement`` (how
-    often the head's choice is the lookahead's; labelled runs only) and ``time_s`` of successes."""
+    label the visited states with the lookahead's scores (when the head drives, each state with probability
+    ``label_fraction``, drawn from ``rng``: consecutive states are much alike, and the lookahead is the cost).
+    Returns the outcome rates, ``agreement`` (how often the head's choice is the lookahead's on the labelled
+    states) and ``time_s`` of successes."""
     space = teacher.space
+    rng = rng if rng is not None else np.random.default_rng(0)
     outcomes, times, agree, total = [], [], 0, 0
     for k in range(0, len(seeds), chunk):
         state = reset(world, [make_episode(scenario, s) for s in seeds[k : k + chunk]])
@@ -129,18 +134,19 @@ def drive(
             live = np.nonzero(~state.done)[0]
             sub = state if live.size == state.batch_size else state.take(live)
             js = current_joint_state(world, sub)
-            best = None
-            if rows is not None or head is None:
-                best = teacher.select(world, sub)
             if head is None:
-                idx = best
+                idx = teacher.select(world, sub)
+                pick = np.arange(len(idx))
             else:
                 with torch.inference_mode():
                     idx = head.policy_logits(*to_tensors(js)).argmax(-1).numpy()
-            if rows is not None:
-                rows.add(js.robot, js.humans, js.mask, teacher.last.scores)
-                agree += int(np.sum(idx == best))
-                total += len(idx)
+                pick = np.nonzero(rng.random(len(idx)) < label_fraction)[0] if rows is not None else []
+                if len(pick):
+                    teacher.select(world, sub if len(pick) == len(idx) else sub.take(pick))
+            if rows is not None and len(pick):
+                rows.add(js.robot[pick], js.humans[pick], js.mask[pick], teacher.last.scores)
+                agree += int(np.sum(idx[pick] == teacher.last.best))
+                total += len(pick)
             action = np.zeros((state.batch_size, 2))
             action[live] = space.to_env(idx, sub.robot_pos, sub.robot_goal)
             state, _ = step(world, state, action)
@@ -226,7 +232,9 @@ def distill_head(
     head_hidden: tuple[int, ...] = (),
     head_encoder: bool = False,
     temperature: float = 0.0,
+    label_fraction: float = 1.0,
     log: list[dict[str, Any]] | None = None,
+    rows_file: str | None = None,
 ) -> torch.nn.Module:
     """Return a copy of ``net`` whose policy head imitates the lookahead on ``seeds``' greedy episodes, then
     on the states the head itself visits on each list of ``dagger_seeds`` (one DAgger round each).
@@ -234,22 +242,25 @@ def distill_head(
     The optimiser and the head carry over between rounds; each round trains ``epochs`` passes over all labels
     so far. ``log`` (if given) receives one dict per round: the driving rates of that round's episodes, the
     head's agreement with the lookahead on them (before that round's training), the loss, the wall time.
+    ``rows_file`` (if given) receives all labelled rows after each round (``.npz``).
     """
     torch.manual_seed(seed)
     student = make_student(net, head_hidden, head_encoder)
     teacher = ValuePolicy(net, action_space_for(world))
     opt = torch.optim.Adam([p for p in student.parameters() if p.requires_grad], lr=lr)
     gen = torch.Generator().manual_seed(seed)
+    rng = np.random.default_rng(seed)
     rows = Rows()
     rounds = [(list(seeds), None, "lookahead labels")]
     rounds += [(list(s), student, f"DAgger round {r + 1}") for r, s in enumerate(dagger_seeds)]
     for r, (round_seeds, head, desc) in enumerate(tqdm(rounds, desc="distil", unit="round", leave=False)):
         t0 = time.time()
-        rates = drive(world, scenario, round_seeds, teacher, head, rows, chunk)
+        rates = drive(world, scenario, round_seeds, teacher, head, rows, chunk, label_fraction, rng)
         t1 = time.time()
-        loss = fit(
-            student, rows.tensors(), opt, epochs=epochs, batch_size=batch_size, temperature=temperature, gen=gen
-        )
+        data = rows.tensors()
+        if rows_file:
+            np.savez(rows_file, **dict(zip(("robot", "humans", "mask", "scores"), (d.numpy() for d in data))))
+        loss = fit(student, data, opt, epochs=epochs, batch_size=batch_size, temperature=temperature, gen=gen)
         entry = {"round": r, "driver": "lookahead" if head is None else "head", **rates, "rows": len(rows)}
         entry.update(loss=loss, collect_s=t1 - t0, fit_s=time.time() - t1)
         if log is not None:
@@ -296,6 +307,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--encoder", action="store_true", help="the head gets its own trunk (from the value's)")
     ap.add_argument("--temperature", type=float, default=0.0, help="soft targets softmax(Q/T); 0: argmax")
     ap.add_argument("--humans", default="", help="crowd size per training episode drawn from LO-HI")
+    ap.add_argument(
+        "--label-fraction", type=float, default=1.0, help="share of the head's states the lookahead labels"
+    )
+    ap.add_argument("--rows", default="", help="save all labelled rows here (.npz) after every round")
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--batch-size", type=int, default=128)
     ap.add_argument("--val-episodes", type=int, default=200, help="head-driven validation episodes per size")
@@ -309,6 +324,8 @@ def main(argv: list[str] | None = None) -> int:
             f"need --episodes >= 1, --epochs >= 1, --dagger >= 0, --temperature >= 0, --val-episodes >= 0; "
             f"got {a.episodes}, {a.epochs}, {a.dagger}, {a.temperature}, {a.val_episodes}"
         )
+    if not 0 < a.label_fraction <= 1:
+        ap.error(f"need 0 < --label-fraction <= 1, got {a.label_fraction}")
     torch.set_num_threads(1)
     net, meta = load_checkpoint(a.src)
     train = meta.config.get("train", {})
@@ -338,6 +355,8 @@ def main(argv: list[str] | None = None) -> int:
         head_hidden=hidden,
         head_encoder=a.encoder,
         temperature=a.temperature,
+        label_fraction=a.label_fraction,
+        rows_file=a.rows or None,
         lr=a.lr,
         batch_size=a.batch_size,
         log=log,
@@ -363,6 +382,7 @@ def main(argv: list[str] | None = None) -> int:
         "head_hidden": list(hidden),
         "head_encoder": a.encoder,
         "temperature": a.temperature,
+        "label_fraction": a.label_fraction,
         "humans": list(humans) if humans else None,
         "lr": a.lr,
         "batch_size": a.batch_size,
