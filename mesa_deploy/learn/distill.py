@@ -93,6 +93,14 @@ class Rows:
     def __init__(self) -> None:
         self.parts: list[tuple[np.ndarray, ...]] = []
 
+    @classmethod
+    def load(cls, path: str) -> Rows:
+        """Rows saved by ``distill_head(rows_file=...)``."""
+        rows = cls()
+        with np.load(path) as z:
+            rows.add(z["robot"], z["humans"], z["mask"], z["scores"])
+        return rows
+
     def add(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray, scores: np.ndarray) -> None:
         self.parts.append((robot, humans, mask, scores.astype(np.float32)))
 
@@ -165,14 +173,23 @@ def drive(
     }
 
 
-def head_loss(logits: torch.Tensor, scores: torch.Tensor, temperature: float) -> torch.Tensor:
+def head_loss(
+    logits: torch.Tensor, scores: torch.Tensor, temperature: float, regret_weight: float = 0.0
+) -> torch.Tensor:
     """Cross-entropy of the head's logits to the lookahead's argmax (``temperature = 0``) or to
-    ``softmax(scores / temperature)``."""
+    ``softmax(scores / temperature)``, plus ``regret_weight`` times the value the head's softmax policy
+    loses in expectation, ``Σ_a π(a) (max Q − Q(a))``: probability on an action that loses much value (a
+    collision) costs in proportion to the loss, on a near-tie almost nothing."""
     logp = torch.log_softmax(logits, -1)
     if temperature <= 0:
-        return torch.nn.functional.nll_loss(logp, scores.argmax(-1))
-    target = torch.softmax(scores / temperature, -1)
-    return -(target * logp).sum(-1).mean()
+        loss = torch.nn.functional.nll_loss(logp, scores.argmax(-1))
+    else:
+        target = torch.softmax(scores / temperature, -1)
+        loss = -(target * logp).sum(-1).mean()
+    if regret_weight > 0:
+        regret = scores.max(-1, keepdim=True).values - scores
+        loss = loss + regret_weight * (logp.exp() * regret).sum(-1).mean()
+    return loss
 
 
 def fit(
@@ -184,6 +201,7 @@ def fit(
     batch_size: int,
     temperature: float,
     gen: torch.Generator,
+    regret_weight: float = 0.0,
 ) -> float:
     """``epochs`` passes over ``data`` (robot, humans, mask, scores); returns the last epoch's mean loss.
     With the value's trunk shared (no head encoder) its features are computed once."""
@@ -206,7 +224,7 @@ def fit(
                 logits = student.policy_head(feats[idx])
             else:
                 logits = student.policy_logits(robot[idx], humans[idx], mask[idx])
-            loss = head_loss(logits, scores[idx], temperature)
+            loss = head_loss(logits, scores[idx], temperature, regret_weight)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -232,9 +250,11 @@ def distill_head(
     head_hidden: tuple[int, ...] = (),
     head_encoder: bool = False,
     temperature: float = 0.0,
+    regret_weight: float = 0.0,
     label_fraction: float = 1.0,
     log: list[dict[str, Any]] | None = None,
     rows_file: str | None = None,
+    init_rows: Rows | None = None,
 ) -> torch.nn.Module:
     """Return a copy of ``net`` whose policy head imitates the lookahead on ``seeds``' greedy episodes, then
     on the states the head itself visits on each list of ``dagger_seeds`` (one DAgger round each).
@@ -242,7 +262,9 @@ def distill_head(
     The optimiser and the head carry over between rounds; each round trains ``epochs`` passes over all labels
     so far. ``log`` (if given) receives one dict per round: the driving rates of that round's episodes, the
     head's agreement with the lookahead on them (before that round's training), the loss, the wall time.
-    ``rows_file`` (if given) receives all labelled rows after each round (``.npz``).
+    ``rows_file`` (if given) receives all labelled rows after each round (``.npz``). ``init_rows``: labels of
+    an earlier run to start from (the lookahead's labels do not depend on who drove); with them and an empty
+    ``seeds`` the head of ``net`` drives from the first round on (a continued run).
     """
     torch.manual_seed(seed)
     student = make_student(net, head_hidden, head_encoder)
@@ -250,8 +272,8 @@ def distill_head(
     opt = torch.optim.Adam([p for p in student.parameters() if p.requires_grad], lr=lr)
     gen = torch.Generator().manual_seed(seed)
     rng = np.random.default_rng(seed)
-    rows = Rows()
-    rounds = [(list(seeds), None, "lookahead labels")]
+    rows = init_rows if init_rows is not None else Rows()
+    rounds = [(list(seeds), None, "lookahead labels")] if len(seeds) else []
     rounds += [(list(s), student, f"DAgger round {r + 1}") for r, s in enumerate(dagger_seeds)]
     for r, (round_seeds, head, desc) in enumerate(tqdm(rounds, desc="distil", unit="round", leave=False)):
         t0 = time.time()
@@ -260,7 +282,16 @@ def distill_head(
         data = rows.tensors()
         if rows_file:
             np.savez(rows_file, **dict(zip(("robot", "humans", "mask", "scores"), (d.numpy() for d in data))))
-        loss = fit(student, data, opt, epochs=epochs, batch_size=batch_size, temperature=temperature, gen=gen)
+        loss = fit(
+            student,
+            data,
+            opt,
+            epochs=epochs,
+            batch_size=batch_size,
+            temperature=temperature,
+            gen=gen,
+            regret_weight=regret_weight,
+        )
         entry = {"round": r, "driver": "lookahead" if head is None else "head", **rates, "rows": len(rows)}
         entry.update(loss=loss, collect_s=t1 - t0, fit_s=time.time() - t1)
         if log is not None:
@@ -306,11 +337,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--hidden", default="", help="head hidden layer sizes, e.g. 256,256 (default: linear)")
     ap.add_argument("--encoder", action="store_true", help="the head gets its own trunk (from the value's)")
     ap.add_argument("--temperature", type=float, default=0.0, help="soft targets softmax(Q/T); 0: argmax")
+    ap.add_argument(
+        "--regret-weight", type=float, default=0.0, help="weight of the expected value lost, Σ π (max Q − Q)"
+    )
     ap.add_argument("--humans", default="", help="crowd size per training episode drawn from LO-HI")
     ap.add_argument(
         "--label-fraction", type=float, default=1.0, help="share of the head's states the lookahead labels"
     )
     ap.add_argument("--rows", default="", help="save all labelled rows here (.npz) after every round")
+    ap.add_argument(
+        "--init-rows", default="", help="continue: start from these rows and IN's head, no lookahead round"
+    )
+    ap.add_argument(
+        "--start-round", type=int, default=0, help="continue: the first DAgger round's index in the seed stream"
+    )
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--batch-size", type=int, default=128)
     ap.add_argument("--val-episodes", type=int, default=200, help="head-driven validation episodes per size")
@@ -319,10 +359,11 @@ def main(argv: list[str] | None = None) -> int:
         hidden, humans = _ints(a.hidden), _humans(a.humans)
     except ValueError as exc:
         ap.error(f"--hidden {a.hidden!r} / --humans {a.humans!r}: {exc}")
-    if a.episodes < 1 or a.epochs < 1 or a.dagger < 0 or a.temperature < 0 or a.val_episodes < 0:
+    if a.episodes < 1 or a.epochs < 1 or a.dagger < 0 or min(a.temperature, a.regret_weight, a.val_episodes) < 0:
         ap.error(
-            f"need --episodes >= 1, --epochs >= 1, --dagger >= 0, --temperature >= 0, --val-episodes >= 0; "
-            f"got {a.episodes}, {a.epochs}, {a.dagger}, {a.temperature}, {a.val_episodes}"
+            f"need --episodes >= 1, --epochs >= 1, --dagger >= 0, --temperature >= 0, --regret-weight >= 0, "
+            f"--val-episodes >= 0; got {a.episodes}, {a.epochs}, {a.dagger}, {a.temperature}, "
+            f"{a.regret_weight}, {a.val_episodes}"
         )
     if not 0 < a.label_fraction <= 1:
         ap.error(f"need 0 < --label-fraction <= 1, got {a.label_fraction}")
@@ -339,9 +380,12 @@ def main(argv: list[str] | None = None) -> int:
     if humans is not None:
         scenario = dataclasses.replace(scenario, n_humans_min=humans[0], n_humans=humans[1])
     # a stream disjoint from IL/RL/val/test: rl_seed(900 000 + ...) lies beyond any RL run's episodes
-    seeds = [cfg.rl_seed(900_000 + i) for i in range(a.episodes)]
+    seeds = [cfg.rl_seed(900_000 + i) for i in range(a.episodes)] if not a.init_rows else []
+    first = a.start_round or (1 if not a.init_rows else 0)
+    if a.init_rows and a.start_round < 1:
+        ap.error("--init-rows continues a run: give --start-round >= 1 (rounds before it were used)")
     dagger = [
-        [cfg.rl_seed(900_000 + (r + 1) * a.episodes + i) for i in range(a.episodes)] for r in range(a.dagger)
+        [cfg.rl_seed(900_000 + (first + r) * a.episodes + i) for i in range(a.episodes)] for r in range(a.dagger)
     ]
     log: list[dict[str, Any]] = []
     t0 = time.time()
@@ -355,8 +399,10 @@ def main(argv: list[str] | None = None) -> int:
         head_hidden=hidden,
         head_encoder=a.encoder,
         temperature=a.temperature,
+        regret_weight=a.regret_weight,
         label_fraction=a.label_fraction,
         rows_file=a.rows or None,
+        init_rows=Rows.load(a.init_rows) if a.init_rows else None,
         lr=a.lr,
         batch_size=a.batch_size,
         log=log,
@@ -383,6 +429,9 @@ def main(argv: list[str] | None = None) -> int:
         "head_encoder": a.encoder,
         "temperature": a.temperature,
         "label_fraction": a.label_fraction,
+        "regret_weight": a.regret_weight,
+        "init_rows": a.init_rows or None,
+        "start_round": first,
         "humans": list(humans) if humans else None,
         "lr": a.lr,
         "batch_size": a.batch_size,

@@ -123,10 +123,14 @@ def test_soft_targets_are_minimised_at_the_scaled_scores_and_hard_targets_at_the
     q = torch.tensor([[1.0, 0.98, 0.0]])
     near, far = torch.tensor([[0.0, 5.0, 0.0]]), torch.tensor([[0.0, 0.0, 5.0]])
     assert head_loss(near, q, 0.05) < head_loss(far, q, 0.05)
+    # the regret term adds exactly the expected value lost by the head's softmax policy
+    for logits in (near, far):
+        lost = (torch.softmax(logits, -1) * (q.max() - q)).sum()
+        assert torch.allclose(head_loss(logits, q, 0.05, 2.0) - head_loss(logits, q, 0.05), 2 * lost)
 
 
 def test_cli_rejects_bad_head_options(capsys):
-    for args in (["--humans", "15-10"], ["--hidden", "a,b"], ["--temperature", "-1"]):
+    for args in (["--humans", "15-10"], ["--hidden", "a,b"], ["--temperature", "-1"], ["--init-rows", "x.npz"]):
         with pytest.raises(SystemExit) as exc:
             main([str(SHIPPED), "/nonexistent/x.pt", *args])
         assert exc.value.code == 2
