@@ -440,6 +440,8 @@ def main(argv: list[str] | None = None) -> int:
         "validation_head_driving": val,
         "from": meta.weights_sha256,
     }
+    if "head_distilled" in meta.config:  # a continued run: keep the earlier run's record
+        info["head_distilled"]["continues"] = meta.config["head_distilled"]
     save_checkpoint(a.dst, student, policy_name=meta.policy_name, config=info, extra=meta.extra)
     print(f"head agreement with the lookahead on validation: {v['head_agreement']:.3f}; {a.dst}")
     return 0
