@@ -26,7 +26,7 @@ robot when it is visible).
 
 Behaviour measured with :func:`simulate_orca` (radius 0.3 m, dt 0.25 s, v_max 1 m/s, default
 config; CrowdNav circle crossing: start noise +-0.05 m, goal = -start; reproduce with
-``tools/bench/orca_step.py --quality``; RVO2 figures from the issue in brackets). "Overlap" is
+``tools/bench/orca_step.py --quality``; RVO2 figures in brackets). "Overlap" is
 ``r_i + r_j - distance`` at the closest approach along each step:
 
 * 10 agents, ring radius 6 m, 40 seeds: all arrive (everyone at the goal after 15-20 s); overlap
