@@ -1,7 +1,6 @@
-# cam_rl in one run from a fresh network: imitation, then value RL with the project's stabilised
-# recipe (docs/learning.md). Self-contained: no init_checkpoint. The shipped weights of models/cam_rl came from an
-# older chain of runs (baseline-grouped10.yaml imitation, then 960 RL episodes from it); this config merges that chain's
-# settings into one run and has not been run to the shipped weights (their model card says so).
+# cam_rl in one run from a fresh network: imitation (3000 ORCA demonstrations, 3 Adam epochs), then value RL
+# with the project's stabilised recipe (docs/learning.md). Self-contained: no init_checkpoint. The shipped
+# weights of models/cam_rl are this config's run (the model card names the command and this file's sha256).
 policy: cam_rl
 il_episodes: 3000
 il_epochs: 3

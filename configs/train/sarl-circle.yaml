@@ -1,8 +1,6 @@
-# CrowdNav's circle-crossing (5 humans, r 0.3, v 1, 25 s), to compare with CrowdNav's published SARL.
-# `sarl-circle` in one run from a fresh network: imitation, then value RL with the project's stabilised
-# recipe (docs/learning.md). Self-contained: no init_checkpoint. The shipped weights of models/sarl-circle came from an
-# older chain of runs (sarl-circle imitation, then 1600 RL episodes from it); this config merges that chain's
-# settings into one run and has not been run to the shipped weights (their model card says so).
+# sarl-circle in one run from a fresh network: imitation (3000 ORCA demonstrations, 3 Adam epochs), then value RL
+# with the project's stabilised recipe (docs/learning.md). Self-contained: no init_checkpoint. The shipped
+# weights of models/sarl-circle are this config's run (the model card names the command and this file's sha256).
 policy: sarl
 scenario:
   name: circle-crossing
