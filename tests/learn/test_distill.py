@@ -11,13 +11,38 @@ from mesa_deploy.crowd.scenarios import ScenarioConfig
 from mesa_deploy.learn.collect import collect
 from mesa_deploy.learn.config import TrainConfig
 from mesa_deploy.learn.distill import Rows, distill_head, drive, fit, head_loss, main, make_student
-from mesa_deploy.policy.checkpoint import load_checkpoint, save_checkpoint
+from mesa_deploy.policy.checkpoint import load_checkpoint, save_checkpoint, weights_sha256
 from mesa_deploy.policy.networks import make_network
 from mesa_deploy.policy.value_policy import ValuePolicy, action_space_for, to_tensors
 
 SHIPPED = Path(__file__).resolve().parents[2] / "mesa_deploy" / "models" / "mesa" / "best.pt"
 WORLD = TrainConfig().world
 CIRCLE3 = ScenarioConfig(name="circle-crossing", n_humans=3)
+
+
+# weights_sha256 of the value's tensors (all but policy_*) of the RL checkpoint the shipped head was distilled
+# from (RL episode 640 of run 4, mesa_deploy/models/mesa/README.md)
+VALUE_SHA256 = "12c8e3ea73a604b12882dd33ae55ec7a59f3f9545b98d058c1c9c36ac6db5c9e"
+
+
+def test_the_shipped_checkpoints_value_is_the_lookahead_checkpoints():
+    shipped = torch.load(SHIPPED, weights_only=True)["weights"]
+    value = {k: v for k, v in shipped.items() if not k.startswith("policy_")}
+    assert weights_sha256(value) == VALUE_SHA256
+
+
+def _old_format(tmp_path):
+    """The shipped value in a checkpoint written before the head fields existed (one linear head)."""
+    shipped = torch.load(SHIPPED, weights_only=True)
+    raw = dict(shipped, network_config=dict(shipped["network_config"]))
+    raw["network_config"].pop("head_hidden"), raw["network_config"].pop("head_encoder")
+    linear = make_network("mesa").state_dict()
+    raw["weights"] = {k: v for k, v in shipped["weights"].items() if not k.startswith("policy_")}
+    raw["weights"].update({k: v for k, v in linear.items() if k.startswith("policy_head.")})
+    raw["weights_sha256"] = weights_sha256(raw["weights"])
+    path = tmp_path / "old.pt"
+    torch.save(raw, path)
+    return path
 
 
 def _inputs(n=6, humans=4, seed=0):
@@ -65,9 +90,9 @@ def test_dagger_rounds_label_the_heads_own_states_with_the_lookahead():
     assert agree_dag > agree_plain, (agree_plain, agree_dag)
 
 
-def test_a_head_encoder_starts_as_the_value_trunk_and_trains_without_touching_the_value():
+def test_a_head_encoder_starts_as_the_value_trunk_and_trains_without_touching_the_value(tmp_path):
     torch.manual_seed(0)
-    net, _ = load_checkpoint(SHIPPED)  # an old-format checkpoint: no head fields, one linear head
+    net, _ = load_checkpoint(_old_format(tmp_path))  # an old-format checkpoint: no head fields, linear head
     assert net.policy_encoder is None and not net.config.head_hidden
     x = _inputs()
     enc = make_student(net, (), True)
@@ -94,13 +119,16 @@ def test_a_head_encoder_starts_as_the_value_trunk_and_trains_without_touching_th
 
 
 def test_wider_heads_round_trip_through_checkpoints_and_old_ones_still_load(tmp_path):
-    net, meta = load_checkpoint(SHIPPED)
+    net, meta = load_checkpoint(_old_format(tmp_path))
     assert "head_encoder" not in meta.network_config  # written before the head fields existed
+    shipped, _ = load_checkpoint(SHIPPED)  # the shipped head has its own trunk; its value is the same
+    x = _inputs()
+    with torch.no_grad():
+        assert torch.equal(shipped(*x), net(*x))
     student = make_student(net, (16, 8), True)
     save_checkpoint(tmp_path / "h.pt", student, policy_name="mesa", config={})
     back, bmeta = load_checkpoint(tmp_path / "h.pt", expected_policy="mesa")
     assert bmeta.network_config["head_hidden"] == [16, 8] and bmeta.network_config["head_encoder"] is True
-    x = _inputs()
     with torch.no_grad():
         assert torch.equal(back.policy_logits(*x), student.policy_logits(*x))
         v, logits = back.forward_with_policy(*x)
