@@ -84,6 +84,17 @@ class MesaConfig:
             check_positive_sizes("MesaConfig", head_hidden=self.head_hidden)
 
 
+def _add_trunk_layers(module: nn.Module, c: MesaConfig) -> None:
+    """Steps 1-5's layers on ``module`` (``human_gru``, ``robot_gru``, ``phi_f``, ``phi_tau``, ``vartheta``),
+    created in this order so a seeded network initialises the same way."""
+    module.human_gru = BiGRU(HUMAN_DIM, c.human_hidden)
+    module.robot_gru = nn.GRUCell(c.robot_dim, c.robot_hidden)
+    pair = c.robot_hidden + 2 * c.human_hidden
+    module.phi_f = mlp(pair, c.phi_f, last_relu=False)
+    module.phi_tau = mlp(pair, (*c.phi_tau, 1), last_relu=False)
+    module.vartheta = mlp(c.phi_f[-1] + c.robot_hidden, c.vartheta, last_relu=True)
+
+
 class MesaNetwork(CrowdValueNetwork):
     """MeSA: bi-GRU human memory + robot GRU + attention; value head and categorical policy head.
 
@@ -99,12 +110,7 @@ class MesaNetwork(CrowdValueNetwork):
     def __init__(self, config: MesaConfig | None = None, **overrides: object) -> None:
         super().__init__(config, **overrides)
         c = self.config
-        self.human_gru = BiGRU(HUMAN_DIM, c.human_hidden)
-        self.robot_gru = nn.GRUCell(c.robot_dim, c.robot_hidden)
-        pair = c.robot_hidden + 2 * c.human_hidden
-        self.phi_f = mlp(pair, c.phi_f, last_relu=False)
-        self.phi_tau = mlp(pair, (*c.phi_tau, 1), last_relu=False)
-        self.vartheta = mlp(c.phi_f[-1] + c.robot_hidden, c.vartheta, last_relu=True)
+        _add_trunk_layers(self, c)
         self.value_head = nn.Linear(c.vartheta[-1], 1)
         if c.head_hidden:
             self.policy_head = mlp(c.vartheta[-1], (*c.head_hidden, c.n_actions), last_relu=False)
@@ -180,12 +186,7 @@ class _HeadEncoder(nn.Module):
     def __init__(self, c: MesaConfig) -> None:
         super().__init__()
         self.robot_dim = int(c.robot_dim)
-        self.human_gru = BiGRU(HUMAN_DIM, c.human_hidden)
-        self.robot_gru = nn.GRUCell(c.robot_dim, c.robot_hidden)
-        pair = c.robot_hidden + 2 * c.human_hidden
-        self.phi_f = mlp(pair, c.phi_f, last_relu=False)
-        self.phi_tau = mlp(pair, (*c.phi_tau, 1), last_relu=False)
-        self.vartheta = mlp(c.phi_f[-1] + c.robot_hidden, c.vartheta, last_relu=True)
+        _add_trunk_layers(self, c)
 
     encode_humans = MesaNetwork.encode_humans
     _trunk = MesaNetwork._trunk
