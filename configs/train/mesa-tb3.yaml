@@ -1,9 +1,8 @@
 # Use with --preset tb3 (TurtleBot3 burger: unicycle 0.22 m/s, walking-speed groups, 8 m crossing).
-# `mesa-tb3` in one run from a fresh network: imitation, then value RL with the project's stabilised
-# recipe (docs/learning.md). Self-contained: no init_checkpoint. The shipped weights of models/mesa-tb3 came from an
-# older chain of runs (1000-demo 3-epoch imitation with the paper's reward, then 1280 RL episodes at
-# collision -2.5, shipped at 1024); this config merges that chain's
-# settings into one run and has not been run to the shipped weights (their model card says so).
+# `mesa-tb3` in one run from a fresh network: imitation (1000 ORCA demonstrations, 3 Adam epochs), then value
+# RL with the project's stabilised recipe (docs/learning.md), a collision priced at -2.5 during training only.
+# Self-contained: no init_checkpoint. The shipped weights of models/mesa-tb3 are this config's run (the model
+# card names the command, this file's sha256 and the head distillation after it).
 policy: mesa
 world:
   reward:

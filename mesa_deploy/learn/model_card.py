@@ -2,7 +2,7 @@
 model card (config, seed, command, wall time, validation figures) next to them.
 
 ``python -m mesa_deploy.learn.model_card RUN_DIR NAME [--note TEXT] [--checkpoint FILE] [--chosen-by TEXT]
-[--selection JSON] [--config FILE]`` (``--config``: the repository config that re-makes the model: the card
+[--selection JSON] [--config FILE] [--preset tb3]`` (``--config``: the repository config that re-makes the model: the card
 names ``mesa-deploy train --config FILE``, the file's sha256 and whether it resolves to the checkpoint's own
 training config; ``--selection``: the rows ``python -m mesa_deploy.learn.select --json`` wrote, shown as
 a table of the candidates' figures on more validation episodes)
@@ -60,9 +60,11 @@ def write_card(
     chosen_by: str = "(val SR, −val CR, −val time)",
     selection: str | Path | None = None,
     config: str | Path | None = None,
+    preset: str = "paper",
 ) -> Path:
     """``checkpoint``: the file to ship (default ``RUN_DIR/best.pt``); ``chosen_by``: how it was chosen;
-    ``selection``: JSON rows of :mod:`.select` (candidates scored on more validation episodes)."""
+    ``selection``: JSON rows of :mod:`.select` (candidates scored on more validation episodes); ``preset``:
+    the ``mesa-deploy train --preset`` the config is run with."""
     run = Path(run_dir)
     dst = models_dir / name
     dst.mkdir(parents=True, exist_ok=True)
@@ -93,10 +95,11 @@ def write_card(
     ]
     if config is not None:
         rel = _in_repository(str(Path(config).resolve()))
-        same = reproduces(config, train)
+        same = reproduces(config, train, preset)
+        flag = "" if preset == "paper" else f" --preset {preset}"
         lines.append(
             f"- config: `{rel}` (sha256 `{config_sha256(config)[:16]}…`); "
-            f"`mesa-deploy train --config {rel}` builds {'exactly this' if same else 'NOT this'} "
+            f"`mesa-deploy train{flag} --config {rel}` builds {'exactly this' if same else 'NOT this'} "
             "training config"
         )
     if meta.config.get("stopped"):
@@ -175,6 +178,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--selection", default=None, help="JSON from python -m mesa_deploy.learn.select --json")
     p.add_argument("--config", default=None, help="the repository config that re-makes this model")
     p.add_argument("--note-file", default=None, help="read the note from this file")
+    p.add_argument("--preset", default="paper", choices=("paper", "tb3"), help="the config's training preset")
     a = p.parse_args(argv)
     note = Path(a.note_file).read_text() if a.note_file else a.note
     print(
@@ -186,6 +190,7 @@ def main(argv: list[str] | None = None) -> int:
             chosen_by=a.chosen_by,
             selection=a.selection,
             config=a.config,
+            preset=a.preset,
         )
     )
     return 0
