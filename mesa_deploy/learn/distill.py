@@ -210,8 +210,10 @@ def fit(
     if shared:
         with torch.no_grad():
             feats = torch.cat(
-                [student._trunk(robot[i : i + 4096], humans[i : i + 4096], mask[i : i + 4096])[0]
-                 for i in range(0, len(robot), 4096)]
+                [
+                    student._trunk(robot[i : i + 4096], humans[i : i + 4096], mask[i : i + 4096])[0]
+                    for i in range(0, len(robot), 4096)
+                ]
             )
     student.train()
     mean = float("nan")
@@ -349,7 +351,10 @@ def main(argv: list[str] | None = None) -> int:
         "--init-rows", default="", help="continue: start from these rows and IN's head, no lookahead round"
     )
     ap.add_argument(
-        "--start-round", type=int, default=0, help="continue: the first DAgger round's index in the seed stream"
+        "--start-round",
+        type=int,
+        default=0,
+        help="continue: the first DAgger round's index in the seed stream",
     )
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--batch-size", type=int, default=128)
@@ -359,7 +364,12 @@ def main(argv: list[str] | None = None) -> int:
         hidden, humans = _ints(a.hidden), _humans(a.humans)
     except ValueError as exc:
         ap.error(f"--hidden {a.hidden!r} / --humans {a.humans!r}: {exc}")
-    if a.episodes < 1 or a.epochs < 1 or a.dagger < 0 or min(a.temperature, a.regret_weight, a.val_episodes) < 0:
+    if (
+        a.episodes < 1
+        or a.epochs < 1
+        or a.dagger < 0
+        or min(a.temperature, a.regret_weight, a.val_episodes) < 0
+    ):
         ap.error(
             f"need --episodes >= 1, --epochs >= 1, --dagger >= 0, --temperature >= 0, --regret-weight >= 0, "
             f"--val-episodes >= 0; got {a.episodes}, {a.epochs}, {a.dagger}, {a.temperature}, "
@@ -385,7 +395,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.init_rows and a.start_round < 1:
         ap.error("--init-rows continues a run: give --start-round >= 1 (rounds before it were used)")
     dagger = [
-        [cfg.rl_seed(900_000 + (first + r) * a.episodes + i) for i in range(a.episodes)] for r in range(a.dagger)
+        [cfg.rl_seed(900_000 + (first + r) * a.episodes + i) for i in range(a.episodes)]
+        for r in range(a.dagger)
     ]
     log: list[dict[str, Any]] = []
     t0 = time.time()

@@ -47,7 +47,11 @@ def _old_format(tmp_path):
 
 def _inputs(n=6, humans=4, seed=0):
     g = torch.Generator().manual_seed(seed)
-    return torch.randn(n, 5, generator=g), torch.randn(n, humans, 7, generator=g), torch.ones(n, humans).bool()
+    return (
+        torch.randn(n, 5, generator=g),
+        torch.randn(n, humans, 7, generator=g),
+        torch.ones(n, humans).bool(),
+    )
 
 
 def test_head_distillation_keeps_the_value_and_learns_the_lookahead():
@@ -76,13 +80,20 @@ def test_dagger_rounds_label_the_heads_own_states_with_the_lookahead():
     rows = Rows()
     r = drive(WORLD, CIRCLE3, [6, 7, 8], teacher, plain, rows)
     robot, humans, mask, scores = rows.tensors()
-    own = collect(WORLD, CIRCLE3, [6, 7, 8], ValuePolicy(plain, teacher.space, mode="head"),
-                  lambda w, s, a: teacher.select(w, s))
+    own = collect(
+        WORLD,
+        CIRCLE3,
+        [6, 7, 8],
+        ValuePolicy(plain, teacher.space, mode="head"),
+        lambda w, s, a: teacher.select(w, s),
+    )
     assert len(robot) == r["states"] == len(own.action)
     assert np.array_equal(np.sort(robot.numpy(), 0), np.sort(own.state.robot, 0))  # same states
     assert np.array_equal(np.sort(scores.argmax(-1).numpy()), np.sort(own.action))  # lookahead labels
     with torch.no_grad():
-        agree_plain = (plain.policy_logits(robot, humans, mask).argmax(-1) == scores.argmax(-1)).float().mean()
+        agree_plain = (
+            (plain.policy_logits(robot, humans, mask).argmax(-1) == scores.argmax(-1)).float().mean()
+        )
         agree_dag = (dag.policy_logits(robot, humans, mask).argmax(-1) == scores.argmax(-1)).float().mean()
         assert torch.equal(dag(robot, humans, mask), net(robot, humans, mask))  # value untouched by DAgger
     assert abs(float(agree_plain) - r["agreement"]) < 1e-6
@@ -158,7 +169,12 @@ def test_soft_targets_are_minimised_at_the_scaled_scores_and_hard_targets_at_the
 
 
 def test_cli_rejects_bad_head_options(capsys):
-    for args in (["--humans", "15-10"], ["--hidden", "a,b"], ["--temperature", "-1"], ["--init-rows", "x.npz"]):
+    for args in (
+        ["--humans", "15-10"],
+        ["--hidden", "a,b"],
+        ["--temperature", "-1"],
+        ["--init-rows", "x.npz"],
+    ):
         with pytest.raises(SystemExit) as exc:
             main([str(SHIPPED), "/nonexistent/x.pt", *args])
         assert exc.value.code == 2
