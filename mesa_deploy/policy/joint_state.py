@@ -192,7 +192,7 @@ def observation(
     Shapes as :func:`joint_state` with one leading dim B (no broadcasting), ``n_slots`` >= N. Returns
     ``(robot (B, R) float32, humans (B, n_slots, 7) float32, mask (B, n_slots) int8, rot (B,))`` with
     ``rot`` the goal direction [rad]. Bit-for-bit the numbers of ``np.clip(joint_state(...), -bound, bound)``
-    (one numba pass; tests/policy/test_joint_state.py).
+    (one numba pass; tests/policy/test_observation_kernel.py).
     """
     B = robot_pos.shape[0]
     if human_pos.shape[1] > n_slots:

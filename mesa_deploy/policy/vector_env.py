@@ -48,7 +48,7 @@ from ..crowd.world import (
 )
 from ..errors import ConfigError, ScenarioError
 from .gym_env import OBS_BOUND, SEED_HIGH, CrowdNavEnv
-from .lookahead import current_joint_state
+from .joint_state import observation
 
 _OUTCOMES = np.array([OUTCOME_NAMES[k] for k in range(4)], dtype=object)
 _STEP_KEYS = ("outcome", "time_s", "min_gap_m", "min_wz_gap_m", "path_increment_m")
@@ -134,13 +134,15 @@ class CrowdNavVectorEnv(VectorEnv):
         return ep_seeds
 
     def _observation(self) -> dict[str, np.ndarray]:
-        assert self.state is not None
-        js = current_joint_state(self.world, self.state)
-        return {
-            "robot": np.clip(js.robot, -OBS_BOUND, OBS_BOUND).astype(np.float32),
-            "humans": np.clip(js.humans, -OBS_BOUND, OBS_BOUND),
-            "mask": js.mask.astype(np.int8),
-        }
+        """The clipped joint state of every env (one numba pass, bit for bit the numpy joint state)."""
+        s = self.state
+        assert s is not None
+        rc = self.world.robot
+        robot, humans, mask, _ = observation(
+            s.robot_pos, s.robot_vel, s.robot_theta, s.robot_goal, rc.radius_m, rc.v_pref_mps, s.human_pos,
+            s.human_vel, s.human_radius, s.human_active, rc.kinematics, s.human_pos.shape[1], OBS_BOUND,
+        )  # fmt: skip
+        return {"robot": robot, "humans": humans, "mask": mask}
 
     @staticmethod
     def _put(info: dict[str, Any], key: str, values: Any, where: np.ndarray) -> None:
