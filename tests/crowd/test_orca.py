@@ -1,6 +1,6 @@
 """ORCA (mesa_deploy.crowd.orca): closed-form geometry, brute-force LP checks, equivalence, scenarios.
 
-Scenario figures from the issue were measured with the reference RVO2 library: radius 0.3 m,
+Reference scenario figures were measured with the RVO2 library: radius 0.3 m,
 start noise +-0.05 m, dt 0.25 s, v_max 1 m/s, CrowdNav parameters (the OrcaConfig defaults).
 "Overlap" is ``r_i + r_j - distance`` (and ``r - distance`` to walls), checked at step ends and at
 the closest approach along each step (positions interpolate linearly within a step).

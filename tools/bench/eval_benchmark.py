@@ -1,4 +1,4 @@
-"""Wall time of the benchmark: N episodes x 7 methods x scenarios on a process pool (the issue's check:
+"""Wall time of the benchmark: N episodes x 7 methods x scenarios on a process pool (the target:
 500 x 7 x 2 within 20 minutes on 2 cores).
 
     .venv/bin/python tools/bench/eval_benchmark.py [--episodes 500] [--workers 2] [--scenarios grouped-10,grouped-15]

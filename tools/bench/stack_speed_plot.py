@@ -3,7 +3,7 @@
 Each timed run of ``stack_ab.py --json FILE`` is one line of FILE. The x axis is the run's CPU time of
 all processes per control step, which for the same code measures how fast the VM was at the time; the
 left panel shows each episode's p99 scan → ``cmd_vel`` latency, the right panel the run's real-time
-factor, with the issue's targets (10 ms, 10×) as lines. A least-squares line per panel gives the CPU per
+factor, with the stack's targets (10 ms, 10×) as lines. A least-squares line per panel gives the CPU per
 step at which the fit crosses the target. Prints the same figures.
 
     .venv/bin/python tools/bench/stack_speed_plot.py RUNS.jsonl [MORE.jsonl ...] --out docs/img/stack_speed.png
