@@ -17,7 +17,7 @@ on an explicit :class:`~mesa_deploy.crowd.world.CrowdState`); this class only ho
   along the step and the warning-zone gap.
 
 A step of a running episode and the observation each run as one numba pass
-(:func:`~mesa_deploy.crowd.world_kernels.running_step_kernel`, :func:`~mesa_deploy.policy.joint_state.observation`),
+(:func:`~mesa_deploy.crowd.running_step.step_running`, :func:`~mesa_deploy.policy.joint_state.observation`),
 bit for bit what ``world.step`` and ``joint_state`` give (tests/policy/test_gym_env_exact.py).
 
 Registered as ``gymnasium.make("MesaDeploy/CrowdNav-v0", scenario="grouped-10")``; the batched
@@ -27,86 +27,25 @@ Registered as ``gymnasium.make("MesaDeploy/CrowdNav-v0", scenario="grouped-10")`
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, NamedTuple
+from typing import Any, ClassVar
 
 import gymnasium
 import numpy as np
 from gymnasium import spaces
 
 from ..crowd.reward import RewardTerms
+from ..crowd.running_step import running_step_params, step_running
 from ..crowd.scenarios import ScenarioConfig, make_episode
-from ..crowd.world import (
-    COLLISION,
-    OUTCOME_NAMES,
-    SUCCESS,
-    TIMEOUT,
-    CrowdState,
-    WorldConfig,
-    human_velocities,
-    reset,
-    robot_kinematics,
-    step,
-)
-from ..crowd.world_kernels import running_step_kernel, running_step_params
+from ..crowd.world import COLLISION, OUTCOME_NAMES, SUCCESS, TIMEOUT, CrowdState, WorldConfig, reset, step
 from ..errors import ConfigError, ScenarioError
 from .actions import ActionSpace
-from .joint_state import HUMAN_DIM, observation, robot_dim
+from .joint_state import HUMAN_DIM, robot_dim
+from .lookahead import current_observation
 
 ENV_ID = "MesaDeploy/CrowdNav-v0"
 OBS_BOUND = 1.0e3  # |feature| bound of the observation Boxes (m, m/s) [-]
 SEED_HIGH = 2**31 - 1  # scenario seeds drawn by reset() without a seed lie in [0, SEED_HIGH)
 _TERM_NAMES = RewardTerms._fields
-
-
-class _Step(NamedTuple):
-    """What ``CrowdNavEnv.step`` reads of one world step (fields of ``world.StepInfo``)."""
-
-    reward: np.ndarray
-    terms: np.ndarray  # (5, 1) in RewardTerms order
-    min_gap: np.ndarray
-    min_wz_gap: np.ndarray
-    path_increment: np.ndarray
-
-
-def _step_running(cfg: WorldConfig, params: np.ndarray, state: CrowdState, action: np.ndarray):
-    """``world.step`` for episodes that all still run, with the robot's part in one numba pass
-    (:func:`~mesa_deploy.crowd.world_kernels.running_step_kernel`) and only numpy's arctan2 / exp beside it:
-    the same operations in the same order, so the same state and reward bit for bit
-    (tests/policy/test_gym_env_exact.py runs it against ``world.step``)."""
-    dt = cfg.dt_s
-    h_vel = human_velocities(cfg, state)
-    h_new = state.human_pos + h_vel * dt
-    B = state.batch_size
-    holonomic = cfg.robot.kinematics == "holonomic"
-    if holonomic:
-        r_vel, r_theta = np.empty((B, 2)), None
-    else:
-        r_vel, r_theta = robot_kinematics(cfg, state.robot_theta, action)
-    moving, r_new, t_new = np.empty(B, dtype=bool), np.empty((B, 2)), np.empty(B)
-    min_gap, min_wz, d_before, d_after = np.empty(B), np.empty(B), np.empty(B), np.empty(B)
-    collided, reached = np.empty(B, dtype=bool), np.empty(B, dtype=bool)
-    terms, total, path_increment = np.empty((5, B)), np.empty(B), np.empty(B)
-    outcome = state.outcome.copy()
-    running_step_kernel(
-        action, holonomic, state.robot_pos, state.robot_goal, state.human_pos, h_new, h_vel, state.human_radius,
-        state.human_active, state.walls, state.t_s, state.time_limit_s, outcome, params, r_vel, moving, r_new,
-        t_new, min_gap, min_wz, collided, reached, d_before, d_after, terms, total, path_increment,
-    )  # fmt: skip
-    if holonomic:  # world.robot_kinematics: the heading follows the velocity, kept when stopped
-        r_theta = np.where(moving, np.arctan2(r_vel[..., 1], r_vel[..., 0]), state.robot_theta)
-    intruding = min_wz <= 0.0
-    if intruding.any():  # reward.reward_terms' warning-zone term (eq. 5) and the total, with numpy's exp
-        rw = cfg.reward
-        wz_pen = rw.wz_gain * (np.exp(np.minimum(min_wz, 0.0)) - rw.wz_offset)
-        terms[0] = np.where(intruding, wz_pen, 0.0)
-        total = terms[0] + terms[1] + terms[2] + terms[3] + terms[4]
-    new_state = object.__new__(CrowdState)
-    new_state.__dict__.update(state.__dict__)
-    new_state.__dict__.update(
-        t_s=t_new, robot_pos=r_new, robot_vel=r_vel, robot_theta=r_theta, human_pos=h_new, human_vel=h_vel,
-        outcome=outcome,
-    )  # fmt: skip
-    return new_state, _Step(total, terms, min_gap, min_wz, path_increment)
 
 
 class CrowdNavEnv(gymnasium.Env):
@@ -164,13 +103,8 @@ class CrowdNavEnv(gymnasium.Env):
 
     def _observation(self) -> dict[str, np.ndarray]:
         """The observation of the current state (one numba pass)."""
-        s = self.state
-        assert s is not None
-        rc = self.world.robot
-        robot, humans, mask, _ = observation(
-            s.robot_pos, s.robot_vel, s.robot_theta, s.robot_goal, rc.radius_m, rc.v_pref_mps, s.human_pos,
-            s.human_vel, s.human_radius, s.human_active, rc.kinematics, self.max_humans, OBS_BOUND,
-        )  # fmt: skip
+        assert self.state is not None
+        robot, humans, mask = current_observation(self.world, self.state, self.max_humans, OBS_BOUND)
         return {"robot": robot[0], "humans": humans[0], "mask": mask[0]}
 
     def _env_action(self, a: int) -> np.ndarray:
@@ -223,7 +157,7 @@ class CrowdNavEnv(gymnasium.Env):
         if self.state.outcome[0]:  # ended: world.step keeps it frozen (reward 0, same flags)
             self.state, info = step(self.world, self.state, self._env_action(a))
         else:
-            self.state, info = _step_running(self.world, self._params, self.state, self._env_action(a))
+            self.state, info = step_running(self.world, self._params, self.state, self._env_action(a))
         self._path.append(self.state.robot_pos[0].copy())
         outcome = int(self.state.outcome[0])
         terms = {name: float(value[0]) for name, value in zip(_TERM_NAMES, info.terms)}

@@ -18,7 +18,7 @@ import numpy as np
 from ..crowd.reward import reward_terms
 from ..crowd.world import CrowdState, WorldConfig, robot_kinematics, transition
 from .actions import ActionSpace
-from .joint_state import JointState, joint_state
+from .joint_state import JointState, joint_state, observation
 
 ValueFn = Callable[[JointState], np.ndarray]
 
@@ -46,6 +46,20 @@ def current_joint_state(cfg: WorldConfig, state: CrowdState) -> JointState:
         state.human_active,
         cfg.robot.kinematics,
     )
+
+
+def current_observation(
+    cfg: WorldConfig, state: CrowdState, n_slots: int, bound: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`current_joint_state` clipped to ±``bound`` with the humans padded to ``n_slots`` rows, as the
+    gymnasium adapters observe it: ``(robot (B, R) float32, humans (B, n_slots, 7) float32, mask (B, n_slots)
+    int8)``, one numba pass (:func:`~mesa_deploy.policy.joint_state.observation`)."""
+    robot, humans, mask, _ = observation(
+        state.robot_pos, state.robot_vel, state.robot_theta, state.robot_goal, cfg.robot.radius_m,
+        cfg.robot.v_pref_mps, state.human_pos, state.human_vel, state.human_radius, state.human_active,
+        cfg.robot.kinematics, n_slots, bound,
+    )  # fmt: skip
+    return robot, humans, mask
 
 
 def candidate_next_states(cfg: WorldConfig, space: ActionSpace, state: CrowdState):

@@ -48,7 +48,7 @@ from ..crowd.world import (
 )
 from ..errors import ConfigError, ScenarioError
 from .gym_env import OBS_BOUND, SEED_HIGH, CrowdNavEnv
-from .joint_state import observation
+from .lookahead import current_observation
 
 _OUTCOMES = np.array([OUTCOME_NAMES[k] for k in range(4)], dtype=object)
 _STEP_KEYS = ("outcome", "time_s", "min_gap_m", "min_wz_gap_m", "path_increment_m")
@@ -135,13 +135,10 @@ class CrowdNavVectorEnv(VectorEnv):
 
     def _observation(self) -> dict[str, np.ndarray]:
         """The clipped joint state of every env (one numba pass, bit for bit the numpy joint state)."""
-        s = self.state
-        assert s is not None
-        rc = self.world.robot
-        robot, humans, mask, _ = observation(
-            s.robot_pos, s.robot_vel, s.robot_theta, s.robot_goal, rc.radius_m, rc.v_pref_mps, s.human_pos,
-            s.human_vel, s.human_radius, s.human_active, rc.kinematics, s.human_pos.shape[1], OBS_BOUND,
-        )  # fmt: skip
+        assert self.state is not None
+        robot, humans, mask = current_observation(
+            self.world, self.state, self.state.human_pos.shape[1], OBS_BOUND
+        )
         return {"robot": robot, "humans": humans, "mask": mask}
 
     @staticmethod
