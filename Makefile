@@ -44,10 +44,10 @@ stack-figures: $(STAMP)
 test: $(STAMP)
 	$(VENV)/bin/ruff check mesa_deploy tests tools robot_side
 	$(VENV)/bin/ruff format --check mesa_deploy tests tools robot_side
-	$(PY) -m pytest -q -n 2  # two workers: one per core of the 2-core reference machine (pytest-xdist)
+	$(PY) -m pytest -q  # one process: the realtime end-to-end tests time out when a second worker loads the CPU
 
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -n 2 -m "not slow"
+	$(PY) -m pytest -q -n 2 -m "not slow"  # two workers (pytest-xdist): the unit tests only
 
 bench: $(STAMP)
 	for f in tools/bench/*.py; do echo "== $$f"; $(PY) $$f; done
